@@ -1,0 +1,40 @@
+# Every target sets up .venv itself, so a fresh clone needs only `make run` or `make test`.
+PY := .venv/bin/python
+VENV_STAMP := .venv/.installed
+export PYTHONHASHSEED := 0
+
+.PHONY: setup run smoke test soak lint bench clean
+
+setup: $(VENV_STAMP)
+
+$(VENV_STAMP): pyproject.toml
+	python3 -m venv .venv
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(VENV_STAMP)
+
+# The same layout Hydra uses for a plain `corridor-rl train`, fixed here so the plot finds the run.
+RUN_DIR := outputs/runs/$(shell date +%Y-%m-%d)/$(shell date +%H-%M-%S)
+
+run: setup
+	.venv/bin/corridor-rl train hydra.run.dir=$(RUN_DIR)
+	.venv/bin/corridor-rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
+
+smoke: setup
+	.venv/bin/corridor-rl train +experiment=smoke
+
+test: setup
+	$(PY) -m pytest -q
+
+soak: setup
+	$(PY) -m pytest -q -m slow
+
+lint: setup
+	.venv/bin/ruff check .
+	.venv/bin/ruff format --check .
+
+bench: setup
+	$(PY) scripts/bench.py
+
+clean:
+	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,24 @@
+# corridor-rl: the default experiment, the report's setup (SPEC.md). Every key is checked against
+# corridor_rl/config.py's TrainConfig when Hydra composes it.
+defaults:
+  - base_config
+  - env: default
+  - agent: hedger
+  - policy: default
+  - schedule: default
+  - eval: default
+  - _self_
+
+seed: 0
+progress: true
+resume: false
+
+hydra:
+  job:
+    name: train
+    chdir: false
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: outputs/sweeps/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

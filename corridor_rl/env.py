@@ -1,0 +1,266 @@
+"""The corridor-following robot of SPEC.md section 1, as a Gymnasium environment."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from corridor_rl.checks import is_int, is_number, require
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The corridor and the robot: everything a move needs, shared by the env and the policies."""
+
+    width: float = 300.0
+    length: float = 800.0
+    robot_radius: float = 10.0
+    speed: float = 10.0
+    reward_depth: float = 50.0
+    n_actions: int = 12
+
+    @property
+    def goal_y(self) -> float:
+        return self.length - self.reward_depth
+
+
+def turn(heading: float, action: int, n_actions: int) -> float:
+    """Heading after `action`: a counterclockwise turn of (action+1)·360/n_actions degrees."""
+    return (heading + (action + 1) * TWO_PI / n_actions) % TWO_PI
+
+
+def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
+    """Whether the disc, after turning by `action` at (x, y), would cross a wall on its move."""
+    return move(x, y, heading, action, geometry)[3]
+
+
+def blocked_actions(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
+    """Boolean mask over all actions: which would bump into a wall from this pose."""
+    return np.array([is_blocked(x, y, heading, a, geometry) for a in range(geometry.n_actions)])
+
+
+def _crosses_wall(x: float, y: float, geometry: Geometry) -> bool:
+    r = geometry.robot_radius
+    return x < r or x > geometry.width - r or y < r
+
+
+def move(x: float, y: float, heading: float, action: int, geometry: Geometry):
+    """One step of the dynamics: returns (x', y', heading', bumped). A blocked robot only turns."""
+    new_heading = turn(heading, action, geometry.n_actions)
+    nx = x + geometry.speed * math.cos(new_heading)
+    ny = y + geometry.speed * math.sin(new_heading)
+    if _crosses_wall(nx, ny, geometry):
+        return x, y, new_heading, True
+    return nx, ny, new_heading, False
+
+
+def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
+    """The observation (d, w, θ) of SPEC.md section 1, each component in [0, 1]."""
+    d = (geometry.length - y) / geometry.length
+    w = x / geometry.width
+    bearing = math.atan2(geometry.length - y, geometry.width / 2.0 - x)
+    theta = ((bearing - heading + math.pi) % TWO_PI) / TWO_PI
+    return np.clip(np.array([d, w, theta], dtype=np.float64), 0.0, 1.0)
+
+
+def optimal_steps(geometry: Geometry, start_y: float) -> int:
+    """The straight-line optimum: no policy reaches the reward area in fewer steps."""
+    return math.ceil((geometry.goal_y - start_y) / geometry.speed)
+
+
+class CorridorEnv(gym.Env):
+    """
+    ## Description
+
+    A disc-shaped robot drives at constant speed down a corridor and must reach the reward area at
+    the far end, the task of Cai's re-implementation of Smart and Kaelbling's two-phase HEDGER
+    learning (see `SPEC.md` section 1). Every move covers `speed` pixels; the robot only chooses
+    how far to turn first. The reward is sparse: nothing until the reward area.
+
+    Frame: x runs across the corridor (left wall at x = 0, right wall at x = width), y along it
+    (start wall at y = 0, far end at y = length). Headings are radians counterclockwise from +x.
+
+    ## Observation Space
+
+    `Box(0, 1, (3,), float64)`:
+
+    | Num | Observation                                        | Min | Max | Unit     |
+    |-----|----------------------------------------------------|-----|-----|----------|
+    | 0   | d = (length − y) / length, distance to the end     | 0   | 1   | fraction |
+    | 1   | w = x / width, distance to the left wall           | 0   | 1   | fraction |
+    | 2   | θ = ((β − φ + π) mod 2π) / 2π, angle to the target | 0   | 1   | turns    |
+
+    β = atan2(length − y, width/2 − x) is the bearing of the middle of the far end; θ = 0.5 means
+    the robot faces the target.
+
+    ## Action Space
+
+    `Discrete(n_actions)`: action i turns the robot by (i+1)·360/n_actions degrees
+    counterclockwise, then it moves. The last action (360°) goes straight on.
+
+    ## Transition Dynamics
+
+    φ' = φ + (i+1)·2π/n_actions (mod 2π), then p' = p + speed·(cos φ', sin φ'). If the disc at p'
+    would cross a wall (x' < r, x' > width − r or y' < r) the move is blocked: the robot turns but
+    stays at p, and `info["bumped"]` is True.
+
+    ## Reward
+
+    `goal_reward` on the step that enters the reward area (y' ≥ length − reward_depth), 0 on
+    every other step.
+
+    ## Starting State
+
+    (start_x, start_y), with a heading drawn uniformly from [0, 2π) by `self.np_random`.
+
+    ## Episode End
+
+    Terminated on entering the reward area. Truncated after `max_steps` steps (the registered
+    environment also applies gymnasium's `TimeLimit` with the same number).
+
+    ## Arguments
+
+    `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
+    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`.
+    `info` holds `bumped`, `pose` (x, y, heading) and `steps`.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        width: float = 300.0,
+        length: float = 800.0,
+        robot_radius: float = 10.0,
+        speed: float = 10.0,
+        reward_depth: float = 50.0,
+        goal_reward: float = 10.0,
+        start_x: float = 150.0,
+        start_y: float = 40.0,
+        n_actions: int = 12,
+        max_steps: int = 2000,
+    ):
+        check_arguments(
+            width,
+            length,
+            robot_radius,
+            speed,
+            reward_depth,
+            goal_reward,
+            start_x,
+            start_y,
+            n_actions,
+            max_steps,
+        )
+        self.geometry = Geometry(
+            float(width),
+            float(length),
+            float(robot_radius),
+            float(speed),
+            float(reward_depth),
+            int(n_actions),
+        )
+        self.goal_reward = float(goal_reward)
+        self.start_x = float(start_x)
+        self.start_y = float(start_y)
+        self.n_actions = int(n_actions)
+        self.max_steps = int(max_steps)
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float64)
+        self.action_space = spaces.Discrete(self.n_actions)
+        self.pose = (self.start_x, self.start_y, 0.0)
+        self.steps = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        heading = float(self.np_random.uniform(0.0, TWO_PI))
+        self.pose = (self.start_x, self.start_y, heading)
+        self.steps = 0
+        return observe(*self.pose, self.geometry), self._info(bumped=False)
+
+    def step(self, action):
+        x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
+        self.pose = (x, y, heading)
+        self.steps += 1
+        terminated = (not bumped) and y >= self.geometry.goal_y
+        reward = self.goal_reward if terminated else 0.0
+        truncated = (not terminated) and self.steps >= self.max_steps
+        obs = observe(x, y, heading, self.geometry)
+        return obs, reward, terminated, truncated, self._info(bumped=bumped)
+
+    def _info(self, bumped: bool) -> dict:
+        return {"bumped": bumped, "pose": self.pose, "steps": self.steps}
+
+
+def check_arguments(
+    width,
+    length,
+    robot_radius,
+    speed,
+    reward_depth,
+    goal_reward,
+    start_x,
+    start_y,
+    n_actions,
+    max_steps,
+    prefix: str = "",
+) -> None:
+    """Reject impossible corridors up front, naming the argument and what is allowed."""
+    finite = {
+        "width": width,
+        "length": length,
+        "robot_radius": robot_radius,
+        "speed": speed,
+        "reward_depth": reward_depth,
+        "goal_reward": goal_reward,
+        "start_x": start_x,
+        "start_y": start_y,
+    }
+    for name, value in finite.items():
+        require(is_number(value), prefix + name, value, "must be a finite number")
+    require(robot_radius > 0, prefix + "robot_radius", robot_radius, "must be > 0")
+    require(
+        width > 2 * robot_radius,
+        prefix + "width",
+        width,
+        f"must be > 2*robot_radius = {2 * robot_radius}",
+    )
+    require(length > 0, prefix + "length", length, "must be > 0")
+    require(speed > 0, prefix + "speed", speed, "must be > 0")
+    require(
+        0 < reward_depth < length,
+        prefix + "reward_depth",
+        reward_depth,
+        f"must be in (0, length={length})",
+    )
+    require(
+        is_int(n_actions) and n_actions >= 2,
+        prefix + "n_actions",
+        n_actions,
+        "must be an integer >= 2",
+    )
+    require(
+        is_int(max_steps) and max_steps >= 1,
+        prefix + "max_steps",
+        max_steps,
+        "must be an integer >= 1",
+    )
+    require(
+        robot_radius <= start_x <= width - robot_radius,
+        prefix + "start_x",
+        start_x,
+        f"must be in [robot_radius, width - robot_radius] = [{robot_radius}, "
+        f"{width - robot_radius}], or the robot starts inside a wall",
+    )
+    require(
+        robot_radius <= start_y < length - reward_depth,
+        prefix + "start_y",
+        start_y,
+        f"must be in [robot_radius, length - reward_depth) = [{robot_radius}, "
+        f"{length - reward_depth}), inside the corridor and short of the reward area",
+    )
