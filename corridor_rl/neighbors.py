@@ -1,10 +1,16 @@
 """Fixed-radius neighbour search for HEDGER: a hashed uniform grid, and brute force as reference.
 
 Both give exactly the same neighbour sets in the same (insertion) order, because both test every
-candidate with the same arithmetic: d² = ((dx₀² + dx₁²) + dx₂²) + dx₃² < D². The grid only decides
-which points are looked at. Its cells have side D, so every point closer than D to a query lies in
-one of the 3⁴ cells around the query's cell; cells are hashed into a fixed table of buckets, so
-even a tiny bandwidth needs no more memory than a large one, and an insertion is O(1).
+candidate with the same arithmetic, d² = ((dx₀² + dx₁²) + dx₂²) + dx₃² < D², and hand the kernels
+their candidates sorted by index. The grid only decides which points are looked at.
+
+The grid covers the three state coordinates (d, w, θ) with cells of side ≥ D, so every point
+closer than D to a query lies in the cells within D of it (the cells have side ≥ D/2), whatever
+its action: one gathering serves all 12 actions of a batched query. Cells are hashed into a bounded
+table of buckets, so a tiny bandwidth needs no more memory than a large one. Each bucket keeps
+its points' coordinates in a chain of fixed-size chunks, so a query reads memory in runs; an
+insertion appends to its bucket's last chunk, O(1). The candidates of those buckets are put
+back in insertion order through a bitset over point indices, in O(candidates + n/64).
 """
 
 from __future__ import annotations
@@ -12,16 +18,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from corridor_rl.kernels import CHUNK, SUBDIV, brute_candidates, gather_candidates, grid_insert
 
 INDEX_KINDS = ("grid", "brute")
-_EMPTY = -1
+MAX_BUCKETS = 1 << 16
 
 
 class NeighborIndex:
     """Where the training points are, for radius-D queries. One `insert` per new point."""
 
-    def __init__(self, kind: str, radius: float, n_buckets: int = 1 << 16):
+    def __init__(self, kind: str, radius: float):
         if kind not in INDEX_KINDS:
             raise ValueError(f"agent.index={kind!r}: must be one of {', '.join(INDEX_KINDS)}")
         if not radius > 0:
@@ -29,170 +36,68 @@ class NeighborIndex:
         self.kind = kind
         self.radius = float(radius)
         self.radius2 = self.radius * self.radius
-        # Cells of side ≥ D over [0, 1]; the last cell also holds coordinates equal to 1.
-        self.cells_per_dim = max(1, int(math.floor(1.0 / self.radius)))
+        # Cells of side ≥ D/SUBDIV over [0, 1]; the last also holds coordinates equal to 1.
+        self.cells_per_dim = max(1, min(int(math.floor(SUBDIV / self.radius)), 1 << 20))
         self.cell_side = 1.0 / self.cells_per_dim
-        self.n_buckets = int(min(n_buckets, self.cells_per_dim**4))
-        self.head = np.full(self.n_buckets, _EMPTY, dtype=np.int64)
-        self.tail = np.full(self.n_buckets, _EMPTY, dtype=np.int64)
-        self.next = np.full(1024, _EMPTY, dtype=np.int64)
+        self.n_buckets = int(min(MAX_BUCKETS, self.cells_per_dim**3))
+        grid = kind == "grid"
+        self.bucket_head = np.full(self.n_buckets if grid else 1, -1, dtype=np.int64)
+        self.bucket_tail = np.full(self.n_buckets if grid else 1, -1, dtype=np.int64)
+        chunks = 256 if grid else 1
+        self.chunk_points = np.empty((chunks, CHUNK, 4), dtype=np.float64)
+        self.chunk_ids = np.empty((chunks, CHUNK), dtype=np.int64)
+        self.chunk_len = np.zeros(chunks, dtype=np.int64)
+        self.chunk_next = np.full(chunks, -1, dtype=np.int64)
+        self.n_chunks = np.zeros(1, dtype=np.int64)  # an array, so kernels can advance it
+        # Scratch for putting candidates back in order: a bitset and a dense distance array.
+        self.marks = np.zeros(1 if not grid else 16, dtype=np.uint64)
+        self.scratch = np.empty(1 if not grid else 1024, dtype=np.float64)
+        self.size = 0
 
     @property
     def use_grid(self) -> bool:
         return self.kind == "grid"
 
     def insert(self, i: int, x: np.ndarray) -> None:
-        """Register point number i (points are inserted in order 0, 1, 2, ...)."""
+        """Register point number i; points are inserted in order 0, 1, 2, ..."""
+        if i != self.size:
+            raise ValueError(f"points must be inserted in order: expected {self.size}, got {i}")
+        self.size += 1
         if not self.use_grid:
             return
-        if i >= len(self.next):
-            grown = np.full(2 * len(self.next), _EMPTY, dtype=np.int64)
-            grown[: len(self.next)] = self.next
-            self.next = grown
-        grid_insert(self.head, self.tail, self.next, i, x, self.cell_side, self.cells_per_dim)
+        self._reserve(i + 1)
+        grid_insert(
+            self.bucket_head, self.bucket_tail, self.chunk_points, self.chunk_ids,
+            self.chunk_len, self.chunk_next, self.n_chunks, i, x, self.cell_side,
+            self.cells_per_dim, self.n_buckets,
+        )  # fmt: skip
+
+    def _reserve(self, n_points: int) -> None:
+        if self.n_chunks[0] + 1 > len(self.chunk_len):  # an insertion opens at most one chunk
+            grow = len(self.chunk_len)
+            self.chunk_points = np.concatenate(
+                [self.chunk_points, np.empty_like(self.chunk_points)]
+            )
+            self.chunk_ids = np.concatenate([self.chunk_ids, np.empty_like(self.chunk_ids)])
+            self.chunk_len = np.concatenate([self.chunk_len, np.zeros(grow, dtype=np.int64)])
+            self.chunk_next = np.concatenate([self.chunk_next, np.full(grow, -1, np.int64)])
+        if n_points > len(self.scratch):
+            self.scratch = np.empty(2 * n_points, dtype=np.float64)
+            self.marks = np.zeros(len(self.scratch) // 64 + 1, dtype=np.uint64)
+
+    def arrays(self) -> tuple:
+        """What the kernels need of the index, in `gather_candidates`' order."""
+        return (
+            self.bucket_head, self.chunk_points, self.chunk_ids, self.chunk_len,
+            self.chunk_next, self.marks, self.scratch, self.cell_side, self.cells_per_dim,
+            self.n_buckets,
+        )  # fmt: skip
 
     def query(self, points: np.ndarray, n: int, x: np.ndarray) -> np.ndarray:
         """Indices of the first n points strictly closer than D to x, in insertion order."""
-        idx, partial = self.candidates(points, n, x[:3], x[3], x[3])
-        d2 = partial + (points[idx, 3] - x[3]) ** 2
-        return idx[d2 < self.radius2]
-
-    def candidates(self, points, n, state, a_lo, a_hi):
-        """Points within D of `state` in the first three coordinates whose action coordinate lies
-        within D of [a_lo, a_hi], sorted by index, with their partial squared distances."""
-        return gather_candidates(
-            points,
-            n,
-            state[0],
-            state[1],
-            state[2],
-            a_lo,
-            a_hi,
-            self.radius2,
-            self.use_grid,
-            self.head,
-            self.next,
-            self.cell_side,
-            self.cells_per_dim,
-            self.n_buckets,
-        )
-
-
-@njit(cache=True, inline="always")
-def _cell(v, cell_side, cells_per_dim):
-    c = int(v / cell_side)
-    if c < 0:
-        return 0
-    if c >= cells_per_dim:
-        return cells_per_dim - 1
-    return c
-
-
-@njit(cache=True, inline="always")
-def _bucket(c0, c1, c2, c3, n_buckets):
-    h = (c0 * 73856093) ^ (c1 * 19349663) ^ (c2 * 83492791) ^ (c3 * 50331653)
-    return h % n_buckets
-
-
-@njit(cache=True)
-def grid_insert(head, tail, nxt, i, x, cell_side, cells_per_dim):
-    b = _bucket(
-        _cell(x[0], cell_side, cells_per_dim),
-        _cell(x[1], cell_side, cells_per_dim),
-        _cell(x[2], cell_side, cells_per_dim),
-        _cell(x[3], cell_side, cells_per_dim),
-        head.shape[0],
-    )
-    nxt[i] = -1
-    if head[b] == -1:
-        head[b] = i
-    else:
-        nxt[tail[b]] = i
-    tail[b] = i
-
-
-@njit(cache=True, inline="always")
-def partial_d2(points, i, s0, s1, s2):
-    """Squared distance over the three state coordinates; the action term is added last."""
-    d0 = points[i, 0] - s0
-    d1 = points[i, 1] - s1
-    d2 = points[i, 2] - s2
-    return (d0 * d0 + d1 * d1) + d2 * d2
-
-
-@njit(cache=True)
-def gather_candidates(
-    points,
-    n,
-    s0,
-    s1,
-    s2,
-    a_lo,
-    a_hi,
-    radius2,
-    use_grid,
-    head,
-    nxt,
-    cell_side,
-    cells_per_dim,
-    n_buckets,
-):
-    if not use_grid:
-        keep = np.empty(n, dtype=np.int64)
-        part = np.empty(n, dtype=np.float64)
-        m = 0
-        for i in range(n):
-            p = partial_d2(points, i, s0, s1, s2)
-            if p < radius2:
-                keep[m] = i
-                part[m] = p
-                m += 1
-        return keep[:m], part[:m]
-
-    radius = math.sqrt(radius2)
-    lo = np.empty(4, dtype=np.int64)
-    hi = np.empty(4, dtype=np.int64)
-    for j, v in enumerate((s0, s1, s2)):
-        c = _cell(v, cell_side, cells_per_dim)
-        lo[j] = max(c - 1, 0)
-        hi[j] = min(c + 1, cells_per_dim - 1)
-    lo[3] = _cell(a_lo - radius, cell_side, cells_per_dim)
-    hi[3] = _cell(a_hi + radius, cell_side, cells_per_dim)
-    n_cells = (hi[0] - lo[0] + 1) * (hi[1] - lo[1] + 1) * (hi[2] - lo[2] + 1) * (hi[3] - lo[3] + 1)
-    buckets = np.empty(n_cells, dtype=np.int64)
-    k = 0
-    for c0 in range(lo[0], hi[0] + 1):
-        for c1 in range(lo[1], hi[1] + 1):
-            for c2 in range(lo[2], hi[2] + 1):
-                for c3 in range(lo[3], hi[3] + 1):
-                    buckets[k] = _bucket(c0, c1, c2, c3, n_buckets)
-                    k += 1
-    buckets.sort()  # several cells may share a bucket: walk each bucket once
-
-    cap = 64
-    keep = np.empty(cap, dtype=np.int64)
-    part = np.empty(cap, dtype=np.float64)
-    m = 0
-    for j in range(n_cells):
-        b = buckets[j]
-        if j > 0 and b == buckets[j - 1]:
-            continue
-        i = head[b]
-        while i != -1:
-            if i < n:
-                p = partial_d2(points, i, s0, s1, s2)
-                if p < radius2:
-                    if m == cap:
-                        cap *= 2
-                        keep2 = np.empty(cap, dtype=np.int64)
-                        part2 = np.empty(cap, dtype=np.float64)
-                        keep2[:m] = keep[:m]
-                        part2[:m] = part[:m]
-                        keep = keep2
-                        part = part2
-                    keep[m] = i
-                    part[m] = p
-                    m += 1
-            i = nxt[i]
-    order = np.argsort(keep[:m])
-    return keep[:m][order], part[:m][order]
+        if not self.use_grid:
+            return brute_candidates(points, n, x[0], x[1], x[2], x[3], self.radius2)[0]
+        idx, partial = gather_candidates(points, n, x[0], x[1], x[2], self.radius2,
+                                         *self.arrays())  # fmt: skip
+        da = points[idx, 3] - x[3]
+        return idx[partial + da * da < self.radius2]

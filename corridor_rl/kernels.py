@@ -1,0 +1,591 @@
+"""HEDGER's arithmetic as numba kernels: Algorithm 1 on a candidate set, batched over actions,
+and Algorithm 2's update. They run 13 times per training step, so they avoid LAPACK calls
+(whose overhead dominates 5×5 systems), Python objects and per-call allocations.
+
+Both neighbour indexes feed these kernels the same candidates in the same order, so the fast
+index and brute force give bitwise-identical predictions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)
+P = 5  # regression parameters: 4 inputs + intercept
+CHUNK = 16  # points per chunk of a grid bucket's chain
+SUBDIV = 2  # grid cells per radius D along each coordinate
+
+# Every compiled function lives in this one file: numba's cache only notices changes to the file
+# that holds a function, so a kernel calling into another module could run stale code.
+
+
+
+# -- neighbour search (see neighbors.py) ------------------------------------------------------
+
+@njit(cache=True, inline="always")
+def _cell(v, cell_side, cells_per_dim):
+    c = int(v / cell_side)
+    if c < 0:
+        return 0
+    if c >= cells_per_dim:
+        return cells_per_dim - 1
+    return c
+
+
+@njit(cache=True, inline="always")
+def _gap(v, cell, cell_side):
+    """Distance from v to the nearest point of cell number `cell` along one coordinate."""
+    lo = cell * cell_side
+    if v < lo:
+        return lo - v
+    hi = lo + cell_side
+    return v - hi if v > hi else 0.0
+
+
+@njit(cache=True, inline="always")
+def _bucket(c0, c1, c2, cells_per_dim, n_buckets):
+    if cells_per_dim * cells_per_dim * cells_per_dim <= n_buckets:  # one bucket per cell
+        return (c0 * cells_per_dim + c1) * cells_per_dim + c2
+    return ((c0 * 73856093) ^ (c1 * 19349663) ^ (c2 * 83492791)) % n_buckets
+
+
+@njit(cache=True)
+def grid_insert(bucket_head, bucket_tail, chunk_points, chunk_ids, chunk_len, chunk_next,
+                n_chunks, i, x, cell_side, cells_per_dim, n_buckets):  # fmt: skip
+    b = _bucket(_cell(x[0], cell_side, cells_per_dim), _cell(x[1], cell_side, cells_per_dim),
+                _cell(x[2], cell_side, cells_per_dim), cells_per_dim, n_buckets)  # fmt: skip
+    c = bucket_tail[b]
+    if c == -1 or chunk_len[c] == CHUNK:
+        new = n_chunks[0]
+        n_chunks[0] += 1
+        chunk_len[new] = 0
+        chunk_next[new] = -1
+        if c == -1:
+            bucket_head[b] = new
+        else:
+            chunk_next[c] = new
+        bucket_tail[b] = new
+        c = new
+    k = chunk_len[c]
+    for r in range(4):
+        chunk_points[c, k, r] = x[r]
+    chunk_ids[c, k] = i
+    chunk_len[c] = k + 1
+
+
+@njit(cache=True, inline="always")
+def _partial_d2(p0, p1, p2, s0, s1, s2):
+    """Squared distance over the three state coordinates; the action term is added last."""
+    d0 = p0 - s0
+    d1 = p1 - s1
+    d2 = p2 - s2
+    return (d0 * d0 + d1 * d1) + d2 * d2
+
+
+@njit(cache=True)
+def brute_candidates(points, n, x0, x1, x2, x3, radius2):
+    """Brute force, the reference: every point's distance to the one query (x0, x1, x2, x3).
+    Returns the neighbours' indices (ascending) and their partial squared distances."""
+    keep = np.empty(n, dtype=np.int64)
+    part = np.empty(n, dtype=np.float64)
+    m = 0
+    for i in range(n):
+        p = _partial_d2(points[i, 0], points[i, 1], points[i, 2], x0, x1, x2)
+        da = points[i, 3] - x3
+        if p + da * da < radius2:
+            keep[m] = i
+            part[m] = p
+            m += 1
+    return keep[:m], part[:m]
+
+
+# ctz for 64-bit words by de Bruijn multiplication (numba has no count-trailing-zeros).
+_DEBRUIJN_INT = 0x03F79D71B4CB0A89
+_DEBRUIJN = np.uint64(_DEBRUIJN_INT)
+_DEBRUIJN_TABLE = np.zeros(64, dtype=np.int64)
+for _k in range(64):
+    _DEBRUIJN_TABLE[(((1 << _k) * _DEBRUIJN_INT) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
+
+
+@njit(cache=True)
+def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
+                      chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
+                      cells_per_dim, n_buckets):  # fmt: skip
+    """Grid: indices (ascending) of the first n points with partial d² < D², and those d²,
+    for every action at the state (s0, s1, s2) at once."""
+
+    # The cells within SUBDIV of the query's cell in each coordinate, less those whose nearest
+    # point is already D or more away.
+    # A small margin keeps points at exactly D (up to rounding) among the cells looked at; the
+    # exact test below decides.
+    reach = math.sqrt(radius2) * (1.0 + 1e-9) + 1e-12
+    hashed = cells_per_dim * cells_per_dim * cells_per_dim > n_buckets
+    buckets = np.empty((2 * SUBDIV + 2) ** 3, dtype=np.int64)
+    nb = 0
+    for k0 in range(_cell(s0 - reach, cell_side, cells_per_dim),
+                    _cell(s0 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+        g0 = _gap(s0, k0, cell_side)
+        for k1 in range(_cell(s1 - reach, cell_side, cells_per_dim),
+                        _cell(s1 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+            g1 = _gap(s1, k1, cell_side)
+            for k2 in range(_cell(s2 - reach, cell_side, cells_per_dim),
+                            _cell(s2 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+                g2 = _gap(s2, k2, cell_side)
+                if g0 * g0 + g1 * g1 + g2 * g2 >= reach * reach:
+                    continue
+                buckets[nb] = _bucket(k0, k1, k2, cells_per_dim, n_buckets)
+                nb += 1
+    if hashed:  # several cells may share a bucket: walk each bucket once
+        buckets[:nb].sort()
+    # Mark every candidate in the bitset, keeping its distance in the dense scratch array.
+    m = 0
+    lowest = n
+    highest = -1
+    for j in range(nb):
+        if hashed and j > 0 and buckets[j] == buckets[j - 1]:
+            continue
+        c = bucket_head[buckets[j]]
+        while c != -1:
+            for k in range(chunk_len[c]):
+                i = chunk_ids[c, k]
+                if i >= n:
+                    continue
+                p = _partial_d2(chunk_points[c, k, 0], chunk_points[c, k, 1],
+                                chunk_points[c, k, 2], s0, s1, s2)  # fmt: skip
+                if p < radius2:
+                    marks[i >> 6] |= np.uint64(1) << np.uint64(i & 63)
+                    scratch[i] = p
+                    m += 1
+                    lowest = min(lowest, i)
+                    highest = max(highest, i)
+            c = chunk_next[c]
+    keep = np.empty(m, dtype=np.int64)
+    part = np.empty(m, dtype=np.float64)
+    if m == 0:
+        return keep, part
+    # Read the marks back in index order, clearing them for the next query.
+    k = 0
+    for word in range(lowest >> 6, (highest >> 6) + 1):
+        bits = marks[word]
+        marks[word] = np.uint64(0)
+        while bits != np.uint64(0):
+            low_bit = bits & (~bits + np.uint64(1))
+            i = (word << 6) + _DEBRUIJN_TABLE[(low_bit * _DEBRUIJN) >> np.uint64(58)]
+            keep[k] = i
+            part[k] = scratch[i]
+            k += 1
+            bits ^= low_bit
+    return keep, part
+
+
+# -- linear algebra and Algorithms 1 and 2 ---------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _cholesky(a, low):
+    """Lower Cholesky factor of the P×P symmetric matrix a into low; False if not PD."""
+    for i in range(P):
+        for j in range(i + 1):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                low[i, i] = math.sqrt(s)
+            else:
+                low[i, j] = s / low[j, j]
+    return True
+
+
+@njit(cache=True, inline="always")
+def _invert_lower(low, inv):
+    """inv = low⁻¹ for a lower-triangular P×P matrix."""
+    for j in range(P):
+        inv[j, j] = 1.0 / low[j, j]
+        for i in range(j + 1, P):
+            s = 0.0
+            for k in range(j, i):
+                s -= low[i, k] * inv[k, j]
+            inv[i, j] = s / low[i, i]
+        for i in range(j):
+            inv[i, j] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _lower_norm2(inv, z0, z1, z2, z3):
+    """‖inv·(z, 1)‖², which is (z, 1)' M (z, 1) when M = inv'inv."""
+    total = 0.0
+    for r in range(P):
+        s = inv[r, 4]
+        s += inv[r, 0] * z0
+        s += inv[r, 1] * z1
+        s += inv[r, 2] * z2
+        s += inv[r, 3] * z3
+        total += s * s
+    return total
+
+
+@njit(cache=True)
+def reciprocal_condition(a, low, inv):
+    """1-norm reciprocal condition number of SPD a, 1 / (‖a‖₁ ‖a⁻¹‖₁) as LAPACK defines it,
+    from its Cholesky factor (low) and that factor's inverse (inv); a⁻¹ = inv'·inv."""
+    norm_a = 0.0
+    norm_inv = 0.0
+    for c in range(P):
+        col_a = 0.0
+        col_inv = 0.0
+        for r in range(P):
+            col_a += abs(a[r, c])
+            s = 0.0
+            for k in range(P):
+                s += inv[k, r] * inv[k, c]
+            col_inv += abs(s)
+        norm_a = max(norm_a, col_a)
+        norm_inv = max(norm_inv, col_inv)
+    return 1.0 / (norm_a * norm_inv)
+
+
+@njit(cache=True)
+def lwr_predict(
+    cx,
+    cq,
+    cp,
+    x0,
+    x1,
+    x2,
+    x3,
+    radius2,
+    h2,
+    min_points,
+    rcond,
+    q_min,
+    q_max,
+    use_ivh,
+    use_bounds,
+    q_default,
+    sel,
+    w_out,
+    work,
+):
+    """Algorithm 1 for the query (x0, x1, x2, x3) on candidates held contiguously: inputs cx
+    (c×4), values cq and partial squared distances cp, in index order. Writes the positions of
+    the neighbours it used (into the candidate arrays) to sel and their weights to w_out, and
+    returns (q, reason, number of neighbours used); 0 neighbours when it fell back."""
+    # Step 1: K = points strictly closer than D, in insertion order.
+    m = 0
+    for j in range(cq.shape[0]):
+        da = cx[j, 3] - x3
+        d2 = cp[j] + da * da
+        if d2 < radius2:
+            sel[m] = j
+            w_out[m] = d2
+            m += 1
+    if m < min_points:
+        return q_default, TOO_FEW, 0
+    # One pass builds X'X (for the hull) and X'WX, X'Wq (for the fit), X = [inputs, 1].
+    u00 = u01 = u02 = u03 = u04 = u11 = u12 = u13 = u14 = u22 = u23 = u24 = u33 = u34 = 0.0
+    v00 = v01 = v02 = v03 = v04 = v11 = v12 = v13 = v14 = v22 = v23 = v24 = v33 = v34 = 0.0
+    v44 = b0 = b1 = b2 = b3 = b4 = 0.0
+    for k in range(m):
+        j = sel[k]
+        w = math.exp(-w_out[k] / h2)
+        w_out[k] = w
+        p0 = cx[j, 0]
+        p1 = cx[j, 1]
+        p2 = cx[j, 2]
+        p3 = cx[j, 3]
+        u00 += p0 * p0
+        u01 += p0 * p1
+        u02 += p0 * p2
+        u03 += p0 * p3
+        u04 += p0
+        u11 += p1 * p1
+        u12 += p1 * p2
+        u13 += p1 * p3
+        u14 += p1
+        u22 += p2 * p2
+        u23 += p2 * p3
+        u24 += p2
+        u33 += p3 * p3
+        u34 += p3
+        w0 = w * p0
+        w1 = w * p1
+        w2 = w * p2
+        w3 = w * p3
+        v00 += w0 * p0
+        v01 += w0 * p1
+        v02 += w0 * p2
+        v03 += w0 * p3
+        v04 += w0
+        v11 += w1 * p1
+        v12 += w1 * p2
+        v13 += w1 * p3
+        v14 += w1
+        v22 += w2 * p2
+        v23 += w2 * p3
+        v24 += w2
+        v33 += w3 * p3
+        v34 += w3
+        v44 += w
+        q = cq[j]
+        b0 += w0 * q
+        b1 += w1 * q
+        b2 += w2 * q
+        b3 += w3 * q
+        b4 += w * q
+    xtx = work[0]
+    xtwx = work[1]
+    low = work[2]
+    inv = work[3]
+    _fill_symmetric(xtx, u00, u01, u02, u03, u04, u11, u12, u13, u14, u22, u23, u24, u33, u34,
+                    float(m))  # fmt: skip
+    _fill_symmetric(xtwx, v00, v01, v02, v03, v04, v11, v12, v13, v14, v22, v23, v24, v33, v34,
+                    v44)  # fmt: skip
+    # Step 2: M = (X'X)⁻¹ = inv'inv with inv = L⁻¹; singular when badly conditioned.
+    if not _cholesky(xtx, low):
+        return q_default, SINGULAR, 0
+    _invert_lower(low, inv)
+    if reciprocal_condition(xtx, low, inv) < rcond:
+        return q_default, SINGULAR, 0
+    # Step 3: the independent variable hull: x̃'Mx̃ <= max_i of the hat matrix's diagonal.
+    if use_ivh:
+        t = _lower_norm2(inv, x0, x1, x2, x3)
+        inside = False
+        for k in range(m):
+            j = sel[k]
+            if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= t:
+                inside = True
+                break
+        if not inside:
+            return q_default, OUTSIDE_HULL, 0
+    # Step 4: weighted least squares of q on X, by Cholesky of X'WX.
+    if not _cholesky(xtwx, low):
+        return q_default, SINGULAR, 0
+    beta = work[4, 0]
+    rhs = work[4, 1]
+    rhs[0] = b0
+    rhs[1] = b1
+    rhs[2] = b2
+    rhs[3] = b3
+    rhs[4] = b4
+    for r in range(P):
+        s = rhs[r]
+        for k in range(r):
+            s -= low[r, k] * beta[k]
+        beta[r] = s / low[r, r]
+    for r in range(P - 1, -1, -1):
+        s = beta[r]
+        for k in range(r + 1, P):
+            s -= low[k, r] * beta[k]
+        beta[r] = s / low[r, r]
+    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * x3
+    if not math.isfinite(q):  # never let NaN or inf reach the training set
+        return q_default, SINGULAR, 0
+    # Step 5: the Q bounds.
+    if use_bounds and (q < q_min or q > q_max):
+        return q_default, OUT_OF_BOUNDS, 0
+    return q, OK, m
+
+
+@njit(cache=True, inline="always")
+def _fill_symmetric(a, s00, s01, s02, s03, s04, s11, s12, s13, s14, s22, s23, s24, s33, s34,
+                    s44):  # fmt: skip
+    a[0, 0] = s00
+    a[0, 1] = a[1, 0] = s01
+    a[0, 2] = a[2, 0] = s02
+    a[0, 3] = a[3, 0] = s03
+    a[0, 4] = a[4, 0] = s04
+    a[1, 1] = s11
+    a[1, 2] = a[2, 1] = s12
+    a[1, 3] = a[3, 1] = s13
+    a[1, 4] = a[4, 1] = s14
+    a[2, 2] = s22
+    a[2, 3] = a[3, 2] = s23
+    a[2, 4] = a[4, 2] = s24
+    a[3, 3] = s33
+    a[3, 4] = a[4, 3] = s34
+    a[4, 4] = s44
+
+
+@njit(cache=True)
+def _contiguous(points, values, cand):
+    """The candidates' inputs and values, copied next to each other for the per-query passes."""
+    c = cand.shape[0]
+    cx = np.empty((c, 4))
+    cq = np.empty(c)
+    for j in range(c):
+        i = cand[j]
+        cx[j, 0] = points[i, 0]
+        cx[j, 1] = points[i, 1]
+        cx[j, 2] = points[i, 2]
+        cx[j, 3] = points[i, 3]
+        cq[j] = values[i]
+    return cx, cq
+
+
+# fmt: off
+@njit(cache=True)
+def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, bucket_head,
+                    chunk_points, chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
+                    cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
+                    use_ivh, use_bounds, q_default):
+    """Q at one state for every action. The grid gathers once for all actions; brute force,
+    the reference, scans every point for every query."""
+    n_act = action_inputs.shape[0]
+    q = np.empty(n_act)
+    reasons = np.empty(n_act, dtype=np.int64)
+    work = np.empty((5, P, P))
+    if use_grid:
+        cand, part = gather_candidates(points, n, s0, s1, s2, radius2, bucket_head,
+                                       chunk_points, chunk_ids, chunk_len, chunk_next, marks,
+                                       scratch, cell_side, cells_per_dim, n_buckets)
+        cx, cq = _contiguous(points, values, cand)
+        sel = np.empty(cand.shape[0], dtype=np.int64)
+        w = np.empty(cand.shape[0])
+    for a in range(n_act):
+        if not use_grid:
+            cand, part = brute_candidates(points, n, s0, s1, s2, action_inputs[a], radius2)
+            cx, cq = _contiguous(points, values, cand)
+            sel = np.empty(cand.shape[0], dtype=np.int64)
+            w = np.empty(cand.shape[0])
+        q[a], reasons[a], _ = lwr_predict(cx, cq, part, s0, s1, s2, action_inputs[a], radius2,
+                                          h2, min_points, rcond, q_min, q_max, use_ivh,
+                                          use_bounds, q_default, sel, w, work)
+    return q, reasons
+
+
+@njit(cache=True)
+def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, chunk_ids,
+                   chunk_len, chunk_next, marks, scratch, cell_side, cells_per_dim, n_buckets,
+                   radius2, h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default):
+    """One query: (q, reason, neighbour indices, weights)."""
+    if use_grid:
+        cand, part = gather_candidates(points, n, x[0], x[1], x[2], radius2, bucket_head,
+                                       chunk_points, chunk_ids, chunk_len, chunk_next, marks,
+                                       scratch, cell_side, cells_per_dim, n_buckets)
+    else:
+        cand, part = brute_candidates(points, n, x[0], x[1], x[2], x[3], radius2)
+    cx, cq = _contiguous(points, values, cand)
+    sel = np.empty(cand.shape[0], dtype=np.int64)
+    w = np.empty(cand.shape[0])
+    work = np.empty((5, P, P))
+    q, reason, m = lwr_predict(cx, cq, part, x[0], x[1], x[2], x[3], radius2, h2, min_points,
+                               rcond, q_min, q_max, use_ivh, use_bounds, q_default, sel, w, work)
+    return q, reason, cand[sel[:m]], w[:m].copy()
+# fmt: on
+
+
+@njit(cache=True)
+def train_step_kernel(
+    points,
+    values,
+    n,
+    x,
+    t0,
+    t1,
+    t2,
+    terminal,
+    reward,
+    alpha,
+    gamma,
+    action_inputs,
+    reason_counts,
+    use_grid,
+    bucket_head,
+    chunk_points,
+    chunk_ids,
+    chunk_len,
+    chunk_next,
+    marks,
+    scratch,
+    cell_side,
+    cells_per_dim,
+    n_buckets,
+    radius2,
+    h2,
+    min_points,
+    rcond,
+    q_min,
+    q_max,
+    use_ivh,
+    use_bounds,
+    q_default,
+):
+    """Algorithm 2 steps 2-5; writes the new point at row n (the caller makes room first)."""
+    # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
+    q_next = 0.0
+    if not terminal:
+        qs, rs = q_values_kernel(
+            points,
+            values,
+            n,
+            t0,
+            t1,
+            t2,
+            action_inputs,
+            use_grid,
+            bucket_head,
+            chunk_points,
+            chunk_ids,
+            chunk_len,
+            chunk_next,
+            marks,
+            scratch,
+            cell_side,
+            cells_per_dim,
+            n_buckets,
+            radius2,
+            h2,
+            min_points,
+            rcond,
+            q_min,
+            q_max,
+            use_ivh,
+            use_bounds,
+            q_default,
+        )
+        q_next = qs.max()
+        for r in rs:
+            reason_counts[r] += 1
+    # Step 3: q_t with the neighbours and weights it used.
+    q_t, reason, idx, w = predict_kernel(
+        points,
+        values,
+        n,
+        x,
+        use_grid,
+        bucket_head,
+        chunk_points,
+        chunk_ids,
+        chunk_len,
+        chunk_next,
+        marks,
+        scratch,
+        cell_side,
+        cells_per_dim,
+        n_buckets,
+        radius2,
+        h2,
+        min_points,
+        rcond,
+        q_min,
+        q_max,
+        use_ivh,
+        use_bounds,
+        q_default,
+    )
+    reason_counts[reason] += 1
+    # Step 4: the new point.
+    q_new = q_t + alpha * (reward + gamma * q_next - q_t)
+    for r in range(4):
+        points[n, r] = x[r]
+    values[n] = q_new
+    # Step 5: pull each neighbour towards q_new by its own weight (none if q_t fell back).
+    for j in range(idx.shape[0]):
+        i = idx[j]
+        values[i] += alpha * w[j] * (q_new - values[i])
+    return q_t, reason, idx, w
