@@ -132,14 +132,16 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
 
         def evaluate(round_: int) -> None:
             last_eval_steps.clear()
+            record = round_ in (0, schedule.total)  # Figure 5's early and late paths
             for episode in range(cfg.eval.episodes):
-                ep = eval_episode(eval_env, agent, cfg.eval.noise, streams.evaluation, record=True)
+                ep = eval_episode(eval_env, agent, cfg.eval.noise, streams.evaluation, record)
                 eval_log.write(
                     (round_, schedule.phase(round_), episode, ep.steps, int(ep.success), ep.ret)
                 )
-                path_log.write_many(
-                    (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
-                )
+                if record:
+                    path_log.write_many(
+                        (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
+                    )
                 last_eval_steps.append(ep.steps)
 
         evaluate(0)

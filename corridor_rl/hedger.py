@@ -154,26 +154,20 @@ class Hedger:
         x = np.asarray(x, dtype=np.float64)
         q, reason, idx, w = predict_kernel(
             self._points, self._values, self.n, x, *self._index_args(), *self._predict_args()
-        )
+        )  # fmt: skip
         return Prediction(float(q), idx, w, REASONS[reason])
 
     def q_values(self, obs) -> np.ndarray:
         """Predicted Q of every action at one state, as one batched query."""
-        q, _ = self._q_values_with_reasons(obs)
+        q, _ = self.q_values_with_reasons(obs)
         return q
 
-    def _q_values_with_reasons(self, obs):
+    def q_values_with_reasons(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        """The batched query, with each action's reason code (an index into REASONS)."""
         return q_values_kernel(
-            self._points,
-            self._values,
-            self.n,
-            float(obs[0]),
-            float(obs[1]),
-            float(obs[2]),
-            self.action_inputs,
-            *self._index_args(),
-            *self._predict_args(),
-        )
+            self._points, self._values, self.n, obs[0], obs[1], obs[2], self.action_inputs,
+            *self._index_args(), *self._predict_args(),
+        )  # fmt: skip
 
     # -- Algorithm 2 --------------------------------------------------------------------------
     def update(self, obs, action: int, reward: float, next_obs, terminal: bool) -> Prediction:

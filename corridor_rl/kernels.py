@@ -16,7 +16,7 @@ from numba import njit
 OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)
 P = 5  # regression parameters: 4 inputs + intercept
 CHUNK = 16  # points per chunk of a grid bucket's chain
-SUBDIV = 2  # grid cells per radius D along each coordinate
+SUBDIV = 3  # grid cells per radius D along each coordinate
 
 # Every compiled function lives in this one file: numba's cache only notices changes to the file
 # that holds a function, so a kernel calling into another module could run stale code.

@@ -1,0 +1,494 @@
+"""Reading finished runs and aggregating them over seeds, for `corridor-rl plot`.
+
+A run is a directory with `summary.json` (written last, so its presence means the run
+completed), `.hydra/config.yaml`, `eval.csv`, `paths.csv` and `hedger.npz` (SPEC.md section 5).
+Runs whose configs differ only in `seed` form a group; a group's statistics are over seeds, with
+95% percentile-bootstrap intervals from an explicitly seeded generator, so the same runs give the
+same bands on every call.
+
+Every problem with the input is a `PlotError` whose message is one line naming the path.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from scipy import stats
+
+from corridor_rl.checks import ConfigError
+from corridor_rl.config import PRESENTATION_KEYS, TrainConfig
+from corridor_rl.env import observe, optimal_steps
+
+EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
+PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
+NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
+CONFIDENCE = 0.95
+N_RESAMPLES = 10_000
+CI_SEED = 0  # the bootstrap's own seed: the same band on every call
+NEAR_OPTIMAL = 1.5  # "learned" once steps to goal falls within this factor of the optimum
+FINAL_EVALS = 3  # final steps to goal: the mean over this many last evaluations
+
+
+class PlotError(Exception):
+    """Input that cannot be plotted; the message is one line, fit to show a user as is."""
+
+
+class RunError(PlotError):
+    """One run directory that cannot be read."""
+
+    def __init__(self, path: Path, problem: str):
+        self.path, self.problem = Path(path), problem
+        super().__init__(f"{path}: {problem}")
+
+
+@dataclass
+class Run:
+    path: Path
+    config: TrainConfig
+    flat: dict  # the config as dotted keys (agent.bandwidth, ...), types normalised
+    summary: dict
+    eval: pd.DataFrame  # eval.csv
+
+    @property
+    def seed(self) -> int:
+        return self.config.seed
+
+    @property
+    def optimal_steps(self) -> float:
+        return float(self.summary["optimal_steps"])
+
+
+@dataclass
+class Group:
+    """Runs whose configs differ only in `seed`, sorted by seed."""
+
+    label: str
+    runs: list[Run]
+
+    @property
+    def config(self) -> TrainConfig:
+        return self.runs[0].config
+
+    @property
+    def seeds(self) -> list[int]:
+        return [r.seed for r in self.runs]
+
+    @property
+    def optimal_steps(self) -> float:
+        return self.runs[0].optimal_steps
+
+
+# -- finding and reading runs -----------------------------------------------------------------
+def find_run_dirs(root: Path) -> tuple[list[Path], list[Path]]:
+    """(completed, incomplete) run directories at any depth under root: completed ones hold
+    summary.json; incomplete ones (killed runs) have eval.csv but no summary.json."""
+    completed = sorted(p.parent for p in root.rglob("summary.json") if p.is_file())
+    done = set(completed)
+    incomplete = sorted(
+        p.parent for p in root.rglob("eval.csv") if p.is_file() and p.parent not in done
+    )
+    return completed, incomplete
+
+
+def load_runs(root: Path) -> tuple[list[Run], list[str]]:
+    """Every completed run under root, and a warning per directory skipped.
+
+    Raises PlotError when nothing can be plotted: root missing, no completed run, none readable.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise PlotError(f"{root}: no such directory")
+    if not root.is_dir():
+        raise PlotError(f"{root}: not a directory")
+    completed, incomplete = find_run_dirs(root)
+    warnings = [
+        f"{p}: incomplete run (eval.csv but no summary.json, killed?); skipped" for p in incomplete
+    ]
+    if not completed:
+        found = ""
+        if incomplete:
+            found = f"; {len(incomplete)} incomplete (no summary.json), e.g. {incomplete[0]}"
+        raise PlotError(
+            f"{root}: no completed runs (directories with summary.json) under it{found}"
+        )
+    runs, errors = [], []
+    for path in completed:
+        try:
+            runs.append(load_run(path))
+        except RunError as ex:
+            errors.append(ex)
+    if not runs:
+        if len(errors) == 1:
+            raise errors[0]
+        raise PlotError(
+            f"{root}: none of the {len(errors)} completed runs is readable; first: {errors[0]}"
+        )
+    warnings += [f"{ex}; skipped" for ex in errors]
+    return runs, warnings
+
+
+def load_run(path: Path) -> Run:
+    """Read and check one completed run; any problem is a RunError naming the file."""
+    path = Path(path)
+    config_path = path / ".hydra" / "config.yaml"
+    if not config_path.is_file():
+        raise RunError(path, "no .hydra/config.yaml, so not a run written by `corridor-rl train`")
+    config, flat = read_config(config_path)
+    summary = read_summary(path / "summary.json", config)
+    eval_df = read_eval(path / "eval.csv", config)
+    read_paths(path / "paths.csv", eval_df)  # checked now, so a bad run is skipped up front
+    read_agent_data(path / "hedger.npz")
+    return Run(path, config, flat, summary, eval_df)
+
+
+def read_config(path: Path) -> tuple[TrainConfig, dict]:
+    try:
+        loaded = OmegaConf.load(path)
+        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), loaded)
+        config = OmegaConf.to_object(merged)
+        plain = OmegaConf.to_container(merged, resolve=True)
+    except ConfigError as ex:
+        raise RunError(path, f"bad setting {ex}") from None
+    except (OmegaConfBaseException, yaml.YAMLError, OSError, ValueError, TypeError) as ex:
+        raise RunError(path, f"unreadable config ({one_line(ex)})") from None
+    return config, flatten(plain)
+
+
+def read_summary(path: Path, config: TrainConfig) -> dict:
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as ex:
+        raise RunError(path, f"unreadable ({one_line(ex)})") from None
+    if not isinstance(summary, dict):
+        raise RunError(path, "not a JSON object")
+    if "optimal_steps" not in summary:  # older runs: the same number, from the config
+        geometry = config.env.make().geometry
+        summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y)
+    value = summary["optimal_steps"]
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise RunError(path, f"optimal_steps={value!r}: must be a number > 0")
+    return summary
+
+
+def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+    """A results CSV with exactly these columns, all numeric and complete."""
+    if not path.is_file():
+        raise RunError(path, "missing")
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        raise RunError(path, "empty file (no header)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as ex:
+        raise RunError(path, f"malformed CSV ({one_line(ex)})") from None
+    except OSError as ex:
+        raise RunError(path, f"unreadable ({one_line(ex)})") from None
+    if tuple(df.columns) != columns:
+        raise RunError(
+            path,
+            f"malformed CSV: columns {','.join(map(str, df.columns))}, "
+            f"expected {','.join(columns)}",
+        )
+    if df.empty:
+        raise RunError(path, "no rows")
+    for column in columns:
+        if not pd.api.types.is_numeric_dtype(df[column]):
+            bad = pd.to_numeric(df[column], errors="coerce").isna() & df[column].notna()
+            line = int(np.flatnonzero(bad.to_numpy())[0]) + 2 if bad.any() else "?"
+            raise RunError(path, f"malformed CSV: non-numeric {column!r} on line {line}")
+    missing = df.isna().any(axis=1).to_numpy()
+    if missing.any():
+        line = int(np.flatnonzero(missing)[0]) + 2
+        raise RunError(path, f"truncated or malformed: missing values on line {line}")
+    return df
+
+
+def read_eval(path: Path, config: TrainConfig) -> pd.DataFrame:
+    df = read_csv(path, EVAL_COLUMNS)
+    if (df["steps"] < 1).any() or not df["success"].isin((0, 1)).all():
+        raise RunError(path, "malformed: steps must be >= 1 and success 0 or 1")
+    per_round = df.groupby("round")["episode"].count()
+    total, episodes = config.schedule.total, config.eval.episodes
+    if per_round.index.max() != total or (per_round != episodes).any():
+        raise RunError(
+            path,
+            f"truncated: {len(df)} rows up to round {per_round.index.max()}, expected "
+            f"{episodes} rows per evaluation, up to round {total}",
+        )
+    return df
+
+
+def read_paths(path: Path, eval_df: pd.DataFrame) -> pd.DataFrame:
+    """paths.csv: each recorded evaluation episode has one pose per step, plus the start."""
+    df = read_csv(path, PATH_COLUMNS)
+    recorded = df.groupby(["round", "episode"]).size()
+    steps = eval_df.set_index(["round", "episode"])["steps"]
+    expected = steps.reindex(recorded.index) + 1
+    if expected.isna().any() or (recorded != expected).any():
+        bad = recorded.index[(expected.isna() | (recorded != expected)).to_numpy()][0]
+        raise RunError(
+            path,
+            f"truncated or malformed: round {bad[0]}, episode {bad[1]} does not match eval.csv",
+        )
+    return df
+
+
+def read_agent_data(path: Path) -> dict[str, np.ndarray]:
+    """hedger.npz, checked: what `experiment.load_agent` needs, and nothing it would reject."""
+    if not path.is_file():
+        raise RunError(path, "missing")
+    if not zipfile.is_zipfile(path):
+        raise RunError(path, "unreadable (not a .npz archive: truncated or overwritten?)")
+    try:
+        with np.load(path) as data:
+            arrays = {k: np.asarray(data[k]) for k in ("points", "values", "reward_range")}
+    except KeyError as ex:
+        raise RunError(path, f"malformed: no array {ex}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as ex:
+        raise RunError(path, f"unreadable ({one_line(ex)})") from None
+    points, values = arrays["points"], arrays["values"]
+    ok = (
+        points.ndim == 2
+        and points.shape[1] == 4
+        and values.shape == (len(points),)
+        and arrays["reward_range"].shape == (2,)
+        and np.all(np.isfinite(points))
+        and np.all((points >= 0) & (points <= 1))
+        and np.all(np.isfinite(values))
+    )
+    if not ok:
+        raise RunError(path, "malformed: points must be n x 4 in [0, 1] with n finite values")
+    return arrays
+
+
+def load_paths(run: Run) -> pd.DataFrame:
+    return read_paths(run.path / "paths.csv", run.eval)
+
+
+def load_run_agent(run: Run):
+    """The run's learned Hedger, rebuilt from hedger.npz."""
+    from corridor_rl.experiment import load_agent
+
+    return load_agent(run.path / "hedger.npz", run.config)
+
+
+# -- grouping ---------------------------------------------------------------------------------
+def flatten(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def format_value(value) -> str:
+    """As one would type it in a Hydra override."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value)
+
+
+def _sort_key(values: tuple) -> tuple:
+    return tuple((0, v, "") if isinstance(v, int | float) else (1, 0, str(v)) for v in values)
+
+
+def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
+    """Runs grouped by their config without `seed` (and `progress`, `resume`); a label names
+    the keys that differ between groups, or is `default` for one group. A second run with a
+    seed already in its group is left out, with a warning."""
+    by_config: dict[tuple, list[Run]] = {}
+    for run in sorted(runs, key=lambda r: (r.seed, str(r.path))):
+        key = tuple(sorted((k, v) for k, v in run.flat.items() if k not in NOT_GROUPED))
+        by_config.setdefault(key, []).append(run)
+    configs = [dict(k) for k in by_config]
+    all_keys = sorted(set().union(*configs))
+    missing = object()
+    differing = [k for k in all_keys if len({repr(c.get(k, missing)) for c in configs}) > 1]
+    groups, warnings = [], []
+    for config, members in zip(configs, by_config.values(), strict=True):
+        if differing:
+            label = ", ".join(f"{k}={format_value(config.get(k, '(unset)'))}" for k in differing)
+        else:
+            label = "default"
+        kept, seen = [], {}
+        for run in members:
+            if run.seed in seen:
+                warnings.append(
+                    f"{run.path}: seed {run.seed} again in group {label} (first: "
+                    f"{seen[run.seed]}); skipped"
+                )
+                continue
+            seen[run.seed] = run.path
+            kept.append(run)
+        groups.append(Group(label, kept))
+    groups.sort(key=lambda g: _sort_key(tuple(g.runs[0].flat.get(k) for k in differing)))
+    return groups, warnings
+
+
+# -- statistics -------------------------------------------------------------------------------
+def bootstrap_ci(
+    samples,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = CI_SEED,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The percentile-bootstrap interval of the mean over axis 0 (seeds), from a generator
+    seeded with `seed`, so the same samples give the same interval every time. With fewer than
+    two samples there is no interval: NaN."""
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.shape[0] < 2:
+        nan = np.full(samples.shape[1:], np.nan)
+        return nan, nan.copy()
+    rng = np.random.default_rng(seed)
+    # scipy >= 1.15 calls the generator `rng`; older versions `random_state`
+    seeding = {"rng": rng} if "rng" in _BOOTSTRAP_PARAMS else {"random_state": rng}
+    result = stats.bootstrap(
+        (samples,),
+        np.mean,
+        axis=0,
+        vectorized=True,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        **seeding,
+    )
+    return np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
+
+
+_BOOTSTRAP_PARAMS = inspect.signature(stats.bootstrap).parameters
+
+
+def steps_table(group: Group) -> pd.DataFrame:
+    """Mean steps of each evaluation: one row per seed, one column per evaluation round."""
+    frames = [run.eval.assign(seed=run.seed) for run in group.runs]
+    table = pd.concat(frames).pivot_table(
+        index="seed", columns="round", values="steps", aggfunc="mean"
+    )
+    return table.dropna(axis=1)  # rounds every seed evaluated (the same config: all of them)
+
+
+def learning_curve(group: Group) -> pd.DataFrame:
+    """Figure 4's line for a group: round, mean over seeds, CI low, CI high, seeds."""
+    table = steps_table(group)
+    low, high = bootstrap_ci(table.to_numpy())
+    return pd.DataFrame(
+        {
+            "round": table.columns.to_numpy(),
+            "mean": table.mean(axis=0).to_numpy(),
+            "low": low,
+            "high": high,
+            "seeds": len(table),
+        }
+    )
+
+
+def first_round_within(row: pd.Series, limit: float) -> float:
+    """The first evaluation round whose mean steps is at most `limit`; inf if none."""
+    hits = row.index[row.to_numpy() <= limit]
+    return float(hits[0]) if len(hits) else math.inf
+
+
+def summarize(groups: list[Group]) -> pd.DataFrame:
+    """summary.csv: one row per group.
+
+    final_steps is the mean over seeds of each seed's mean over its last three evaluations,
+    with a 95% bootstrap interval; round_within_1.5x is the median over seeds of the first
+    round at which steps to goal is at most 1.5x the optimum (inf when more than half the seeds
+    never got there); success_rate is over every evaluation episode of every seed."""
+    rows = []
+    for group in groups:
+        table = steps_table(group)
+        final = table.iloc[:, -FINAL_EVALS:].mean(axis=1).to_numpy()
+        low, high = bootstrap_ci(final)
+        optimum = group.optimal_steps
+        reached = table.apply(first_round_within, axis=1, limit=NEAR_OPTIMAL * optimum)
+        episodes = pd.concat([run.eval for run in group.runs])
+        rows.append(
+            {
+                "group": group.label,
+                "seeds": len(group.runs),
+                "final_steps": float(final.mean()),
+                "final_steps_low": float(low),
+                "final_steps_high": float(high),
+                "optimal_steps": optimum,
+                "final_ratio": float(final.mean()) / optimum,
+                "round_within_1.5x": float(np.median(reached.to_numpy())),
+                "seeds_within_1.5x": int(np.isfinite(reached.to_numpy()).sum()),
+                "success_rate": float(episodes["success"].mean()),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def markdown_table(summary: pd.DataFrame) -> str:
+    """The summary as a short Markdown table for the terminal."""
+    header = (
+        "| group | seeds | final steps to goal (95% CI) | optimum | × optimum "
+        "| round within 1.5× optimum (median) | goal reached |"
+    )
+    lines = [header, "|---|---:|---:|---:|---:|---:|---:|"]
+    for row in summary.to_dict("records"):
+        ci = ""
+        if math.isfinite(row["final_steps_low"]):
+            ci = f" [{row['final_steps_low']:.1f}, {row['final_steps_high']:.1f}]"
+        within = row["round_within_1.5x"]
+        reached = f"{within:g}" if math.isfinite(within) else "never"
+        if row["seeds"] > 1:
+            reached += f" ({row['seeds_within_1.5x']} of {row['seeds']} seeds get there)"
+        lines.append(
+            f"| {row['group']} | {row['seeds']} | {row['final_steps']:.1f}{ci} "
+            f"| {row['optimal_steps']:g} | {row['final_ratio']:.2f} | {reached} "
+            f"| {row['success_rate']:.0%} |"
+        )
+    return "\n".join(lines)
+
+
+# -- the Q-value map --------------------------------------------------------------------------
+@dataclass
+class QMap:
+    """max_a Q over a grid of robot positions at one heading. `refused` marks cells where every
+    action's prediction fell back to q_default."""
+
+    x_edges: np.ndarray  # cell edges, px
+    y_edges: np.ndarray
+    value: np.ndarray  # shape (len(y), len(x))
+    refused: np.ndarray
+    heading: float
+    q_default: float
+
+
+def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -> QMap:
+    """The greedy value of the run's final Q-function wherever the robot's centre can be, short
+    of the reward area, facing `heading` (the far end by default)."""
+    agent = load_run_agent(run)
+    env = run.config.env
+    geometry = env.make().geometry
+    r = env.robot_radius
+    x_edges = np.linspace(r, env.width - r, nx + 1)
+    y_edges = np.linspace(r, geometry.goal_y, ny + 1)
+    xs, ys = (x_edges[:-1] + x_edges[1:]) / 2, (y_edges[:-1] + y_edges[1:]) / 2
+    value = np.empty((ny, nx))
+    refused = np.zeros((ny, nx), dtype=bool)
+    q_default = run.config.agent.q_default
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            q, reasons = agent.q_values_with_reasons(observe(x, y, heading, geometry))
+            value[i, j] = q.max()
+            refused[i, j] = bool(np.all(reasons != 0))  # every action fell back
+    return QMap(x_edges, y_edges, value, refused, heading, q_default)
+
+
+def one_line(ex: BaseException) -> str:
+    text = " ".join(str(ex).split())
+    return text or type(ex).__name__

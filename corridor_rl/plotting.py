@@ -1,0 +1,346 @@
+"""The figures of `corridor-rl plot`, drawn with matplotlib's Agg canvas (no pyplot, no GUI).
+
+Each function takes `ax=None` (or `axes=None`) and returns what it drew on, so the figures
+compose and test: pass axes to draw into your own figure, or leave them out for a new one.
+Only this module imports matplotlib, so `corridor-rl train` never does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch, Rectangle
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+from corridor_rl.analysis import QMap
+from corridor_rl.config import EnvConfig
+
+REWARD_COLOR = "#b8e0b0"
+WALL_COLOR = "0.15"
+
+
+def new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)  # Agg, whatever backend pyplot would pick
+    return fig
+
+
+def save(fig: Figure, path: Path) -> Path:
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def _as_list(value) -> list:
+    return list(value) if isinstance(value, Sequence) and not isinstance(value, str) else [value]
+
+
+# -- Figure 4 ---------------------------------------------------------------------------------
+def plot_steps_to_goal(
+    curves: Mapping[str, pd.DataFrame],
+    optimal_steps: float | Sequence[float],
+    phase_switch: int | Sequence[int] = (),
+    cutoff: int | None = None,
+    episodes: int | None = None,
+    ax=None,
+):
+    """Steps to goal against training round, one line per group.
+
+    `curves` maps a group's label to its learning curve (columns round, mean, low, high,
+    seeds); the band is drawn where low/high are finite (two seeds or more). `phase_switch`:
+    the last round(s) of phase one; `cutoff`: the step limit of an episode; `episodes`: how
+    many evaluation episodes each point averages, for the axis label."""
+    if ax is None:
+        ax = new_figure(7.5, 4.6).add_subplot()
+    values = []
+    banded = False
+    for i, (label, curve) in enumerate(curves.items()):
+        color = f"C{i % 10}"
+        seeds = int(curve["seeds"].iloc[0])
+        ax.plot(
+            curve["round"],
+            curve["mean"],
+            marker="o",
+            markersize=4,
+            linewidth=1.6,
+            color=color,
+            label=f"{label} ({seeds} seed{'' if seeds == 1 else 's'})",
+            zorder=3,
+        )
+        values.append(curve["mean"].to_numpy())
+        band = np.isfinite(curve["low"]) & np.isfinite(curve["high"])
+        if band.any():
+            ax.fill_between(
+                curve["round"],
+                curve["low"].where(band),
+                curve["high"].where(band),
+                color=color,
+                alpha=0.2,
+                linewidth=0,
+                zorder=2,
+            )
+            values += [curve["low"][band].to_numpy(), curve["high"][band].to_numpy()]
+            banded = True
+    handles, _ = ax.get_legend_handles_labels()
+    if banded:
+        handles.append(Patch(color="0.5", alpha=0.3, label="95% bootstrap CI over seeds"))
+    for opt in sorted(set(_as_list(optimal_steps))):
+        handles.append(
+            ax.axhline(
+                opt,
+                color="black",
+                linestyle="--",
+                linewidth=1,
+                label=f"straight-line optimum ({opt:g} steps)",
+            )
+        )
+        values.append(np.array([opt]))
+    if cutoff is not None:
+        handles.append(
+            ax.axhline(
+                cutoff,
+                color="0.55",
+                linestyle=":",
+                linewidth=1,
+                label=f"episode cut off ({cutoff:g} steps, goal not reached)",
+            )
+        )
+    for switch in sorted(set(_as_list(phase_switch))):
+        handles.append(
+            ax.axvline(
+                switch,
+                color="0.35",
+                linestyle="-.",
+                linewidth=1,
+                label=f"phase two starts (learned control after round {switch})",
+            )
+        )
+    everything = np.concatenate(values) if values else np.array([1.0])
+    everything = everything[np.isfinite(everything) & (everything > 0)]
+    if len(everything) and everything.max() / everything.min() > 10:
+        ax.set_yscale("log")
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+    log = ", log scale" if ax.get_yscale() == "log" else ""
+    ax.set_ylabel(f"steps to goal (steps{log})")
+    per = f"the mean of {episodes} evaluation episodes" if episodes else "each evaluation's mean"
+    ax.set_title(
+        f"Steps to goal during training\n(each point: the mean over seeds of {per})", fontsize=10
+    )
+    ax.set_xlabel("training round (episodes trained)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)
+    return ax
+
+
+# -- the corridor -----------------------------------------------------------------------------
+def draw_corridor(env: EnvConfig, ax, start: bool = True):
+    """The corridor to scale: walls, the reward area and the start disc (radius to scale)."""
+    goal_y = env.length - env.reward_depth
+    ax.add_patch(
+        Rectangle(
+            (0, goal_y),
+            env.width,
+            env.reward_depth,
+            facecolor=REWARD_COLOR,
+            edgecolor="none",
+            zorder=0,
+        )
+    )
+    ax.text(
+        env.width / 2,
+        goal_y + env.reward_depth / 2,
+        "reward area",
+        ha="center",
+        va="center",
+        fontsize=8,
+        color="#2d6a27",
+        zorder=1,
+    )
+    ax.add_patch(
+        Rectangle(
+            (0, 0),
+            env.width,
+            env.length,
+            fill=False,
+            edgecolor=WALL_COLOR,
+            linewidth=2.5,
+            zorder=4,
+        )
+    )
+    if start:
+        ax.add_patch(
+            Circle(
+                (env.start_x, env.start_y),
+                env.robot_radius,
+                facecolor=(1, 1, 1, 0.6),
+                edgecolor="black",
+                linewidth=1.2,
+                zorder=5,
+            )
+        )
+    pad = 0.03 * env.width
+    ax.set_xlim(-pad, env.width + pad)
+    ax.set_ylim(-pad, env.length + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px)")
+    return ax
+
+
+# -- Figure 5 ---------------------------------------------------------------------------------
+def plot_paths(paths: pd.DataFrame, episodes: pd.DataFrame, env: EnvConfig, ax=None):
+    """The evaluation paths of one round: `paths` holds its poses (episode, step, x, y) and
+    `episodes` its eval.csv rows (episode, steps, success)."""
+    if ax is None:
+        ax = new_figure(3.6, 8).add_subplot()
+    draw_corridor(env, ax)
+    outcome = episodes.set_index("episode")
+    for k, (episode, poses) in enumerate(paths.groupby("episode", sort=True)):
+        poses = poses.sort_values("step")
+        color = f"C{k % 10}"
+        ax.plot(poses["x"], poses["y"], color=color, linewidth=0.8, alpha=0.85, zorder=3)
+        success = bool(outcome.loc[episode, "success"]) if episode in outcome.index else False
+        ax.plot(
+            poses["x"].iloc[-1],
+            poses["y"].iloc[-1],
+            marker="*" if success else "X",
+            markersize=11 if success else 8,
+            markerfacecolor=color,
+            markeredgecolor="black",
+            markeredgewidth=0.6,
+            linestyle="none",
+            zorder=6,
+        )
+    return ax
+
+
+def _round_title(round_: int, episodes: pd.DataFrame) -> str:
+    when = "before training" if round_ == 0 else f"after {round_} training rounds"
+    n, reached = len(episodes), int(episodes["success"].sum())
+    return (
+        f"round {round_}: {when}\n{reached} of {n} episodes reached the goal\n"
+        f"mean {episodes['steps'].mean():.0f} steps"
+    )
+
+
+def plot_paths_early_late(
+    paths: pd.DataFrame, eval_df: pd.DataFrame, env: EnvConfig, title: str = "", axes=None
+):
+    """Figure 5: the paths of the first and the last recorded evaluation, side by side."""
+    if axes is None:
+        fig = new_figure(7.2, 9.0)
+        axes = fig.subplots(1, 2, sharey=True)
+    rounds = sorted(paths["round"].unique())
+    chosen = [rounds[0], rounds[-1]]
+    for ax, round_ in zip(axes, chosen, strict=True):
+        episodes = eval_df[eval_df["round"] == round_]
+        plot_paths(paths[paths["round"] == round_], episodes, env, ax=ax)
+        ax.set_title(_round_title(round_, episodes), fontsize=9)
+    axes[1].set_ylabel("")
+    fig = axes[0].figure
+    marker_kw = {"linestyle": "none", "markeredgecolor": "black", "markeredgewidth": 0.6}
+    handles = [
+        Line2D([], [], color="C0", linewidth=0.8, label="path (one colour per episode)"),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            markersize=7,
+            markerfacecolor="white",
+            label="start (robot to scale)",
+            **marker_kw,
+        ),
+        Line2D(
+            [],
+            [],
+            marker="*",
+            markersize=11,
+            markerfacecolor="C1",
+            label="reached the goal",
+            **marker_kw,
+        ),
+        Line2D(
+            [],
+            [],
+            marker="X",
+            markersize=8,
+            markerfacecolor="C1",
+            label=f"cut off at {env.max_steps} steps",
+            **marker_kw,
+        ),
+        Patch(facecolor=REWARD_COLOR, label="reward area"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return axes
+
+
+# -- the Q-value map --------------------------------------------------------------------------
+def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
+    """max_a Q over the corridor at one heading. Cells where every action falls back to
+    q_default (HEDGER refuses to extrapolate) are hatched, not coloured."""
+    if ax is None:
+        ax = new_figure(5.6, 8.6).add_subplot()
+    x0, x1 = qmap.x_edges[0], qmap.x_edges[-1]
+    y0, y1 = qmap.y_edges[0], qmap.y_edges[-1]
+    ax.add_patch(
+        Rectangle(
+            (x0, y0),
+            x1 - x0,
+            y1 - y0,
+            facecolor="0.93",
+            edgecolor="0.55",
+            hatch="////",
+            linewidth=0,
+            zorder=0.5,
+        )
+    )
+    shown = qmap.value[~qmap.refused]
+    norm, values, scale_note = None, qmap.value, ""
+    if len(shown) and shown.min() >= 0 and shown.max() > 0:
+        vmax = float(shown.max())
+        if np.median(shown) < vmax / 30:  # most of the corridor near 0: a linear scale hides it
+            vmin = vmax / 1000
+            norm = LogNorm(vmin=vmin, vmax=vmax)
+            values = np.maximum(values, vmin)
+            scale_note = ", log scale"
+    masked = np.ma.masked_array(values, mask=qmap.refused)
+    mesh = ax.pcolormesh(
+        qmap.x_edges,
+        qmap.y_edges,
+        masked,
+        cmap="viridis",
+        norm=norm,
+        shading="flat",
+        zorder=1,
+        rasterized=True,
+    )
+    draw_corridor(env, ax, start=True)
+    colorbar = ax.figure.colorbar(
+        mesh, ax=ax, shrink=0.8, pad=0.02, extend="min" if norm is not None else "neither"
+    )
+    if norm is not None:
+        colorbar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    heading_deg = math.degrees(qmap.heading)
+    colorbar.set_label(
+        f"greedy value $\\max_a Q(s, a)$ facing {heading_deg:g}° (the far end){scale_note}\n"
+        f"hatched: every action falls back to q_default = {qmap.q_default:g}",
+        fontsize=9,
+    )
+    share = qmap.refused.mean()
+    ax.set_title(
+        (title + "\n" if title else "")
+        + f"hatched: HEDGER refuses to extrapolate, {share:.0%} of the cells",
+        fontsize=9,
+    )
+    return ax

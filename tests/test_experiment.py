@@ -1,0 +1,192 @@
+"""The two-phase experiment and the `corridor-rl train` runner (issue 4)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from conftest import run_cli
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, run_experiment
+from corridor_rl.train_app import find_conf_dir
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = {"phase1_rounds": 4, "phase2_rounds": 4, "max_steps": 300, "every": 2, "episodes": 2}
+
+
+def tiny_config(seed: int = 0, every: int = 2, index: str = "grid") -> TrainConfig:
+    cfg = TrainConfig(
+        env=EnvConfig(max_steps=300),
+        schedule=ScheduleConfig(phase1_rounds=4, phase2_rounds=4),
+        eval=EvalConfig(every=every, episodes=2),
+        seed=seed,
+        progress=False,
+    )
+    cfg.agent.index = index
+    return cfg
+
+
+def test_smoke_run_writes_every_output(smoke_run: Path):
+    rounds = SMOKE["phase1_rounds"] + SMOKE["phase2_rounds"]
+    eval_rounds = [0, *range(SMOKE["every"], rounds + 1, SMOKE["every"])]
+
+    evals = pd.read_csv(smoke_run / "eval.csv")
+    assert tuple(evals.columns) == EVAL_COLUMNS
+    assert len(evals) == len(eval_rounds) * SMOKE["episodes"]  # one row per episode per eval
+    assert sorted(set(evals["round"])) == eval_rounds
+    assert set(evals["phase"]) == {1, 2}
+    assert evals["steps"].between(1, SMOKE["max_steps"]).all()
+    assert ((evals["success"] == 1) == (evals["return"] == 10.0)).all()
+
+    train = pd.read_csv(smoke_run / "train.csv")
+    assert tuple(train.columns) == TRAIN_COLUMNS
+    assert list(train["round"]) == list(range(1, rounds + 1))  # one row per round
+    assert list(train["phase"]) == [1] * 4 + [2] * 4
+    # Every step adds one training point.
+    assert list(train["training_points"]) == list(train["steps"].cumsum())
+    assert train["wall_s"].is_monotonic_increasing
+
+    paths = pd.read_csv(smoke_run / "paths.csv")
+    assert tuple(paths.columns) == PATH_COLUMNS
+    assert sorted(set(paths["round"])) == [0, rounds]  # the first and the last evaluation
+    for (round_, episode), poses in paths.groupby(["round", "episode"]):
+        match = (evals["round"] == round_) & (evals["episode"] == episode)
+        steps = evals.loc[match, "steps"].item()
+        assert len(poses) == steps + 1  # the start pose and one per step
+    assert paths.iloc[0][["x", "y"]].tolist() == [150.0, 40.0]
+
+    summary = json.loads((smoke_run / "summary.json").read_text())
+    assert summary["rounds"] == rounds
+    assert summary["optimal_steps"] == 71
+    assert summary["training_points"] == train["training_points"].iloc[-1]
+    last = evals[evals["round"] == rounds]["steps"].mean()
+    assert summary["final_steps"] == pytest.approx(last)
+    assert set(summary["fallbacks"]) == {"too_few", "singular", "outside_hull", "out_of_bounds"}
+    assert summary["wall_s"] > 0
+    assert (smoke_run / ".hydra" / "config.yaml").exists()
+    assert (smoke_run / "hedger.npz").exists()
+
+
+def read_eval_bytes(sweep_dir: Path, name: str = "eval.csv") -> dict[int, bytes]:
+    out = {}
+    for job in sorted(p for p in sweep_dir.iterdir() if p.name.isdigit()):
+        seed = OmegaConf.load(job / ".hydra" / "config.yaml").seed
+        out[seed] = (job / name).read_bytes()
+    return out
+
+
+def test_sweep_is_identical_across_launchers_and_repeats(tmp_path: Path):
+    runs = {}
+    for name, launcher in (("basic", "basic"), ("joblib", "joblib"), ("again", "basic")):
+        sweep_dir = tmp_path / name
+        run_cli("train", "-m", "+experiment=smoke", "seed=0,1,2", f"hydra/launcher={launcher}",
+                f"hydra.sweep.dir={sweep_dir}")  # fmt: skip
+        runs[name] = (read_eval_bytes(sweep_dir), read_eval_bytes(sweep_dir, "paths.csv"))
+    assert sorted(runs["basic"][0]) == [0, 1, 2]
+    assert runs["basic"] == runs["joblib"] == runs["again"]
+    assert len(set(runs["basic"][1].values())) == 3  # different seeds, different paths
+
+
+def test_plus_sweep_shorthand_runs_the_default_sweep(tmp_path: Path):
+    sweep_dir = tmp_path / "sweep"
+    proc = run_cli("train", "+sweep", "+experiment=smoke", "eval.episodes=1",
+                   "schedule.phase1_rounds=1", "schedule.phase2_rounds=1", "env.max_steps=50",
+                   f"hydra.sweep.dir={sweep_dir}")  # fmt: skip
+    jobs = sorted(int(p.name) for p in sweep_dir.iterdir() if p.is_dir())
+    assert jobs == list(range(10))
+    seeds = sorted(OmegaConf.load(sweep_dir / str(j) / ".hydra/config.yaml").seed for j in jobs)
+    assert seeds == list(range(10))
+    assert all((sweep_dir / str(j) / "summary.json").exists() for j in jobs)
+    assert "Joblib" in proc.stdout + proc.stderr  # every core, by default
+
+
+def test_submitit_local_launcher_runs_a_sweep(tmp_path: Path):
+    sweep_dir = tmp_path / "submitit"
+    run_cli("train", "-m", "+experiment=smoke", "seed=0,1", "hydra/launcher=submitit_local",
+            "schedule.phase2_rounds=1", f"hydra.sweep.dir={sweep_dir}")  # fmt: skip
+    basic = tmp_path / "basic"
+    run_cli("train", "-m", "+experiment=smoke", "seed=0,1", "schedule.phase2_rounds=1",
+            f"hydra.sweep.dir={basic}")  # fmt: skip
+    assert read_eval_bytes(sweep_dir) == read_eval_bytes(basic)
+
+
+def test_evaluating_more_often_does_not_change_learning(tmp_path: Path):
+    logs = []
+    for every in (1, 5):
+        out = tmp_path / f"every{every}"
+        out.mkdir()
+        run_experiment(tiny_config(seed=3, every=every), out)
+        logs.append(pd.read_csv(out / "train.csv").drop(columns="wall_s"))
+    pd.testing.assert_frame_equal(logs[0], logs[1])
+
+
+def test_grid_and_brute_force_give_the_same_eval_csv(tmp_path: Path):
+    outputs = []
+    for index in ("grid", "brute"):
+        out = tmp_path / index
+        out.mkdir()
+        run_experiment(tiny_config(seed=1, index=index), out)
+        outputs.append((out / "eval.csv").read_bytes())
+    assert outputs[0] == outputs[1]
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [[], ["+experiment=smoke"], ["+experiment=report"], ["+sweep=default"],
+     ["+experiment=smoke", "+sweep=default"]],
+)  # fmt: skip
+def test_presets_compose(overrides):
+    with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+        config = OmegaConf.to_object(compose(config_name="config", overrides=overrides))
+    assert isinstance(config, TrainConfig)
+    if "+experiment=smoke" in overrides:
+        assert config.schedule.total == 8 and config.env.max_steps == 300
+    else:
+        assert config.schedule.phase1_rounds == 30 and config.schedule.phase2_rounds == 50
+    if "+sweep=default" in overrides:
+        assert cfg.hydra.mode.name == "MULTIRUN"
+        assert cfg.hydra.sweeper.params.seed == "range(0,10)"
+
+
+def test_train_help_lists_config_groups():
+    proc = run_cli("train", "--help")
+    for group in ("env", "agent", "schedule", "eval", "experiment", "sweep"):
+        assert group in proc.stdout
+
+
+def test_installed_package_finds_its_configs(tmp_path: Path):
+    """A wheel built from the tree carries conf/, and runs from another directory."""
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         "-w", str(tmp_path / "wheel"), str(REPO)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    (wheel,) = (tmp_path / "wheel").glob("*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "corridor_rl/conf/config.yaml" in names
+    assert "corridor_rl/conf/experiment/smoke.yaml" in names
+    site = tmp_path / "site"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
+         str(wheel)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {"PYTHONPATH": str(site)}
+    where = subprocess.run(
+        [sys.executable, "-c", "import corridor_rl; print(corridor_rl.__file__)"],
+        cwd=elsewhere, env={**env, "PATH": ""}, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert where.stdout.strip().startswith(str(site))
+    run_cli("train", "+experiment=smoke", "hydra.run.dir=out", cwd=elsewhere, env=env)
+    assert (elsewhere / "out" / "summary.json").exists()
