@@ -66,7 +66,8 @@ def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarra
     w = x / geometry.width
     bearing = math.atan2(geometry.length - y, geometry.width / 2.0 - x)
     theta = ((bearing - heading + math.pi) % TWO_PI) / TWO_PI
-    return np.clip(np.array([d, w, theta], dtype=np.float64), 0.0, 1.0)
+    # Plain min/max: np.clip costs more than the rest of a step.
+    return np.array([min(max(d, 0.0), 1.0), min(max(w, 0.0), 1.0), min(max(theta, 0.0), 1.0)])
 
 
 def optimal_steps(geometry: Geometry, start_y: float) -> int:

@@ -22,8 +22,8 @@ SUBDIV = 3  # grid cells per radius D along each coordinate
 # that holds a function, so a kernel calling into another module could run stale code.
 
 
-
 # -- neighbour search (see neighbors.py) ------------------------------------------------------
+
 
 @njit(cache=True, inline="always")
 def _cell(v, cell_side, cells_per_dim):
@@ -116,7 +116,6 @@ def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
                       cells_per_dim, n_buckets):  # fmt: skip
     """Grid: indices (ascending) of the first n points with partial d² < D², and those d²,
     for every action at the state (s0, s1, s2) at once."""
-
     # The cells within SUBDIV of the query's cell in each coordinate, less those whose nearest
     # point is already D or more away.
     # A small margin keeps points at exactly D (up to rounding) among the cells looked at; the
@@ -249,50 +248,37 @@ def reciprocal_condition(a, low, inv):
     return 1.0 / (norm_a * norm_inv)
 
 
+# fmt: off
 @njit(cache=True)
-def lwr_predict(
-    cx,
-    cq,
-    cp,
-    x0,
-    x1,
-    x2,
-    x3,
-    radius2,
-    h2,
-    min_points,
-    rcond,
-    q_min,
-    q_max,
-    use_ivh,
-    use_bounds,
-    q_default,
-    sel,
-    w_out,
-    work,
-):
-    """Algorithm 1 for the query (x0, x1, x2, x3) on candidates held contiguously: inputs cx
-    (c×4), values cq and partial squared distances cp, in index order. Writes the positions of
-    the neighbours it used (into the candidate arrays) to sel and their weights to w_out, and
-    returns (q, reason, number of neighbours used); 0 neighbours when it fell back."""
-    # Step 1: K = points strictly closer than D, in insertion order.
+def select_neighbors(cx, cp, x3, radius2, sel, d2_out):
+    """Step 1 of Algorithm 1 for one query: the candidates strictly closer than D, in index
+    order, as positions into the candidate arrays with their squared distances."""
     m = 0
-    for j in range(cq.shape[0]):
+    for j in range(cp.shape[0]):
         da = cx[j, 3] - x3
         d2 = cp[j] + da * da
         if d2 < radius2:
             sel[m] = j
-            w_out[m] = d2
+            d2_out[m] = d2
             m += 1
+    return m
+
+
+@njit(cache=True)
+def lwr_predict(cx, cq, sel, d2, m, x0, x1, x2, x3, h2, min_points, rcond, q_min, q_max,
+                use_ivh, use_bounds, q_default, w_out, work):
+    """Algorithm 1, steps 2-5, for the query (x0, x1, x2, x3) on its m neighbours: positions
+    sel[:m] into the candidates' inputs cx and values cq, squared distances d2[:m]. Writes the
+    weights to w_out; returns (q, reason), and the caller takes no neighbours on a fallback."""
     if m < min_points:
-        return q_default, TOO_FEW, 0
+        return q_default, TOO_FEW
     # One pass builds X'X (for the hull) and X'WX, X'Wq (for the fit), X = [inputs, 1].
     u00 = u01 = u02 = u03 = u04 = u11 = u12 = u13 = u14 = u22 = u23 = u24 = u33 = u34 = 0.0
     v00 = v01 = v02 = v03 = v04 = v11 = v12 = v13 = v14 = v22 = v23 = v24 = v33 = v34 = 0.0
     v44 = b0 = b1 = b2 = b3 = b4 = 0.0
     for k in range(m):
         j = sel[k]
-        w = math.exp(-w_out[k] / h2)
+        w = math.exp(-d2[k] / h2)
         w_out[k] = w
         p0 = cx[j, 0]
         p1 = cx[j, 1]
@@ -342,16 +328,17 @@ def lwr_predict(
     low = work[2]
     inv = work[3]
     _fill_symmetric(xtx, u00, u01, u02, u03, u04, u11, u12, u13, u14, u22, u23, u24, u33, u34,
-                    float(m))  # fmt: skip
+                    float(m))
     _fill_symmetric(xtwx, v00, v01, v02, v03, v04, v11, v12, v13, v14, v22, v23, v24, v33, v34,
-                    v44)  # fmt: skip
+                    v44)
     # Step 2: M = (X'X)⁻¹ = inv'inv with inv = L⁻¹; singular when badly conditioned.
     if not _cholesky(xtx, low):
-        return q_default, SINGULAR, 0
+        return q_default, SINGULAR
     _invert_lower(low, inv)
     if reciprocal_condition(xtx, low, inv) < rcond:
-        return q_default, SINGULAR, 0
-    # Step 3: the independent variable hull: x̃'Mx̃ <= max_i of the hat matrix's diagonal.
+        return q_default, SINGULAR
+    # Step 3: the independent variable hull: x̃'Mx̃ <= max_i of the hat matrix's diagonal, so
+    # the first neighbour whose leverage reaches x̃'Mx̃ settles it.
     if use_ivh:
         t = _lower_norm2(inv, x0, x1, x2, x3)
         inside = False
@@ -361,10 +348,10 @@ def lwr_predict(
                 inside = True
                 break
         if not inside:
-            return q_default, OUTSIDE_HULL, 0
+            return q_default, OUTSIDE_HULL
     # Step 4: weighted least squares of q on X, by Cholesky of X'WX.
     if not _cholesky(xtwx, low):
-        return q_default, SINGULAR, 0
+        return q_default, SINGULAR
     beta = work[4, 0]
     rhs = work[4, 1]
     rhs[0] = b0
@@ -384,16 +371,16 @@ def lwr_predict(
         beta[r] = s / low[r, r]
     q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * x3
     if not math.isfinite(q):  # never let NaN or inf reach the training set
-        return q_default, SINGULAR, 0
+        return q_default, SINGULAR
     # Step 5: the Q bounds.
     if use_bounds and (q < q_min or q > q_max):
-        return q_default, OUT_OF_BOUNDS, 0
-    return q, OK, m
+        return q_default, OUT_OF_BOUNDS
+    return q, OK
 
 
 @njit(cache=True, inline="always")
 def _fill_symmetric(a, s00, s01, s02, s03, s04, s11, s12, s13, s14, s22, s23, s24, s33, s34,
-                    s44):  # fmt: skip
+                    s44):
     a[0, 0] = s00
     a[0, 1] = a[1, 0] = s01
     a[0, 2] = a[2, 0] = s02
@@ -427,14 +414,36 @@ def _contiguous(points, values, cand):
     return cx, cq
 
 
-# fmt: off
+@njit(cache=True)
+def _split_by_action(cx, cp, action_inputs, radius2, sel, d2):
+    """Step 1 for every action at once: row a of sel/d2 gets action a's neighbours, in index
+    order. Each candidate is tested only against the actions near its own action input: the
+    actions are evenly spaced, so those farther than D are known to fail the same test."""
+    n_act = action_inputs.shape[0]
+    spacing = (action_inputs[n_act - 1] - action_inputs[0]) / max(n_act - 1, 1)
+    reach = n_act if spacing <= 0 else int(math.sqrt(radius2) / spacing) + 2
+    counts = np.zeros(n_act, dtype=np.int64)
+    for j in range(cp.shape[0]):
+        aj = cx[j, 3]
+        near = 0 if spacing <= 0 else int(round((aj - action_inputs[0]) / spacing))
+        for a in range(max(near - reach, 0), min(near + reach, n_act - 1) + 1):
+            da = aj - action_inputs[a]
+            dist2 = cp[j] + da * da
+            if dist2 < radius2:
+                k = counts[a]
+                sel[a, k] = j
+                d2[a, k] = dist2
+                counts[a] = k + 1
+    return counts
+
+
 @njit(cache=True)
 def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, bucket_head,
                     chunk_points, chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
                     cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
                     use_ivh, use_bounds, q_default):
-    """Q at one state for every action. The grid gathers once for all actions; brute force,
-    the reference, scans every point for every query."""
+    """Q at one state for every action. The grid gathers once for all actions and splits the
+    candidates by action; brute force, the reference, scans every point for every query."""
     n_act = action_inputs.shape[0]
     q = np.empty(n_act)
     reasons = np.empty(n_act, dtype=np.int64)
@@ -444,17 +453,27 @@ def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, buck
                                        chunk_points, chunk_ids, chunk_len, chunk_next, marks,
                                        scratch, cell_side, cells_per_dim, n_buckets)
         cx, cq = _contiguous(points, values, cand)
-        sel = np.empty(cand.shape[0], dtype=np.int64)
-        w = np.empty(cand.shape[0])
+        c = cand.shape[0]
+        sel = np.empty((n_act, c), dtype=np.int64)
+        d2 = np.empty((n_act, c))
+        w = np.empty(c)
+        counts = _split_by_action(cx, part, action_inputs, radius2, sel, d2)
+        for a in range(n_act):
+            q[a], reasons[a] = lwr_predict(cx, cq, sel[a], d2[a], counts[a], s0, s1, s2,
+                                           action_inputs[a], h2, min_points, rcond, q_min,
+                                           q_max, use_ivh, use_bounds, q_default, w, work)
+        return q, reasons
     for a in range(n_act):
-        if not use_grid:
-            cand, part = brute_candidates(points, n, s0, s1, s2, action_inputs[a], radius2)
-            cx, cq = _contiguous(points, values, cand)
-            sel = np.empty(cand.shape[0], dtype=np.int64)
-            w = np.empty(cand.shape[0])
-        q[a], reasons[a], _ = lwr_predict(cx, cq, part, s0, s1, s2, action_inputs[a], radius2,
-                                          h2, min_points, rcond, q_min, q_max, use_ivh,
-                                          use_bounds, q_default, sel, w, work)
+        cand, part = brute_candidates(points, n, s0, s1, s2, action_inputs[a], radius2)
+        cx, cq = _contiguous(points, values, cand)
+        c = cand.shape[0]
+        sel = np.empty(c, dtype=np.int64)
+        d2 = np.empty(c)
+        w = np.empty(c)
+        m = select_neighbors(cx, part, action_inputs[a], radius2, sel, d2)
+        q[a], reasons[a] = lwr_predict(cx, cq, sel, d2, m, s0, s1, s2, action_inputs[a], h2,
+                                       min_points, rcond, q_min, q_max, use_ivh, use_bounds,
+                                       q_default, w, work)
     return q, reasons
 
 
@@ -462,7 +481,7 @@ def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, buck
 def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, chunk_ids,
                    chunk_len, chunk_next, marks, scratch, cell_side, cells_per_dim, n_buckets,
                    radius2, h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default):
-    """One query: (q, reason, neighbour indices, weights)."""
+    """One query: (q, reason, neighbour indices, weights); no neighbours on a fallback."""
     if use_grid:
         cand, part = gather_candidates(points, n, x[0], x[1], x[2], radius2, bucket_head,
                                        chunk_points, chunk_ids, chunk_len, chunk_next, marks,
@@ -470,114 +489,42 @@ def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, ch
     else:
         cand, part = brute_candidates(points, n, x[0], x[1], x[2], x[3], radius2)
     cx, cq = _contiguous(points, values, cand)
-    sel = np.empty(cand.shape[0], dtype=np.int64)
-    w = np.empty(cand.shape[0])
-    work = np.empty((5, P, P))
-    q, reason, m = lwr_predict(cx, cq, part, x[0], x[1], x[2], x[3], radius2, h2, min_points,
-                               rcond, q_min, q_max, use_ivh, use_bounds, q_default, sel, w, work)
+    c = cand.shape[0]
+    sel = np.empty(c, dtype=np.int64)
+    d2 = np.empty(c)
+    w = np.empty(c)
+    m = select_neighbors(cx, part, x[3], radius2, sel, d2)
+    q, reason = lwr_predict(cx, cq, sel, d2, m, x[0], x[1], x[2], x[3], h2, min_points, rcond,
+                            q_min, q_max, use_ivh, use_bounds, q_default, w, np.empty((5, P, P)))
+    if reason != OK:
+        m = 0
     return q, reason, cand[sel[:m]], w[:m].copy()
-# fmt: on
 
 
 @njit(cache=True)
-def train_step_kernel(
-    points,
-    values,
-    n,
-    x,
-    t0,
-    t1,
-    t2,
-    terminal,
-    reward,
-    alpha,
-    gamma,
-    action_inputs,
-    reason_counts,
-    use_grid,
-    bucket_head,
-    chunk_points,
-    chunk_ids,
-    chunk_len,
-    chunk_next,
-    marks,
-    scratch,
-    cell_side,
-    cells_per_dim,
-    n_buckets,
-    radius2,
-    h2,
-    min_points,
-    rcond,
-    q_min,
-    q_max,
-    use_ivh,
-    use_bounds,
-    q_default,
-):
+def train_step_kernel(points, values, n, x, t0, t1, t2, terminal, reward, alpha, gamma,
+                      action_inputs, reason_counts, use_grid, bucket_head, chunk_points,
+                      chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
+                      cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
+                      use_ivh, use_bounds, q_default):
     """Algorithm 2 steps 2-5; writes the new point at row n (the caller makes room first)."""
     # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
     q_next = 0.0
     if not terminal:
-        qs, rs = q_values_kernel(
-            points,
-            values,
-            n,
-            t0,
-            t1,
-            t2,
-            action_inputs,
-            use_grid,
-            bucket_head,
-            chunk_points,
-            chunk_ids,
-            chunk_len,
-            chunk_next,
-            marks,
-            scratch,
-            cell_side,
-            cells_per_dim,
-            n_buckets,
-            radius2,
-            h2,
-            min_points,
-            rcond,
-            q_min,
-            q_max,
-            use_ivh,
-            use_bounds,
-            q_default,
-        )
+        qs, rs = q_values_kernel(points, values, n, t0, t1, t2, action_inputs, use_grid,
+                                 bucket_head, chunk_points, chunk_ids, chunk_len, chunk_next,
+                                 marks, scratch, cell_side, cells_per_dim, n_buckets, radius2,
+                                 h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds,
+                                 q_default)
         q_next = qs.max()
         for r in rs:
             reason_counts[r] += 1
     # Step 3: q_t with the neighbours and weights it used.
-    q_t, reason, idx, w = predict_kernel(
-        points,
-        values,
-        n,
-        x,
-        use_grid,
-        bucket_head,
-        chunk_points,
-        chunk_ids,
-        chunk_len,
-        chunk_next,
-        marks,
-        scratch,
-        cell_side,
-        cells_per_dim,
-        n_buckets,
-        radius2,
-        h2,
-        min_points,
-        rcond,
-        q_min,
-        q_max,
-        use_ivh,
-        use_bounds,
-        q_default,
-    )
+    q_t, reason, idx, w = predict_kernel(points, values, n, x, use_grid, bucket_head,
+                                         chunk_points, chunk_ids, chunk_len, chunk_next, marks,
+                                         scratch, cell_side, cells_per_dim, n_buckets, radius2,
+                                         h2, min_points, rcond, q_min, q_max, use_ivh,
+                                         use_bounds, q_default)
     reason_counts[reason] += 1
     # Step 4: the new point.
     q_new = q_t + alpha * (reward + gamma * q_next - q_t)
@@ -589,3 +536,4 @@ def train_step_kernel(
         i = idx[j]
         values[i] += alpha * w[j] * (q_new - values[i])
     return q_t, reason, idx, w
+# fmt: on

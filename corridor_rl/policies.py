@@ -8,11 +8,17 @@ import numpy as np
 
 from corridor_rl.env import Geometry, blocked_actions, is_blocked, turn
 
+FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading
+
 
 def supplied_action(heading: float, geometry: Geometry, rng: np.random.Generator) -> int:
     """Phase one's controller: uniform among the actions whose new heading points forward."""
+    # sin(π) is 1.2e-16 in floating point, not 0: a heading along the wall must not count as
+    # forward, so the test allows for rounding.
     forward = [
-        a for a in range(geometry.n_actions) if math.sin(turn(heading, a, geometry.n_actions)) > 0
+        a
+        for a in range(geometry.n_actions)
+        if math.sin(turn(heading, a, geometry.n_actions)) > FORWARD_TOL
     ]
     if not forward:  # possible only with n_actions = 2 and a sideways heading
         return int(rng.integers(geometry.n_actions))
@@ -21,10 +27,12 @@ def supplied_action(heading: float, geometry: Geometry, rng: np.random.Generator
 
 def greedy_action(q: np.ndarray, rng: np.random.Generator) -> int:
     """argmax of q, ties between equal best actions broken uniformly at random."""
-    best = np.flatnonzero(q == q.max())
+    values = q.tolist()  # a Python list: faster than numpy for a dozen numbers
+    top = max(values)
+    best = [a for a, v in enumerate(values) if v == top]
     if len(best) == 1:
-        return int(best[0])
-    return int(best[rng.integers(len(best))])
+        return best[0]
+    return best[int(rng.integers(len(best)))]
 
 
 def epsilon_greedy_action(q: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
