@@ -14,6 +14,10 @@ progress: true
 resume: false
 
 hydra:
+  callbacks:
+    # Checks every job's config and run directory before Hydra writes anything.
+    preflight:
+      _target_: corridor_rl.train_app.Preflight
   job:
     name: train
     chdir: false

@@ -6,11 +6,11 @@ theirs.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 import os
-import re
+import signal
 import sys
+import traceback
 
 USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--help: Hydra's help)
        corridor-rl train +sweep [OVERRIDES ...]    the 10-seed sweep, on every core
@@ -58,20 +58,51 @@ def train_command(overrides: list[str]) -> int:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from corridor_rl.checks import ConfigError
-    from corridor_rl.train_app import RunDirError, hydra_main
+    from corridor_rl import train_app
+    from corridor_rl.checks import ConfigError, config_error_from
+    from corridor_rl.train_app import Refusal, RunDirError, hydra_main
 
+    overrides = expand_sweep_shorthand(overrides)
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let errors reach us, to be told in one line
-    sys.argv = ["corridor-rl train", *expand_sweep_shorthand(overrides)]
+    sys.argv = ["corridor-rl train", *overrides]
+    # A sweep's parent process, too, ends cleanly on SIGTERM (a single run's task has its own).
+    previous = signal.signal(signal.SIGTERM, train_app.raise_interrupted)
     try:
-        hydra_main()
+        try:
+            hydra_main()
+        except Refusal as refusal:  # Preflight's, before Hydra wrote anything
+            raise refusal.error from None
     except ConfigError as ex:
         return fail(f"config error: {ex}")
     except RunDirError as ex:
         return fail(str(ex))
     except (HydraException, OmegaConfBaseException) as ex:
-        return fail(f"config error: {describe_hydra_error(ex)}")
+        return fail(f"config error: {config_error_from(ex, overrides)}")
+    except SystemExit:
+        raise  # a job's own end: an interrupted run has said where its results are
+    except BaseException as ex:
+        name = train_app.interruption(ex)
+        if name is not None:
+            return interrupted(name, train_app.output_location)
+        if isinstance(ex, Exception) and raised_by_hydra_composition(ex):
+            return fail(f"config error: {config_error_from(ex, overrides)}")
+        raise  # a bug: show its traceback
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def interrupted(name: str, where) -> int:
+    from corridor_rl.train_app import EXIT_CODES
+
+    if where is None:
+        fail(f"interrupted by {name} before the run started; nothing was written")
+    else:
+        fail(
+            f"interrupted by {name}; partial results in {where} (runs without summary.json "
+            "are incomplete; rerun with resume=true to finish a sweep)"
+        )
+    return EXIT_CODES.get(name, 130)
 
 
 def fail(message: str) -> int:
@@ -79,34 +110,14 @@ def fail(message: str) -> int:
     return USER_ERROR
 
 
-def describe_hydra_error(ex: BaseException) -> str:
-    """One line from Hydra's and OmegaConf's multi-line messages, naming the key."""
-    from hydra.errors import MissingConfigException
-    from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
-
-    cause = ex.__cause__ if isinstance(ex.__cause__, OmegaConfBaseException) else ex
-    if isinstance(ex, MissingConfigException):
-        first = str(ex).strip().splitlines()[0]
-        options = re.findall(r"^\t(\S+)$", str(ex), flags=re.MULTILINE)
-        found = re.search(r"Could not find '([^']+)'", first)
-        what = found.group(1) if found else first
-        allowed = f"; available: {', '.join(options)}" if options else ""
-        return f"no config {what!r}{allowed}"
-    if isinstance(cause, OmegaConfBaseException) and getattr(cause, "full_key", None):
-        msg = getattr(cause, "msg", str(cause)).strip().splitlines()[0]
-        if isinstance(cause, ConfigKeyError):
-            fields = _fields_of(getattr(cause, "object_type", None))
-            allowed = f"; allowed keys: {', '.join(fields)}" if fields else ""
-            return f"{cause.full_key}: unknown key{allowed}"
-        return f"{cause.full_key}: {msg}"
-    lines = [line.strip() for line in str(ex).strip().splitlines() if line.strip()]
-    return " ".join(lines[:2]) if lines else type(ex).__name__
-
-
-def _fields_of(object_type) -> list[str]:
-    if object_type is not None and dataclasses.is_dataclass(object_type):
-        return [f.name for f in dataclasses.fields(object_type)]
-    return []
+def raised_by_hydra_composition(ex: BaseException) -> bool:
+    """Hydra raises plain ValueErrors for some bad overrides (`eval=3`): an error raised inside
+    Hydra or OmegaConf, before any task ran, is the user's, not a bug."""
+    frames = list(traceback.walk_tb(ex.__traceback__))
+    if not frames or any(f.f_code.co_name == "train" for f, _ in frames):
+        return False
+    innermost = frames[-1][0].f_code.co_filename.replace(os.sep, "/")
+    return "/hydra/" in innermost or "/omegaconf/" in innermost
 
 
 if __name__ == "__main__":

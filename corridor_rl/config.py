@@ -1,17 +1,21 @@
 """The structured configs behind `conf/`: one dataclass per group, checked when built.
 
 Hydra composes `conf/config.yaml` against `TrainConfig`, so an unknown key or a wrong type fails
-at composition; `OmegaConf.to_object` then builds these dataclasses, whose `__post_init__` range
-checks raise one `ConfigError` before any work starts.
+at composition; `build` then rejects keys added with `+` and builds these dataclasses, whose
+`__post_init__` range checks raise one `ConfigError` before any work starts.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from dataclasses import dataclass, field
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
-from corridor_rl.checks import is_int, is_number, require
+from corridor_rl.checks import config_error_from, is_int, is_number, require, unknown_key
 from corridor_rl.env import CorridorEnv, check_arguments
 from corridor_rl.hedger import HedgerConfig
 
@@ -68,9 +72,10 @@ class ScheduleConfig:
             )
         require(
             self.total >= 1,
-            "schedule.phase1_rounds + schedule.phase2_rounds",
-            self.total,
-            "must be >= 1 (at least one training round in all)",
+            "schedule.phase2_rounds",
+            self.phase2_rounds,
+            f"must be >= 1 when schedule.phase1_rounds={self.phase1_rounds} "
+            "(at least one training round in all)",
         )
 
     @property
@@ -130,6 +135,31 @@ class TrainConfig:
 
 # Keys that say how a run is shown or resumed, not what it computes.
 PRESENTATION_KEYS = ("progress", "resume")
+
+
+def build(cfg: DictConfig) -> TrainConfig:
+    """The checked `TrainConfig` of a composed config (Hydra's own `hydra` node removed).
+
+    Raises one `ConfigError` for an unknown key, a wrong type or a value out of range."""
+    reject_unknown_keys(cfg, TrainConfig)
+    try:
+        return OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as ex:  # e.g. an interpolation that does not resolve
+        raise config_error_from(ex, config=cfg) from None
+
+
+def reject_unknown_keys(node: DictConfig, schema: type) -> None:
+    """Hydra lets `+key=value` add keys to a structured config; no key outside it is used."""
+    _reject_unknown(OmegaConf.to_container(node, resolve=False), schema, prefix="")
+
+
+def _reject_unknown(raw: dict, schema: type, prefix: str) -> None:
+    hints = typing.get_type_hints(schema)
+    for key, value in raw.items():
+        if key not in hints:
+            raise unknown_key(f"{prefix}{key}", value, schema)
+        if dataclasses.is_dataclass(hints[key]) and isinstance(value, dict):
+            _reject_unknown(value, hints[key], prefix=f"{prefix}{key}.")
 
 
 def register_configs() -> None:

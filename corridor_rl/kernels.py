@@ -135,6 +135,8 @@ def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
                 g2 = _gap(s2, k2, cell_side)
                 if g0 * g0 + g1 * g1 + g2 * g2 >= reach * reach:
                     continue
+                if nb == buckets.shape[0]:  # numba checks no bounds: never write past the end
+                    raise RuntimeError("grid query spans more cells than SUBDIV allows")
                 buckets[nb] = _bucket(k0, k1, k2, cells_per_dim, n_buckets)
                 nb += 1
     if hashed:  # several cells may share a bucket: walk each bucket once

@@ -44,3 +44,10 @@ class CsvLog:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def complete_text(path: Path) -> str:
+    """The file up to its last complete row. A run killed while writing (SIGKILL in the middle
+    of a large write) can leave a partial last line; a reader should ignore it."""
+    data = Path(path).read_bytes()
+    return data[: data.rfind(b"\n") + 1].decode("utf-8")

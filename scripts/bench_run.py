@@ -1,0 +1,156 @@
+"""End-to-end benchmark: the default experiment, a 1,000-round run and the 10-seed sweep.
+
+Writes outputs/bench/run.csv. Every ratio compares two things measured in this same run.
+"""
+
+from __future__ import annotations
+
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from corridor_rl.config import EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.experiment import run_experiment
+from corridor_rl.hedger import Hedger, HedgerConfig
+
+CLI = [sys.executable, "-m", "corridor_rl.cli", "train"]
+LONG_ROUNDS = 1000
+
+
+def experiment_config(index: str, rounds: int = 80, eval_every: int = 5) -> TrainConfig:
+    cfg = TrainConfig(progress=False)
+    cfg.agent = HedgerConfig(index=index)
+    if rounds != 80:
+        cfg.schedule = ScheduleConfig(phase1_rounds=30, phase2_rounds=rounds - 30)
+        cfg.eval = EvalConfig(every=eval_every, episodes=1)
+    return cfg
+
+
+def timed_experiment(cfg: TrainConfig, out_dir: Path) -> tuple[float, pd.DataFrame, dict]:
+    """Wall time of run_experiment alone (no process start, no config composition), its
+    train.csv, and its steps (training and evaluation) and final steps to goal."""
+    start = time.perf_counter()
+    summary = run_experiment(cfg, out_dir)
+    wall = time.perf_counter() - start
+    train = pd.read_csv(out_dir / "train.csv")
+    evals = pd.read_csv(out_dir / "eval.csv")
+    steps = int(train["steps"].sum() + evals["steps"].sum())
+    return wall, train, {"steps": steps, "final_steps": summary["final_steps"]}
+
+
+def whole_process(args: list[str], repeats: int) -> tuple[float, float]:
+    """Median wall time of `corridor-rl train ARGS` as a process, and the peak RSS (MB) of
+    the largest child so far."""
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeats):
+            start = time.perf_counter()
+            subprocess.run([*CLI, *args, f"hydra.run.dir={tmp}/{i}",
+                            f"hydra.sweep.dir={tmp}/sweep{i}"],
+                           check=True, capture_output=True)  # fmt: skip
+            times.append(time.perf_counter() - start)
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return statistics.median(times), peak_mb
+
+
+def per_step_us(train: pd.DataFrame, first: int, last: int) -> float:
+    """Training time per step from the end of round `first` to the end of round `last`, from
+    train.csv's cumulative wall time (the long run evaluates only at its two ends, so no
+    evaluation falls inside)."""
+    rows = train.set_index("round")
+    wall = rows.loc[last, "wall_s"] - rows.loc[first, "wall_s"]
+    points = rows.loc[last, "training_points"] - rows.loc[first, "training_points"]
+    return wall / points * 1e6
+
+
+def replay_learner_cost(points: np.ndarray, values: np.ndarray, r_max: float, sizes, k: int = 40):
+    """Learner time per training step (one update plus the policy's q_values) at given
+    training-set sizes, for the grid and brute force, on the same k real transitions each."""
+    rows = []
+    for size in tqdm(sizes, desc="replay at sizes", leave=False):
+        costs = {}
+        results = {}
+        for kind in ("grid", "brute"):
+            agent = Hedger(HedgerConfig(index=kind), 12)
+            for x, q in zip(points[:size], values[:size], strict=True):
+                agent.add(x, float(q))
+            agent.r_max = r_max
+            out = []
+            start = time.perf_counter()
+            for j in range(size, size + k):
+                obs, nxt = points[j, :3], points[j + 1, :3]
+                action = int(round(points[j, 3] * 12)) - 1
+                out.append(agent.q_values(obs))
+                out.append(agent.update(obs, action, 0.0, nxt, False).q)
+            costs[kind] = (time.perf_counter() - start) / k
+            results[kind] = out
+        assert all(np.array_equal(a, b) for a, b in zip(*results.values(), strict=True))
+        rows.append({"points": size, "grid_s": costs["grid"], "brute_s": costs["brute"]})
+    return pd.DataFrame(rows)
+
+
+def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
+    rows = []
+
+    def add(name, index, wall, steps=None, **extra):
+        rows.append({"run": name, "index": index, "wall_s": wall, "steps": steps,
+                     "steps_per_s": steps / wall if steps else None, **extra})  # fmt: skip
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        # The default experiment, in process, grid and brute force alternating.
+        timed_experiment(experiment_config("grid"), tmp)  # warm the kernels' cache
+        walls = {"grid": [], "brute": []}
+        for _ in tqdm(range(repeats), desc="default experiment", leave=False):
+            for index in walls:
+                wall, _, info = timed_experiment(experiment_config(index), tmp)
+                walls[index].append(wall)
+        for index, w in walls.items():
+            add("default (80 rounds), in process", index, statistics.median(w), info["steps"],
+                final_steps=info["final_steps"])  # fmt: skip
+        rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+        process_s, peak_mb = whole_process(["progress=false"], repeats)
+        add("default (80 rounds), whole process", "grid", process_s, info["steps"],
+            peak_rss_mb=peak_mb)  # fmt: skip
+
+        # 1,000 rounds with the grid, in full; brute force replayed at sampled sizes.
+        long_cfg = experiment_config("grid", LONG_ROUNDS, LONG_ROUNDS)
+        wall, train, info = timed_experiment(long_cfg, tmp)
+        first80 = per_step_us(train, 1, 80)
+        overall = per_step_us(train, 1, LONG_ROUNDS)
+        last100 = per_step_us(train, LONG_ROUNDS - 100, LONG_ROUNDS)
+        n_points = int(train["training_points"].iloc[-1])
+        add(f"{LONG_ROUNDS} rounds", "grid", wall, info["steps"], training_points=n_points,
+            us_per_step_first80=first80, us_per_step_all=overall, us_per_step_last100=last100,
+            slowdown_all_vs_first80=overall / first80,
+            slowdown_last100_vs_first80=last100 / first80)  # fmt: skip
+        data = np.load(tmp / "hedger.npz")
+        sizes = np.linspace(n_points * 0.05, n_points - 100, 6).astype(int)
+        replay = replay_learner_cost(data["points"], data["values"],
+                                     float(data["reward_range"][1]), sizes)  # fmt: skip
+    # End to end: the grid run's own time, plus the learner's extra cost under brute force at
+    # every training step, interpolated between the sampled sizes.
+    extra = np.interp(np.arange(n_points), replay["points"],
+                      replay["brute_s"] - replay["grid_s"]).sum()  # fmt: skip
+    add(f"{LONG_ROUNDS} rounds (brute replayed at {len(sizes)} sizes)", "brute", wall + extra,
+        info["steps"], speedup_grid_vs_brute=(wall + extra) / wall)  # fmt: skip
+
+    # The 10-seed sweep of the default experiment, basic launcher against joblib.
+    for launcher in ("basic", "joblib"):
+        seconds, _ = whole_process(["+sweep", f"hydra/launcher={launcher}", "progress=false"], 1)
+        add(f"+sweep (10 seeds), {launcher} launcher", "grid", seconds)
+    rows[-1]["joblib_vs_basic"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+
+    table = pd.DataFrame(rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out_dir / "run.csv", index=False)
+    replay.to_csv(out_dir / "replay.csv", index=False)
+    return table, replay

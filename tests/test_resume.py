@@ -1,0 +1,163 @@
+"""Completed results are never overwritten, and an interrupted sweep finishes with resume=true.
+
+- resume=true skips the jobs whose summary.json holds the same config and reruns the others from
+  scratch, with the same bytes as before;
+- a run directory holding a completed run is refused (exit 2, one line) to a different config,
+  and to the same one without resume=true, before anything in it changes;
+- `guard_completed_run` puts back the `.hydra/` files that Hydra rewrites when a job starts.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+from omegaconf import OmegaConf
+
+from corridor_rl.train_app import RunDirError, comparable_config, guard_completed_run
+
+SWEEP = ("-m", "+experiment=smoke", "seed=0,1,2")
+RESULTS = ("eval.csv", "train.csv", "paths.csv", "hedger.npz", "summary.json")
+
+
+def snapshot(run_dir: Path) -> dict[str, tuple[bytes, int]]:
+    """Bytes and mtime of every file a run writes, and of Hydra's record of its config."""
+    files = [run_dir / name for name in RESULTS] + sorted((run_dir / ".hydra").glob("*.yaml"))
+    return {
+        str(p.relative_to(run_dir)): (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in files
+        if p.exists()
+    }
+
+
+def contents(snap: dict) -> dict[str, bytes]:
+    return {name: data for name, (data, _) in snap.items()}
+
+
+def results(snap: dict) -> dict:
+    return {name: snap[name] for name in RESULTS if name in snap}
+
+
+def without_wall_clock(train_csv: bytes) -> list[str]:
+    return [line.rpartition(",")[0] for line in train_csv.decode().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("sweep") / "s"
+    run_cli("train", *SWEEP, f"hydra.sweep.dir={root}")
+    return root
+
+
+def test_resume_skips_completed_jobs_and_reruns_the_rest(sweep):
+    before = {job: snapshot(sweep / job) for job in ("0", "1", "2")}
+    assert all("summary.json" in snap for snap in before.values())
+    # Job 1 as a kill leaves it: no summary.json, rows cut short, no hedger.npz.
+    (sweep / "1" / "summary.json").unlink()
+    (sweep / "1" / "hedger.npz").unlink()
+    for name in ("eval.csv", "train.csv"):
+        lines = (sweep / "1" / name).read_text().splitlines(keepends=True)
+        (sweep / "1" / name).write_text("".join(lines[: len(lines) // 2]))
+
+    proc = run_cli("train", *SWEEP, f"hydra.sweep.dir={sweep}", "resume=true")
+    for job in ("0", "2"):
+        now = snapshot(sweep / job)
+        # Results untouched (bytes and mtime); .hydra/, rewritten by Hydra, put back as it was.
+        assert results(now) == results(before[job])
+        assert contents(now) == contents(before[job])
+        assert f"{sweep / job} already completed with this config; skipped" in proc.stderr
+    after = snapshot(sweep / "1")
+    assert "summary.json" in after
+    for name in ("eval.csv", "paths.csv"):
+        assert after[name][0] == before["1"][name][0]
+    assert without_wall_clock(after["train.csv"][0]) == without_wall_clock(
+        before["1"]["train.csv"][0]
+    )
+    assert after[".hydra/config.yaml"][0] == before["1"][".hydra/config.yaml"][0].replace(
+        b"resume: false", b"resume: true"
+    )
+
+
+def test_a_completed_sweep_is_refused_without_resume(sweep):
+    before = {job: snapshot(sweep / job) for job in ("0", "1", "2")}
+    proc = run_cli("train", *SWEEP, f"hydra.sweep.dir={sweep}", check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"corridor-rl: {sweep / '0'}: already holds this completed run; pass resume=true to "
+        "skip it, or choose another hydra.run.dir / hydra.sweep.dir"
+    ]
+    assert {job: snapshot(sweep / job) for job in before} == before
+
+
+def test_a_completed_run_is_never_written_into(smoke_run, tmp_path):
+    smoke_run = Path(shutil.copytree(smoke_run, tmp_path / "run"))
+    before = snapshot(smoke_run)
+    hydra_config = (smoke_run / ".hydra" / "config.yaml").read_bytes()
+    for overrides, says in [
+        (("seed=1",), "already holds a completed run with a different config"),
+        (("agent.bandwidth=0.1", "resume=true"), "with a different config"),
+        ((), "already holds this completed run; pass resume=true"),
+    ]:
+        proc = run_cli(
+            "train", "+experiment=smoke", f"hydra.run.dir={smoke_run}", *overrides, check=False
+        )
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and says in lines[0] and str(smoke_run) in lines[0]
+        assert snapshot(smoke_run) == before
+    # The same config with resume=true: skipped, nothing rewritten but Hydra's record, restored.
+    proc = run_cli("train", "+experiment=smoke", f"hydra.run.dir={smoke_run}", "resume=true")
+    assert "skipped (resume=true)" in proc.stderr
+    assert contents(snapshot(smoke_run)) == contents(before)
+    assert (smoke_run / ".hydra" / "config.yaml").read_bytes() == hydra_config
+    assert results(snapshot(smoke_run)) == results(before)
+
+
+def test_a_sweep_over_a_completed_job_with_another_config_is_refused_up_front(sweep, tmp_path):
+    """Preflight checks every job's directory before any job runs."""
+    before = snapshot(sweep / "0")
+    proc = run_cli(
+        "train", "-m", "+experiment=smoke", "seed=5,6,7,8", f"hydra.sweep.dir={sweep}", check=False
+    )
+    assert proc.returncode == 2
+    assert "already holds a completed run with a different config" in proc.stderr
+    assert not (sweep / "3").exists()
+    assert snapshot(sweep / "0") == before
+
+
+def test_guard_puts_hydra_files_back(tmp_path):
+    """In a job, Hydra has already rewritten .hydra/; the guard restores what the run recorded,
+    whether it skips the run or refuses it."""
+    run_dir = tmp_path / "run"
+    (run_dir / ".hydra").mkdir(parents=True)
+    stored = OmegaConf.create({"seed": 0, "progress": False, "resume": False})
+    recorded = {"config.yaml": "seed: 0\n", "overrides.yaml": "- seed=0\n"}
+    summary = {"config": comparable_config(stored), "hydra_files": recorded}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+
+    def hydra_rewrites():
+        for name in recorded:
+            (run_dir / ".hydra" / name).write_text("rewritten by Hydra\n")
+
+    def on_disk():
+        return {name: (run_dir / ".hydra" / name).read_text() for name in recorded}
+
+    hydra_rewrites()
+    with pytest.raises(RunDirError, match="different config"):
+        guard_completed_run(run_dir, OmegaConf.create({"seed": 1, "resume": False}), False)
+    assert on_disk() == recorded
+    hydra_rewrites()
+    with pytest.raises(RunDirError, match="pass resume=true"):
+        guard_completed_run(run_dir, stored, False)
+    assert on_disk() == recorded
+    hydra_rewrites()
+    resumed = OmegaConf.create({"seed": 0, "progress": True, "resume": True})
+    assert guard_completed_run(run_dir, resumed, True) == summary
+    assert on_disk() == recorded
+
+    (run_dir / "summary.json").write_text("{not json")
+    with pytest.raises(RunDirError, match="unreadable"):
+        guard_completed_run(run_dir, stored, True)
