@@ -43,14 +43,15 @@ def main(argv: list[str] | None = None) -> int:
 def expand_sweep_shorthand(overrides: list[str]) -> list[str]:
     """`+sweep` alone means `+sweep=default`; a sweep runs on every core when joblib is there."""
     out = ["+sweep=default" if o == "+sweep" else o for o in overrides]
-    sweeping = any(o.startswith("+sweep=") for o in out)
+    sweeps = [i for i, o in enumerate(out) if o.startswith("+sweep=")]
     chose_launcher = any(o.startswith(("hydra/launcher=", "+hydra/launcher=")) for o in out)
     if (
-        sweeping
+        sweeps
         and not chose_launcher
         and importlib.util.find_spec("hydra_plugins.hydra_joblib_launcher")
     ):
-        out.append("hydra/launcher=joblib")
+        # Right after the preset, so that no flag before it (--info, --cfg) takes it as its value.
+        out.insert(sweeps[0] + 1, "hydra/launcher=joblib")
     return out
 
 

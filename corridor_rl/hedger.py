@@ -153,7 +153,8 @@ class Hedger:
         """The safe Q-value at x = (d, w, θ, a), with the neighbours and weights it used."""
         x = np.asarray(x, dtype=np.float64)
         q, reason, idx, w = predict_kernel(
-            self._points, self._values, self.n, x, *self._index_args(), *self._predict_args()
+            self._points, self._values, self.n, x, *self._index_args(), *self._predict_args(),
+            self.action_inputs,
         )  # fmt: skip
         return Prediction(float(q), idx, w, REASONS[reason])
 

@@ -251,118 +251,227 @@ def reciprocal_condition(a, low, inv):
 
 
 # fmt: off
+# -- sums over neighbour sets -------------------------------------------------------------------
+# A prediction needs 35 running sums over its neighbours: X'X (for the hull), X'WX and X'Wq (for
+# the fit). The 12 queries of a batch share their state, so a point's weight factors as
+# w = exp(-p/h²)·exp(-(a_i - a)²/h²), with p its squared distance over the state coordinates.
+# A point whose action input is one of the actions (its group g) is a neighbour of a contiguous
+# range [lo, hi] of actions around g; points with the same (g, lo, hi) form a bin, whose sums of
+# exp(-p/h²)-weighted terms are made once and shared by every action in the range, each scaling
+# them by exp(-(a_g - a)²/h²). A single query puts its neighbours into the same bins in the same
+# (index) order and combines the bins in the same order, so it gives bit for bit what the batch
+# gives, with either index. Points off the action grid are summed per query.
+NS = 35  # per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
+
+
+@njit(cache=True, inline="always")
+def _add_point(s, p0, p1, p2, p3, q, e):
+    s[0] += p0 * p0
+    s[1] += p0 * p1
+    s[2] += p0 * p2
+    s[3] += p0 * p3
+    s[4] += p0
+    s[5] += p1 * p1
+    s[6] += p1 * p2
+    s[7] += p1 * p3
+    s[8] += p1
+    s[9] += p2 * p2
+    s[10] += p2 * p3
+    s[11] += p2
+    s[12] += p3 * p3
+    s[13] += p3
+    s[14] += 1.0
+    e0 = e * p0
+    e1 = e * p1
+    e2 = e * p2
+    e3 = e * p3
+    s[15] += e0 * p0
+    s[16] += e0 * p1
+    s[17] += e0 * p2
+    s[18] += e0 * p3
+    s[19] += e0
+    s[20] += e1 * p1
+    s[21] += e1 * p2
+    s[22] += e1 * p3
+    s[23] += e1
+    s[24] += e2 * p2
+    s[25] += e2 * p3
+    s[26] += e2
+    s[27] += e3 * p3
+    s[28] += e3
+    s[29] += e
+    s[30] += e0 * q
+    s[31] += e1 * q
+    s[32] += e2 * q
+    s[33] += e3 * q
+    s[34] += e * q
+
+
 @njit(cache=True)
-def select_neighbors(cx, cp, x3, radius2, sel, d2_out):
-    """Step 1 of Algorithm 1 for one query: the candidates strictly closer than D, in index
-    order, as positions into the candidate arrays with their squared distances."""
-    m = 0
+def action_reach(action_inputs, radius2):
+    """(spacing, reach): the actions' even spacing, and how many actions apart a point and a
+    query can be and still be neighbours."""
+    n_act = action_inputs.shape[0]
+    spacing = (action_inputs[n_act - 1] - action_inputs[0]) / (n_act - 1)
+    return spacing, min(int(math.sqrt(radius2) / spacing) + 1, n_act - 1)
+
+
+@njit(cache=True, inline="always")
+def _group(aj, action_inputs, spacing):
+    """The action whose input is exactly aj, or -1 for a point off the action grid."""
+    k = int(round((aj - action_inputs[0]) / spacing))
+    if 0 <= k < action_inputs.shape[0] and action_inputs[k] == aj:
+        return k
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _bin_of(p, g, action_inputs, radius2, reach):
+    """The bin of an on-grid point: the range of actions it is a neighbour of, found with the
+    very test d² = p + (a_g - a)² < D²; |a_g - a| only grows away from g, so the range ends at
+    the first failure on each side."""
+    n_act = action_inputs.shape[0]
+    ag = action_inputs[g]
+    lo = g
+    while lo > 0:
+        da = ag - action_inputs[lo - 1]
+        if not p + da * da < radius2:
+            break
+        lo -= 1
+    hi = g
+    while hi < n_act - 1:
+        da = ag - action_inputs[hi + 1]
+        if not p + da * da < radius2:
+            break
+        hi += 1
+    if g - lo > reach or hi - g > reach:  # numba checks no bounds: never index past the end
+        raise RuntimeError("a neighbour's action range exceeds the reach")
+    return (g * (reach + 1) + (g - lo)) * (reach + 1) + (hi - g)
+
+
+@njit(cache=True)
+def _binned(cx, cq, cp, keep, action_inputs, radius2, h2):
+    """Sort the kept candidates into bins (sums, first member, next member) and list the
+    off-grid ones; all in index order."""
+    n_act = action_inputs.shape[0]
+    spacing, reach = action_reach(action_inputs, radius2)
+    n_bins = n_act * (reach + 1) * (reach + 1)
+    sums = np.zeros((n_bins, NS))
+    first = np.full(n_bins, -1, dtype=np.int64)
+    last = np.empty(n_bins, dtype=np.int64)
+    nxt = np.empty(cp.shape[0], dtype=np.int64)
+    off = np.empty(cp.shape[0], dtype=np.int64)
+    n_off = 0
     for j in range(cp.shape[0]):
-        da = cx[j, 3] - x3
-        d2 = cp[j] + da * da
-        if d2 < radius2:
-            sel[m] = j
-            d2_out[m] = d2
-            m += 1
-    return m
+        if not keep[j]:
+            continue
+        g = _group(cx[j, 3], action_inputs, spacing)
+        if g < 0:
+            off[n_off] = j
+            n_off += 1
+            continue
+        b = _bin_of(cp[j], g, action_inputs, radius2, reach)
+        _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cq[j], math.exp(-cp[j] / h2))
+        nxt[j] = -1
+        if first[b] == -1:
+            first[b] = j
+        else:
+            nxt[last[b]] = j
+        last[b] = j
+    return sums, first, nxt, off[:n_off], reach
 
 
 @njit(cache=True)
-def lwr_predict(cx, cq, sel, d2, m, x0, x1, x2, x3, h2, min_points, rcond, q_min, q_max,
-                use_ivh, use_bounds, q_default, w_out, work):
-    """Algorithm 1, steps 2-5, for the query (x0, x1, x2, x3) on its m neighbours: positions
-    sel[:m] into the candidates' inputs cx and values cq, squared distances d2[:m]. Writes the
-    weights to w_out; returns (q, reason), and the caller takes no neighbours on a fallback."""
-    if m < min_points:
+def _query_sums(a, xa, cx, cq, cp, action_inputs, radius2, h2, sums, first, off, reach, total):
+    """total = the 35 sums over the neighbours of query action a (input xa; a = -1 when xa is
+    off the grid): its bins in a fixed order, each scaled by exp(-(a_g - xa)²/h²), then the
+    off-grid neighbours, each with its own weight."""
+    total[:] = 0.0
+    if a >= 0:
+        n_act = action_inputs.shape[0]
+        for g in range(max(a - reach, 0), min(a + reach, n_act - 1) + 1):
+            da = action_inputs[g] - xa
+            f = math.exp(-(da * da) / h2)
+            for dl in range(max(g - a, 0), reach + 1):
+                for dh in range(max(a - g, 0), reach + 1):
+                    b = (g * (reach + 1) + dl) * (reach + 1) + dh
+                    if first[b] == -1:
+                        continue
+                    s = sums[b]
+                    for k in range(15):
+                        total[k] += s[k]
+                    for k in range(15, NS):
+                        total[k] += f * s[k]
+    if off.shape[0] > 0:
+        extra = np.zeros(NS)
+        for j in off:
+            da = cx[j, 3] - xa
+            if cp[j] + da * da < radius2:
+                w = math.exp(-cp[j] / h2) * math.exp(-(da * da) / h2)
+                _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cq[j], w)
+        for k in range(NS):
+            total[k] += extra[k]
+
+
+@njit(cache=True)
+def _inside_hull(a, xa, x0, x1, x2, inv, cx, cp, action_inputs, radius2, first, nxt, off,
+                 reach):
+    """Step 3: x̃'Mx̃ <= max_i of the hat matrix's diagonal, so the first neighbour whose
+    leverage reaches x̃'Mx̃ settles it, in whatever order they are visited."""
+    lev = _lower_norm2(inv, x0, x1, x2, xa)
+    if a >= 0:
+        n_act = action_inputs.shape[0]
+        for g in range(max(a - reach, 0), min(a + reach, n_act - 1) + 1):
+            for dl in range(max(g - a, 0), reach + 1):
+                for dh in range(max(a - g, 0), reach + 1):
+                    j = first[(g * (reach + 1) + dl) * (reach + 1) + dh]
+                    while j != -1:
+                        if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= lev:
+                            return True
+                        j = nxt[j]
+    for j in off:
+        da = cx[j, 3] - xa
+        if cp[j] + da * da < radius2:
+            if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= lev:
+                return True
+    return False
+
+
+@njit(cache=True)
+def lwr_predict(a, xa, x0, x1, x2, cx, cq, cp, action_inputs, radius2, h2, min_points, rcond,
+                q_min, q_max, use_ivh, use_bounds, q_default, sums, first, nxt, off, reach,
+                total, work):
+    """Algorithm 1 for query action a (input xa) at state (x0, x1, x2), on binned candidates.
+    Returns (q, reason)."""
+    _query_sums(a, xa, cx, cq, cp, action_inputs, radius2, h2, sums, first, off, reach, total)
+    t = total
+    # Step 1: fewer than k neighbours.
+    if int(t[14]) < min_points:
         return q_default, TOO_FEW
-    # One pass builds X'X (for the hull) and X'WX, X'Wq (for the fit), X = [inputs, 1].
-    u00 = u01 = u02 = u03 = u04 = u11 = u12 = u13 = u14 = u22 = u23 = u24 = u33 = u34 = 0.0
-    v00 = v01 = v02 = v03 = v04 = v11 = v12 = v13 = v14 = v22 = v23 = v24 = v33 = v34 = 0.0
-    v44 = b0 = b1 = b2 = b3 = b4 = 0.0
-    for k in range(m):
-        j = sel[k]
-        w = math.exp(-d2[k] / h2)
-        w_out[k] = w
-        p0 = cx[j, 0]
-        p1 = cx[j, 1]
-        p2 = cx[j, 2]
-        p3 = cx[j, 3]
-        u00 += p0 * p0
-        u01 += p0 * p1
-        u02 += p0 * p2
-        u03 += p0 * p3
-        u04 += p0
-        u11 += p1 * p1
-        u12 += p1 * p2
-        u13 += p1 * p3
-        u14 += p1
-        u22 += p2 * p2
-        u23 += p2 * p3
-        u24 += p2
-        u33 += p3 * p3
-        u34 += p3
-        w0 = w * p0
-        w1 = w * p1
-        w2 = w * p2
-        w3 = w * p3
-        v00 += w0 * p0
-        v01 += w0 * p1
-        v02 += w0 * p2
-        v03 += w0 * p3
-        v04 += w0
-        v11 += w1 * p1
-        v12 += w1 * p2
-        v13 += w1 * p3
-        v14 += w1
-        v22 += w2 * p2
-        v23 += w2 * p3
-        v24 += w2
-        v33 += w3 * p3
-        v34 += w3
-        v44 += w
-        q = cq[j]
-        b0 += w0 * q
-        b1 += w1 * q
-        b2 += w2 * q
-        b3 += w3 * q
-        b4 += w * q
     xtx = work[0]
     xtwx = work[1]
     low = work[2]
     inv = work[3]
-    _fill_symmetric(xtx, u00, u01, u02, u03, u04, u11, u12, u13, u14, u22, u23, u24, u33, u34,
-                    float(m))
-    _fill_symmetric(xtwx, v00, v01, v02, v03, v04, v11, v12, v13, v14, v22, v23, v24, v33, v34,
-                    v44)
+    _fill_symmetric(xtx, t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10],
+                    t[11], t[12], t[13], t[14])
+    _fill_symmetric(xtwx, t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22], t[23], t[24],
+                    t[25], t[26], t[27], t[28], t[29])
     # Step 2: M = (X'X)⁻¹ = inv'inv with inv = L⁻¹; singular when badly conditioned.
     if not _cholesky(xtx, low):
         return q_default, SINGULAR
     _invert_lower(low, inv)
     if reciprocal_condition(xtx, low, inv) < rcond:
         return q_default, SINGULAR
-    # Step 3: the independent variable hull: x̃'Mx̃ <= max_i of the hat matrix's diagonal, so
-    # the first neighbour whose leverage reaches x̃'Mx̃ settles it.
-    if use_ivh:
-        t = _lower_norm2(inv, x0, x1, x2, x3)
-        inside = False
-        for k in range(m):
-            j = sel[k]
-            if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= t:
-                inside = True
-                break
-        if not inside:
-            return q_default, OUTSIDE_HULL
+    # Step 3: the independent variable hull.
+    if use_ivh and not _inside_hull(a, xa, x0, x1, x2, inv, cx, cp, action_inputs, radius2,
+                                    first, nxt, off, reach):
+        return q_default, OUTSIDE_HULL
     # Step 4: weighted least squares of q on X, by Cholesky of X'WX.
     if not _cholesky(xtwx, low):
         return q_default, SINGULAR
     beta = work[4, 0]
-    rhs = work[4, 1]
-    rhs[0] = b0
-    rhs[1] = b1
-    rhs[2] = b2
-    rhs[3] = b3
-    rhs[4] = b4
     for r in range(P):
-        s = rhs[r]
+        s = t[30 + r]
         for k in range(r):
             s -= low[r, k] * beta[k]
         beta[r] = s / low[r, r]
@@ -371,7 +480,7 @@ def lwr_predict(cx, cq, sel, d2, m, x0, x1, x2, x3, h2, min_points, rcond, q_min
         for k in range(r + 1, P):
             s -= low[k, r] * beta[k]
         beta[r] = s / low[r, r]
-    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * x3
+    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * xa
     if not math.isfinite(q):  # never let NaN or inf reach the training set
         return q_default, SINGULAR
     # Step 5: the Q bounds.
@@ -417,90 +526,96 @@ def _contiguous(points, values, cand):
 
 
 @njit(cache=True)
-def _split_by_action(cx, cp, action_inputs, radius2, sel, d2):
-    """Step 1 for every action at once: row a of sel/d2 gets action a's neighbours, in index
-    order. Each candidate is tested only against the actions near its own action input: the
-    actions are evenly spaced, so those farther than D are known to fail the same test."""
-    n_act = action_inputs.shape[0]
-    spacing = (action_inputs[n_act - 1] - action_inputs[0]) / max(n_act - 1, 1)
-    reach = n_act if spacing <= 0 else int(math.sqrt(radius2) / spacing) + 2
-    counts = np.zeros(n_act, dtype=np.int64)
-    for j in range(cp.shape[0]):
-        aj = cx[j, 3]
-        near = 0 if spacing <= 0 else int(round((aj - action_inputs[0]) / spacing))
-        for a in range(max(near - reach, 0), min(near + reach, n_act - 1) + 1):
-            da = aj - action_inputs[a]
-            dist2 = cp[j] + da * da
-            if dist2 < radius2:
-                k = counts[a]
-                sel[a, k] = j
-                d2[a, k] = dist2
-                counts[a] = k + 1
-    return counts
-
-
-@njit(cache=True)
 def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, bucket_head,
                     chunk_points, chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
                     cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
                     use_ivh, use_bounds, q_default):
-    """Q at one state for every action. The grid gathers once for all actions and splits the
-    candidates by action; brute force, the reference, scans every point for every query."""
+    """Q at one state for every action. The grid gathers once for all actions and bins the
+    candidates once; brute force, the reference, scans every point for every query."""
     n_act = action_inputs.shape[0]
     q = np.empty(n_act)
     reasons = np.empty(n_act, dtype=np.int64)
     work = np.empty((5, P, P))
+    total = np.empty(NS)
     if use_grid:
         cand, part = gather_candidates(points, n, s0, s1, s2, radius2, bucket_head,
                                        chunk_points, chunk_ids, chunk_len, chunk_next, marks,
                                        scratch, cell_side, cells_per_dim, n_buckets)
         cx, cq = _contiguous(points, values, cand)
-        c = cand.shape[0]
-        sel = np.empty((n_act, c), dtype=np.int64)
-        d2 = np.empty((n_act, c))
-        w = np.empty(c)
-        counts = _split_by_action(cx, part, action_inputs, radius2, sel, d2)
+        keep = np.ones(cand.shape[0], dtype=np.bool_)
+        sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2)
         for a in range(n_act):
-            q[a], reasons[a] = lwr_predict(cx, cq, sel[a], d2[a], counts[a], s0, s1, s2,
-                                           action_inputs[a], h2, min_points, rcond, q_min,
-                                           q_max, use_ivh, use_bounds, q_default, w, work)
+            q[a], reasons[a] = lwr_predict(a, action_inputs[a], s0, s1, s2, cx, cq, part,
+                                           action_inputs, radius2, h2, min_points, rcond,
+                                           q_min, q_max, use_ivh, use_bounds, q_default, sums,
+                                           first, nxt, off, reach, total, work)
         return q, reasons
     for a in range(n_act):
-        cand, part = brute_candidates(points, n, s0, s1, s2, action_inputs[a], radius2)
-        cx, cq = _contiguous(points, values, cand)
-        c = cand.shape[0]
-        sel = np.empty(c, dtype=np.int64)
-        d2 = np.empty(c)
-        w = np.empty(c)
-        m = select_neighbors(cx, part, action_inputs[a], radius2, sel, d2)
-        q[a], reasons[a] = lwr_predict(cx, cq, sel, d2, m, s0, s1, s2, action_inputs[a], h2,
-                                       min_points, rcond, q_min, q_max, use_ivh, use_bounds,
-                                       q_default, w, work)
+        x = np.array([s0, s1, s2, action_inputs[a]])
+        q[a], reasons[a], _, _ = single_query(points, values, x, brute_candidates(
+            points, n, s0, s1, s2, action_inputs[a], radius2), action_inputs, radius2, h2,
+            min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default)
     return q, reasons
+
+
+@njit(cache=True)
+def single_query(points, values, x, candidates, action_inputs, radius2, h2, min_points, rcond,
+                 q_min, q_max, use_ivh, use_bounds, q_default):
+    """One query on its candidates: (q, reason, neighbour indices, weights); no neighbours on
+    a fallback. Its neighbours go through the same bins as in a batch."""
+    cand, part = candidates
+    cx, cq = _contiguous(points, values, cand)
+    keep = np.empty(cand.shape[0], dtype=np.bool_)
+    for j in range(cand.shape[0]):
+        da = cx[j, 3] - x[3]
+        keep[j] = part[j] + da * da < radius2  # step 1: strictly closer than D
+    spacing, _ = action_reach(action_inputs, radius2)
+    a = _group(x[3], action_inputs, spacing)
+    if a < 0:  # an off-grid query: every neighbour is summed on its own
+        for j in range(cand.shape[0]):
+            keep[j] = False
+    sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2)
+    if a < 0:
+        off = np.empty(cand.shape[0], dtype=np.int64)
+        n_off = 0
+        for j in range(cand.shape[0]):
+            da = cx[j, 3] - x[3]
+            if part[j] + da * da < radius2:
+                off[n_off] = j
+                n_off += 1
+        off = off[:n_off]
+    q, reason = lwr_predict(a, x[3], x[0], x[1], x[2], cx, cq, part, action_inputs, radius2,
+                            h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default,
+                            sums, first, nxt, off, reach, np.empty(NS), np.empty((5, P, P)))
+    if reason != OK:
+        return q, reason, np.empty(0, dtype=np.int64), np.empty(0)
+    # The weights the fit used, exp(-p/h²)·exp(-(a_i - a)²/h²), for Algorithm 2's step 5.
+    m = 0
+    idx = np.empty(cand.shape[0], dtype=np.int64)
+    w = np.empty(cand.shape[0])
+    for j in range(cand.shape[0]):
+        da = cx[j, 3] - x[3]
+        if part[j] + da * da < radius2:
+            idx[m] = cand[j]
+            w[m] = math.exp(-part[j] / h2) * math.exp(-(da * da) / h2)
+            m += 1
+    return q, reason, idx[:m], w[:m]
 
 
 @njit(cache=True)
 def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, chunk_ids,
                    chunk_len, chunk_next, marks, scratch, cell_side, cells_per_dim, n_buckets,
-                   radius2, h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default):
+                   radius2, h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default,
+                   action_inputs):
     """One query: (q, reason, neighbour indices, weights); no neighbours on a fallback."""
     if use_grid:
-        cand, part = gather_candidates(points, n, x[0], x[1], x[2], radius2, bucket_head,
+        candidates = gather_candidates(points, n, x[0], x[1], x[2], radius2, bucket_head,
                                        chunk_points, chunk_ids, chunk_len, chunk_next, marks,
                                        scratch, cell_side, cells_per_dim, n_buckets)
     else:
-        cand, part = brute_candidates(points, n, x[0], x[1], x[2], x[3], radius2)
-    cx, cq = _contiguous(points, values, cand)
-    c = cand.shape[0]
-    sel = np.empty(c, dtype=np.int64)
-    d2 = np.empty(c)
-    w = np.empty(c)
-    m = select_neighbors(cx, part, x[3], radius2, sel, d2)
-    q, reason = lwr_predict(cx, cq, sel, d2, m, x[0], x[1], x[2], x[3], h2, min_points, rcond,
-                            q_min, q_max, use_ivh, use_bounds, q_default, w, np.empty((5, P, P)))
-    if reason != OK:
-        m = 0
-    return q, reason, cand[sel[:m]], w[:m].copy()
+        candidates = brute_candidates(points, n, x[0], x[1], x[2], x[3], radius2)
+    return single_query(points, values, x, candidates, action_inputs, radius2, h2, min_points,
+                        rcond, q_min, q_max, use_ivh, use_bounds, q_default)
 
 
 @njit(cache=True)
@@ -526,7 +641,7 @@ def train_step_kernel(points, values, n, x, t0, t1, t2, terminal, reward, alpha,
                                          chunk_points, chunk_ids, chunk_len, chunk_next, marks,
                                          scratch, cell_side, cells_per_dim, n_buckets, radius2,
                                          h2, min_points, rcond, q_min, q_max, use_ivh,
-                                         use_bounds, q_default)
+                                         use_bounds, q_default, action_inputs)
     reason_counts[reason] += 1
     # Step 4: the new point.
     q_new = q_t + alpha * (reward + gamma * q_next - q_t)
