@@ -96,6 +96,10 @@ class Prediction(NamedTuple):
     reason: str
 
 
+_NO_BATCH = (False, 0, np.empty(0), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
+             np.empty((0, 4)), np.empty(0))  # fmt: skip
+
+
 class Hedger:
     """The HEDGER Q-function over (observation, action) with its training set."""
 
@@ -113,6 +117,7 @@ class Hedger:
         self.r_min = 0.0
         self.r_max = 0.0
         self.reason_counts = np.zeros(len(REASONS), dtype=np.int64)  # over update()'s predictions
+        self._last_batch = None
 
     # -- the training set ---------------------------------------------------------------------
     @property
@@ -165,10 +170,15 @@ class Hedger:
 
     def q_values_with_reasons(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """The batched query, with each action's reason code (an index into REASONS)."""
-        return q_values_kernel(
-            self._points, self._values, self.n, obs[0], obs[1], obs[2], self.action_inputs,
+        state = (float(obs[0]), float(obs[1]), float(obs[2]))
+        q, reasons, cand, cx, part = q_values_kernel(
+            self._points, self._values, self.n, *state, self.action_inputs,
             *self._index_args(), *self._predict_args(),
         )  # fmt: skip
+        # Kept for `update`: learning from this state next, on this same training set and
+        # bounds, it takes q_t from this batch instead of querying again (the same bits).
+        self._last_batch = ((self.n, state, self.q_bounds), q, reasons, cand, cx, part)
+        return q, reasons
 
     # -- Algorithm 2 --------------------------------------------------------------------------
     def update(self, obs, action: int, reward: float, next_obs, terminal: bool) -> Prediction:
@@ -194,6 +204,7 @@ class Hedger:
             self.config.gamma,
             self.action_inputs,
             self.reason_counts,
+            self._batch_for(x, action),
             *self._index_args(),
             *self._predict_args(),
         )
@@ -201,6 +212,13 @@ class Hedger:
         return Prediction(float(q_t), idx, w, REASONS[reason])
 
     # -- plumbing -----------------------------------------------------------------------------
+    def _batch_for(self, x: np.ndarray, action: int) -> tuple:
+        """The last batch, if it was made at x's state on the current set and bounds."""
+        key = (self.n, (float(x[0]), float(x[1]), float(x[2])), self.q_bounds)
+        last = self._last_batch
+        if last is not None and last[0] == key and self.index.use_grid:
+            return (True, action, *last[1:])
+        return _NO_BATCH
     def _predict_args(self):
         c = self.config
         q_min, q_max = self.q_bounds

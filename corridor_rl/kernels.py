@@ -530,8 +530,10 @@ def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, buck
                     chunk_points, chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
                     cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
                     use_ivh, use_bounds, q_default):
-    """Q at one state for every action. The grid gathers once for all actions and bins the
-    candidates once; brute force, the reference, scans every point for every query."""
+    """Q at one state for every action, with the reasons, and (grid only) the candidates
+    (indices, inputs, partial squared distances) from which `neighbors_and_weights` gives any
+    action's neighbours. The grid gathers once for all actions and bins the candidates once;
+    brute force, the reference, scans every point for every query."""
     n_act = action_inputs.shape[0]
     q = np.empty(n_act)
     reasons = np.empty(n_act, dtype=np.int64)
@@ -549,13 +551,14 @@ def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, buck
                                            action_inputs, radius2, h2, min_points, rcond,
                                            q_min, q_max, use_ivh, use_bounds, q_default, sums,
                                            first, nxt, off, reach, total, work)
-        return q, reasons
+        return q, reasons, cand, cx, part
     for a in range(n_act):
         x = np.array([s0, s1, s2, action_inputs[a]])
         q[a], reasons[a], _, _ = single_query(points, values, x, brute_candidates(
             points, n, s0, s1, s2, action_inputs[a], radius2), action_inputs, radius2, h2,
             min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default)
-    return q, reasons
+    # Brute force keeps no shared candidates: its batch cannot stand in for a later query.
+    return q, reasons, np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty(0)
 
 
 @njit(cache=True)
@@ -589,17 +592,24 @@ def single_query(points, values, x, candidates, action_inputs, radius2, h2, min_
                             sums, first, nxt, off, reach, np.empty(NS), np.empty((5, P, P)))
     if reason != OK:
         return q, reason, np.empty(0, dtype=np.int64), np.empty(0)
-    # The weights the fit used, exp(-p/h²)·exp(-(a_i - a)²/h²), for Algorithm 2's step 5.
+    idx, w = neighbors_and_weights(cand, cx, part, x[3], radius2, h2)
+    return q, reason, idx, w
+
+
+@njit(cache=True)
+def neighbors_and_weights(cand, cx, part, xa, radius2, h2):
+    """The neighbours of query action input xa among the candidates, in insertion order, with
+    the weights the fit used, exp(-p/h²)·exp(-(a_i - xa)²/h²), for Algorithm 2's step 5."""
     m = 0
     idx = np.empty(cand.shape[0], dtype=np.int64)
     w = np.empty(cand.shape[0])
     for j in range(cand.shape[0]):
-        da = cx[j, 3] - x[3]
+        da = cx[j, 3] - xa
         if part[j] + da * da < radius2:
             idx[m] = cand[j]
             w[m] = math.exp(-part[j] / h2) * math.exp(-(da * da) / h2)
             m += 1
-    return q, reason, idx[:m], w[:m]
+    return idx[:m], w[:m]
 
 
 @njit(cache=True)
@@ -620,15 +630,17 @@ def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, ch
 
 @njit(cache=True)
 def train_step_kernel(points, values, n, x, t0, t1, t2, terminal, reward, alpha, gamma,
-                      action_inputs, reason_counts, use_grid, bucket_head, chunk_points,
+                      action_inputs, reason_counts, batch, use_grid, bucket_head, chunk_points,
                       chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
                       cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
                       use_ivh, use_bounds, q_default):
-    """Algorithm 2 steps 2-5; writes the new point at row n (the caller makes room first)."""
+    """Algorithm 2 steps 2-5; writes the new point at row n (the caller makes room first).
+    `batch` = (usable, action, q, reasons, cand, cx, part): the grid's batch at s on this very
+    training set and these bounds, when the policy just made one; it gives q_t exactly."""
     # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
     q_next = 0.0
     if not terminal:
-        qs, rs = q_values_kernel(points, values, n, t0, t1, t2, action_inputs, use_grid,
+        qs, rs, _, _, _ = q_values_kernel(points, values, n, t0, t1, t2, action_inputs, use_grid,
                                  bucket_head, chunk_points, chunk_ids, chunk_len, chunk_next,
                                  marks, scratch, cell_side, cells_per_dim, n_buckets, radius2,
                                  h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds,
@@ -637,11 +649,21 @@ def train_step_kernel(points, values, n, x, t0, t1, t2, terminal, reward, alpha,
         for r in rs:
             reason_counts[r] += 1
     # Step 3: q_t with the neighbours and weights it used.
-    q_t, reason, idx, w = predict_kernel(points, values, n, x, use_grid, bucket_head,
-                                         chunk_points, chunk_ids, chunk_len, chunk_next, marks,
-                                         scratch, cell_side, cells_per_dim, n_buckets, radius2,
-                                         h2, min_points, rcond, q_min, q_max, use_ivh,
-                                         use_bounds, q_default, action_inputs)
+    usable, action, batch_q, batch_reasons, cand, cx, part = batch
+    if usable:
+        q_t = batch_q[action]
+        reason = batch_reasons[action]
+        if reason == OK:
+            idx, w = neighbors_and_weights(cand, cx, part, x[3], radius2, h2)
+        else:
+            idx, w = np.empty(0, dtype=np.int64), np.empty(0)
+    else:
+        q_t, reason, idx, w = predict_kernel(points, values, n, x, use_grid, bucket_head,
+                                             chunk_points, chunk_ids, chunk_len, chunk_next,
+                                             marks, scratch, cell_side, cells_per_dim,
+                                             n_buckets, radius2, h2, min_points, rcond, q_min,
+                                             q_max, use_ivh, use_bounds, q_default,
+                                             action_inputs)
     reason_counts[reason] += 1
     # Step 4: the new point.
     q_new = q_t + alpha * (reward + gamma * q_next - q_t)
