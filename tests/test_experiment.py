@@ -138,23 +138,57 @@ def test_grid_and_brute_force_give_the_same_eval_csv(tmp_path: Path):
     assert outputs[0] == outputs[1]
 
 
-@pytest.mark.parametrize(
-    "overrides",
-    [[], ["+experiment=smoke"], ["+experiment=report"], ["+sweep=default"],
-     ["+experiment=smoke", "+sweep=default"]],
-)  # fmt: skip
+PRESETS = {
+    # overrides: (phase1_rounds, phase2_rounds, max_steps, sweep params or None)
+    (): (30, 50, 2000, None),
+    ("+experiment=report",): (30, 50, 2000, None),
+    ("+experiment=smoke",): (4, 4, 300, None),
+    ("+experiment=no_supplied",): (0, 80, 2000, None),
+    ("+sweep=default",): (30, 50, 2000, {"seed": "range(0,10)"}),
+    ("+experiment=smoke", "+sweep=default"): (4, 4, 300, {"seed": "range(0,10)"}),
+    ("+sweep=ablation",): (
+        30, 50, 2000, {"agent.ivh": "true,false", "agent.q_bounds": "true,false",
+                       "seed": "range(0,10)"},
+    ),
+    ("+sweep=supplied",): (
+        30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("overrides", list(PRESETS), ids=lambda o: " ".join(o) or "default")
 def test_presets_compose(overrides):
+    phase1, phase2, max_steps, params = PRESETS[overrides]
     with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
-        config = OmegaConf.to_object(compose(config_name="config", overrides=overrides))
+        cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
+        config = OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))
     assert isinstance(config, TrainConfig)
-    if "+experiment=smoke" in overrides:
-        assert config.schedule.total == 8 and config.env.max_steps == 300
+    assert (config.schedule.phase1_rounds, config.schedule.phase2_rounds) == (phase1, phase2)
+    assert config.env.max_steps == max_steps
+    if params is None:
+        assert cfg.hydra.mode is None or cfg.hydra.mode.name == "RUN"
     else:
-        assert config.schedule.phase1_rounds == 30 and config.schedule.phase2_rounds == 50
-    if "+sweep=default" in overrides:
         assert cfg.hydra.mode.name == "MULTIRUN"
-        assert cfg.hydra.sweeper.params.seed == "range(0,10)"
+        assert OmegaConf.to_container(cfg.hydra.sweeper.params) == params
+
+
+def test_every_preset_file_is_tested():
+    conf = find_conf_dir()
+    files = {f"+{p.parent.name}={p.stem}" for group in ("experiment", "sweep")
+             for p in (conf / group).glob("*.yaml")}  # fmt: skip
+    assert files == {o for overrides in PRESETS for o in overrides}
+
+
+def test_supplied_sweep_runs_both_schedules(tmp_path: Path):
+    sweep_dir = tmp_path / "supplied"
+    run_cli("train", "+sweep=supplied", "hydra.sweeper.params.seed=0", "env.max_steps=100",
+            "eval.episodes=1", "eval.every=40", "hydra/launcher=basic",
+            f"hydra.sweep.dir={sweep_dir}")  # fmt: skip
+    phases = sorted(
+        tuple(pd.read_csv(job / "train.csv")["phase"].value_counts().sort_index())
+        for job in sweep_dir.iterdir() if job.name.isdigit()
+    )  # fmt: skip
+    assert phases == [(30, 50), (80,)]
 
 
 def test_train_help_lists_config_groups():
