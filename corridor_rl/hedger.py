@@ -219,6 +219,7 @@ class Hedger:
         if last is not None and last[0] == key and self.index.use_grid:
             return (True, action, *last[1:])
         return _NO_BATCH
+
     def _predict_args(self):
         c = self.config
         q_min, q_max = self.q_bounds

@@ -350,9 +350,9 @@ def _bin_of(p, g, action_inputs, radius2, reach):
 
 
 @njit(cache=True)
-def _binned(cx, cq, cp, keep, action_inputs, radius2, h2):
+def _binned(cx, cq, cp, keep, action_inputs, radius2, h2, use_bins):
     """Sort the kept candidates into bins (sums, first member, next member) and list the
-    off-grid ones; all in index order."""
+    off-grid ones (all of them without use_bins); all in index order."""
     n_act = action_inputs.shape[0]
     spacing, reach = action_reach(action_inputs, radius2)
     n_bins = n_act * (reach + 1) * (reach + 1)
@@ -365,7 +365,7 @@ def _binned(cx, cq, cp, keep, action_inputs, radius2, h2):
     for j in range(cp.shape[0]):
         if not keep[j]:
             continue
-        g = _group(cx[j, 3], action_inputs, spacing)
+        g = _group(cx[j, 3], action_inputs, spacing) if use_bins else -1
         if g < 0:
             off[n_off] = j
             n_off += 1
@@ -452,10 +452,8 @@ def lwr_predict(a, xa, x0, x1, x2, cx, cq, cp, action_inputs, radius2, h2, min_p
     xtwx = work[1]
     low = work[2]
     inv = work[3]
-    _fill_symmetric(xtx, t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10],
-                    t[11], t[12], t[13], t[14])
-    _fill_symmetric(xtwx, t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22], t[23], t[24],
-                    t[25], t[26], t[27], t[28], t[29])
+    _fill_symmetric(xtx, t, 0)
+    _fill_symmetric(xtwx, t, 15)
     # Step 2: M = (X'X)⁻¹ = inv'inv with inv = L⁻¹; singular when badly conditioned.
     if not _cholesky(xtx, low):
         return q_default, SINGULAR
@@ -490,23 +488,14 @@ def lwr_predict(a, xa, x0, x1, x2, cx, cq, cp, action_inputs, radius2, h2, min_p
 
 
 @njit(cache=True, inline="always")
-def _fill_symmetric(a, s00, s01, s02, s03, s04, s11, s12, s13, s14, s22, s23, s24, s33, s34,
-                    s44):
-    a[0, 0] = s00
-    a[0, 1] = a[1, 0] = s01
-    a[0, 2] = a[2, 0] = s02
-    a[0, 3] = a[3, 0] = s03
-    a[0, 4] = a[4, 0] = s04
-    a[1, 1] = s11
-    a[1, 2] = a[2, 1] = s12
-    a[1, 3] = a[3, 1] = s13
-    a[1, 4] = a[4, 1] = s14
-    a[2, 2] = s22
-    a[2, 3] = a[3, 2] = s23
-    a[2, 4] = a[4, 2] = s24
-    a[3, 3] = s33
-    a[3, 4] = a[4, 3] = s34
-    a[4, 4] = s44
+def _fill_symmetric(a, t, o):
+    """a = the symmetric 5×5 matrix whose upper triangle, row by row, is t[o:o+15]."""
+    k = o
+    for r in range(P):
+        for c in range(r, P):
+            a[r, c] = t[k]
+            a[c, r] = t[k]
+            k += 1
 
 
 @njit(cache=True)
@@ -545,7 +534,8 @@ def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, buck
                                        scratch, cell_side, cells_per_dim, n_buckets)
         cx, cq = _contiguous(points, values, cand)
         keep = np.ones(cand.shape[0], dtype=np.bool_)
-        sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2)
+        sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2,
+                                               True)
         for a in range(n_act):
             q[a], reasons[a] = lwr_predict(a, action_inputs[a], s0, s1, s2, cx, cq, part,
                                            action_inputs, radius2, h2, min_points, rcond,
@@ -573,20 +563,8 @@ def single_query(points, values, x, candidates, action_inputs, radius2, h2, min_
         da = cx[j, 3] - x[3]
         keep[j] = part[j] + da * da < radius2  # step 1: strictly closer than D
     spacing, _ = action_reach(action_inputs, radius2)
-    a = _group(x[3], action_inputs, spacing)
-    if a < 0:  # an off-grid query: every neighbour is summed on its own
-        for j in range(cand.shape[0]):
-            keep[j] = False
-    sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2)
-    if a < 0:
-        off = np.empty(cand.shape[0], dtype=np.int64)
-        n_off = 0
-        for j in range(cand.shape[0]):
-            da = cx[j, 3] - x[3]
-            if part[j] + da * da < radius2:
-                off[n_off] = j
-                n_off += 1
-        off = off[:n_off]
+    a = _group(x[3], action_inputs, spacing)  # -1 off the grid: every neighbour on its own
+    sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2, a >= 0)
     q, reason = lwr_predict(a, x[3], x[0], x[1], x[2], cx, cq, part, action_inputs, radius2,
                             h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default,
                             sums, first, nxt, off, reach, np.empty(NS), np.empty((5, P, P)))
