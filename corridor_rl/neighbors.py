@@ -2,15 +2,16 @@
 
 Both give exactly the same neighbour sets in the same (insertion) order, because both test every
 candidate with the same arithmetic, d² = ((dx₀² + dx₁²) + dx₂²) + dx₃² < D², and hand the kernels
-their candidates sorted by index. The grid only decides which points are looked at.
+their candidates sorted by index. Brute force tests every point for every query; the grid only
+decides which points are looked at.
 
-The grid covers the three state coordinates (d, w, θ) with cells of side ≥ D, so every point
-closer than D to a query lies in the cells within D of it (the cells have side ≥ D/2), whatever
-its action: one gathering serves all 12 actions of a batched query. Cells are hashed into a bounded
-table of buckets, so a tiny bandwidth needs no more memory than a large one. Each bucket keeps
-its points' coordinates in a chain of fixed-size chunks, so a query reads memory in runs; an
-insertion appends to its bucket's last chunk, O(1). The candidates of those buckets are put
-back in insertion order through a bitset over point indices, in O(candidates + n/64).
+The grid covers the three state coordinates (d, w, θ) with cells of side ≥ D/SUBDIV; every point
+closer than D to a query lies in a cell within D of it, whatever its action, so one gathering
+serves all 12 actions of a batched query. Cells are hashed into a bounded table of buckets, so a
+tiny bandwidth needs no more memory than a large one. Each bucket keeps its points' coordinates
+in a chain of fixed-size chunks, so a query reads memory in runs; an insertion appends to its
+bucket's last chunk, O(1). The candidates are put back in insertion order through a bitset over
+point indices, in O(candidates + n/64). The kernels themselves live in kernels.py.
 """
 
 from __future__ import annotations
