@@ -107,7 +107,7 @@ def eval_episode(
 
 def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
     """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then the
-    learned Q-function (hedger.npz) and summary.json last."""
+    learned Q-function (hedger.npz); returns the summary, which the caller writes last."""
     out_dir = Path(out_dir)
     start = time.perf_counter()
     streams = Streams.from_seed(cfg.seed)
