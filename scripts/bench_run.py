@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from bench_hedger import loaded_hedger
 from tqdm import tqdm
 
 from corridor_rl.config import EvalConfig, ScheduleConfig, TrainConfig
 from corridor_rl.experiment import run_experiment
-from corridor_rl.hedger import Hedger, HedgerConfig
+from corridor_rl.hedger import HedgerConfig
 
 CLI = [sys.executable, "-m", "corridor_rl.cli", "train"]
 LONG_ROUNDS = 1000
@@ -79,10 +80,7 @@ def replay_learner_cost(points: np.ndarray, values: np.ndarray, r_max: float, si
         costs = {}
         results = {}
         for kind in ("grid", "brute"):
-            agent = Hedger(HedgerConfig(index=kind), 12)
-            for x, q in zip(points[:size], values[:size], strict=True):
-                agent.add(x, float(q))
-            agent.r_max = r_max
+            agent = loaded_hedger(kind, points[:size], values[:size], r_max)
             out = []
             start = time.perf_counter()
             for j in range(size, size + k):

@@ -90,15 +90,20 @@ scenario = st.fixed_dictionaries(
 )
 
 
+def scenario_data(sc):
+    """A scenario's generator, radius D and points."""
+    rng = np.random.default_rng(sc["seed"])
+    radius = sc["bandwidth"] * math.sqrt(math.log(1 / sc["kappa"]))
+    return rng, radius, make_points(rng, sc["n"], radius, sc["shape"], sc["snap"])
+
+
 # -- NeighborIndex directly -----------------------------------------------------------------------
 
 
 @SETTINGS
 @given(scenario)
 def test_grid_and_brute_give_identical_neighbour_sets(sc):
-    rng = np.random.default_rng(sc["seed"])
-    radius = sc["bandwidth"] * math.sqrt(math.log(1 / sc["kappa"]))
-    pts = make_points(rng, sc["n"], radius, sc["shape"], sc["snap"])
+    rng, radius, pts = scenario_data(sc)
     grid, brute = NeighborIndex("grid", radius), NeighborIndex("brute", radius)
     for i, x in enumerate(pts):
         grid.insert(i, x)
@@ -116,9 +121,7 @@ def test_grid_and_brute_give_identical_neighbour_sets(sc):
 @SETTINGS
 @given(scenario)
 def test_neighbour_set_does_not_depend_on_insertion_order(sc):
-    rng = np.random.default_rng(sc["seed"])
-    radius = sc["bandwidth"] * math.sqrt(math.log(1 / sc["kappa"]))
-    pts = make_points(rng, sc["n"], radius, sc["shape"], sc["snap"])
+    rng, radius, pts = scenario_data(sc)
     order = rng.permutation(len(pts))
     a, b = NeighborIndex("grid", radius), NeighborIndex("grid", radius)
     for i in range(len(pts)):
@@ -192,9 +195,7 @@ def assert_same_prediction(pg, pb):
 @SETTINGS
 @given(scenario, st.booleans())
 def test_grid_and_brute_give_bitwise_equal_predictions(sc, bounds):
-    rng = np.random.default_rng(sc["seed"])
-    radius = sc["bandwidth"] * math.sqrt(math.log(1 / sc["kappa"]))
-    pts = make_points(rng, sc["n"], radius, sc["shape"], sc["snap"])
+    rng, radius, pts = scenario_data(sc)
     vals = rng.normal(0, 3, len(pts))
     grid, brute = twin_hedgers(sc, q_bounds=bounds)
     for x, q in zip(pts, vals, strict=True):
