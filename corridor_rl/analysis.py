@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
 from corridor_rl.checks import ConfigError
-from corridor_rl.config import PRESENTATION_KEYS, TrainConfig
+from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured_schema
 from corridor_rl.env import observe, optimal_steps
 
 EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
@@ -147,14 +147,16 @@ def load_run(path: Path) -> Run:
     summary = read_summary(path / "summary.json", config)
     eval_df = read_eval(path / "eval.csv", config)
     read_paths(path / "paths.csv", eval_df)  # checked now, so a bad run is skipped up front
-    read_agent_data(path / "hedger.npz")
+    if config.agent.name == "hedger":
+        read_agent_data(path / "hedger.npz")
     return Run(path, config, flat, summary, eval_df)
 
 
 def read_config(path: Path) -> tuple[TrainConfig, dict]:
     try:
         loaded = OmegaConf.load(path)
-        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), loaded)
+        agent = loaded.get("agent") if isinstance(loaded.get("agent"), dict | DictConfig) else {}
+        merged = OmegaConf.merge(structured_schema(agent.get("name", "hedger")), loaded)
         config = OmegaConf.to_object(merged)
         plain = OmegaConf.to_container(merged, resolve=True)
     except ConfigError as ex:
@@ -350,9 +352,6 @@ def bootstrap_ci(
     if samples.shape[0] < 2:
         nan = np.full(samples.shape[1:], np.nan)
         return nan, nan.copy()
-    rng = np.random.default_rng(seed)
-    # scipy >= 1.15 calls the generator `rng`; older versions `random_state`
-    seeding = {"rng": rng} if "rng" in _BOOTSTRAP_PARAMS else {"random_state": rng}
     result = stats.bootstrap(
         (samples,),
         np.mean,
@@ -361,12 +360,78 @@ def bootstrap_ci(
         n_resamples=n_resamples,
         confidence_level=confidence,
         method="percentile",
-        **seeding,
+        **_seeding(seed),
     )
     return np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
 
 
 _BOOTSTRAP_PARAMS = inspect.signature(stats.bootstrap).parameters
+
+
+def _seeding(seed: int) -> dict:
+    """stats.bootstrap's generator argument: `rng` in scipy >= 1.15, `random_state` before."""
+    rng = np.random.default_rng(seed)
+    return {"rng": rng} if "rng" in _BOOTSTRAP_PARAMS else {"random_state": rng}
+
+
+def iqm(samples, axis: int = -1) -> np.ndarray:
+    """The interquartile mean (rliable's IQM, Agarwal et al. 2021): the mean of the middle
+    half, i.e. the 25%-trimmed mean."""
+    return stats.trim_mean(samples, 0.25, axis=axis)
+
+
+def iqm_ci(samples, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
+           seed: int = CI_SEED) -> tuple[float, float]:  # fmt: skip
+    """The percentile-bootstrap interval of the IQM of 1-D samples, from a seeded generator."""
+    samples = np.asarray(samples, dtype=np.float64)
+    if len(samples) < 2:
+        return math.nan, math.nan
+    result = stats.bootstrap(
+        (samples,),
+        iqm,
+        vectorized=True,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        **_seeding(seed),
+    )
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+
+
+def probability_of_improvement(x, y) -> float:
+    """P(X < Y) + ½·P(X = Y) over all pairs of seeds: how likely a run of X needs fewer steps
+    than a run of Y (rliable's probability of improvement, with fewer steps the better score).
+    Mann-Whitney's U of (y, x) counts exactly those pairs."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    u = stats.mannwhitneyu(y, x, alternative="two-sided").statistic
+    return float(u) / (len(x) * len(y))
+
+
+def _pairwise_improvement(x, y, axis=-1):
+    """probability_of_improvement over the last axis, for many resamples at once."""
+    x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
+    diff = y[..., None, :] - x[..., :, None]
+    return ((diff > 0) + 0.5 * (diff == 0)).mean(axis=(-2, -1))
+
+
+def improvement_ci(x, y, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
+                   seed: int = CI_SEED) -> tuple[float, float]:  # fmt: skip
+    """Percentile-bootstrap interval of the probability of improvement, each arm's seeds
+    resampled on their own (independent runs), from a seeded generator."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 2 or len(y) < 2:
+        return math.nan, math.nan
+    result = stats.bootstrap(
+        (x, y),
+        _pairwise_improvement,
+        vectorized=True,
+        paired=False,
+        n_resamples=n_resamples,
+        confidence_level=confidence,
+        method="percentile",
+        **_seeding(seed),
+    )
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def steps_table(group: Group) -> pd.DataFrame:
@@ -405,12 +470,16 @@ def summarize(groups: list[Group]) -> pd.DataFrame:
     final_steps is the mean over seeds of each seed's mean over its last three evaluations,
     with a 95% bootstrap interval; round_within_1.5x is the median over seeds of the first
     round at which steps to goal is at most 1.5x the optimum (inf when more than half the seeds
-    never got there); success_rate is over every evaluation episode of every seed."""
+    never got there); success_rate is over every evaluation episode of every seed.
+    final_steps_iqm is the interquartile mean over seeds with its bootstrap interval;
+    worst_ratio is the worst seed's final steps over the optimum; seeds_goal_late counts the
+    seeds whose every evaluation episode after the middle round reached the goal."""
     rows = []
     for group in groups:
         table = steps_table(group)
-        final = table.iloc[:, -FINAL_EVALS:].mean(axis=1).to_numpy()
+        final = final_steps(group)
         low, high = bootstrap_ci(final)
+        iqm_low, iqm_high = iqm_ci(final)
         optimum = group.optimal_steps
         reached = table.apply(first_round_within, axis=1, limit=NEAR_OPTIMAL * optimum)
         episodes = pd.concat([run.eval for run in group.runs])
@@ -423,12 +492,51 @@ def summarize(groups: list[Group]) -> pd.DataFrame:
                 "final_steps_high": float(high),
                 "optimal_steps": optimum,
                 "final_ratio": float(final.mean()) / optimum,
+                "final_steps_iqm": float(iqm(final)),
+                "final_steps_iqm_low": iqm_low,
+                "final_steps_iqm_high": iqm_high,
+                "median_ratio": float(np.median(final)) / optimum,
+                "worst_ratio": float(final.max()) / optimum,
+                "seeds_goal_late": seeds_reaching_goal_late(group),
                 "round_within_1.5x": float(np.median(reached.to_numpy())),
                 "seeds_within_1.5x": int(np.isfinite(reached.to_numpy()).sum()),
                 "success_rate": float(episodes["success"].mean()),
             }
         )
     return pd.DataFrame(rows)
+
+
+def final_steps(group: Group) -> np.ndarray:
+    """Each seed's final steps to goal: the mean over its last FINAL_EVALS evaluations."""
+    return steps_table(group).iloc[:, -FINAL_EVALS:].mean(axis=1).to_numpy()
+
+
+def seeds_reaching_goal_late(group: Group) -> int:
+    """Seeds whose every evaluation episode after the middle of training reached the goal."""
+    half = group.config.schedule.total / 2
+    late = [run.eval[run.eval["round"] > half]["success"].all() for run in group.runs]
+    return int(sum(late))
+
+
+def improvements(groups: list[Group]) -> pd.DataFrame:
+    """improvement.csv: for every ordered pair of groups, the probability that a seed of the
+    first needs fewer final steps than a seed of the second, with its bootstrap interval."""
+    finals = {g.label: final_steps(g) for g in groups}
+    rows = []
+    for a, x in finals.items():
+        for b, y in finals.items():
+            if a != b:
+                low, high = improvement_ci(x, y)
+                rows.append(
+                    {
+                        "group": a,
+                        "against": b,
+                        "p_fewer_steps": probability_of_improvement(x, y),
+                        "p_low": low,
+                        "p_high": high,
+                    }
+                )
+    return pd.DataFrame(rows, columns=["group", "against", "p_fewer_steps", "p_low", "p_high"])
 
 
 def markdown_table(summary: pd.DataFrame) -> str:

@@ -10,14 +10,26 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import dataclass, field
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from corridor_rl.checks import config_error_from, is_int, is_number, require, unknown_key
+from corridor_rl.controllers import ControllerConfig
 from corridor_rl.env import CorridorEnv, check_arguments
 from corridor_rl.hedger import HedgerConfig
+from corridor_rl.tabular import TabularConfig
+
+# The `agent` group: each kind its own dataclass, chosen by `agent=NAME` (conf/agent/NAME.yaml).
+AGENT_CONFIGS = {"hedger": HedgerConfig, "tabular": TabularConfig, "controller": ControllerConfig}
+
+
+def agent_config_class(name) -> type:
+    """The dataclass of `agent.name`; runs written before there were several kinds are HEDGER."""
+    require(name in AGENT_CONFIGS, "agent.name", name, f"must be one of {', '.join(AGENT_CONFIGS)}")
+    return AGENT_CONFIGS[name]
 
 
 @dataclass
@@ -121,7 +133,8 @@ class TrainConfig:
     """Everything one run needs. `seed` fixes every random draw."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
-    agent: HedgerConfig = field(default_factory=HedgerConfig)
+    # Any of AGENT_CONFIGS; typed `Any` so that `agent=tabular` can replace the default kind.
+    agent: Any = field(default_factory=HedgerConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -131,6 +144,12 @@ class TrainConfig:
 
     def __post_init__(self):
         require(is_int(self.seed) and self.seed >= 0, "seed", self.seed, "must be an integer >= 0")
+        require(
+            isinstance(self.agent, tuple(AGENT_CONFIGS.values())),
+            "agent",
+            type(self.agent).__name__,
+            f"must be one of {', '.join(AGENT_CONFIGS)} (choose with agent=NAME)",
+        )
 
 
 # Keys that say how a run is shown or resumed, not what it computes.
@@ -158,9 +177,25 @@ def _reject_unknown(raw: dict, schema: type, prefix: str) -> None:
     for key, value in raw.items():
         if key not in hints:
             raise unknown_key(f"{prefix}{key}", value, schema)
-        if dataclasses.is_dataclass(hints[key]) and isinstance(value, dict):
-            _reject_unknown(value, hints[key], prefix=f"{prefix}{key}.")
+        child = hints[key]
+        if child is Any and schema is TrainConfig and key == "agent" and isinstance(value, dict):
+            child = agent_config_class(value.get("name", "hedger"))
+        if dataclasses.is_dataclass(child) and isinstance(value, dict):
+            _reject_unknown(value, child, prefix=f"{prefix}{key}.")
+
+
+def structured_schema(agent_name: str = "hedger") -> DictConfig:
+    """TrainConfig as an OmegaConf schema whose `agent` node is the dataclass of that kind."""
+    schema = OmegaConf.structured(TrainConfig)
+    schema.agent = OmegaConf.structured(agent_config_class(agent_name))
+    return schema
 
 
 def register_configs() -> None:
-    ConfigStore.instance().store(name="base_config", node=TrainConfig)
+    """base_config for config.yaml, base_<kind> for each file of conf/agent/."""
+    store = ConfigStore.instance()
+    base = OmegaConf.structured(TrainConfig)
+    base.agent = "???"  # filled by the agent group's choice
+    store.store(name="base_config", node=base)
+    for name, schema in AGENT_CONFIGS.items():
+        store.store(group="agent", name=f"base_{name}", node=schema)

@@ -12,10 +12,12 @@ import numpy as np
 from tqdm import tqdm
 
 from corridor_rl.config import TrainConfig
+from corridor_rl.controllers import ControllerConfig, FixedController
 from corridor_rl.env import CorridorEnv, optimal_steps
-from corridor_rl.hedger import Hedger
+from corridor_rl.hedger import REASONS, Hedger, HedgerConfig
 from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
 from corridor_rl.results import CsvLog
+from corridor_rl.tabular import TabularConfig, TabularQ
 
 EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
 TRAIN_COLUMNS = (
@@ -26,6 +28,7 @@ TRAIN_COLUMNS = (
     "return",
     "training_points",
     "fallbacks",
+    *(f"fallback_{reason}" for reason in REASONS[1:]),
     "wall_s",
 )
 PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
@@ -60,21 +63,47 @@ class Streams:
         )
 
 
+Agent = Hedger | TabularQ | FixedController
+
+
+def make_agent(cfg: TrainConfig, geometry) -> Agent:
+    """The agent that `agent=` chose: HEDGER (the default), a Q table, or a fixed controller."""
+    if isinstance(cfg.agent, HedgerConfig):
+        return Hedger(cfg.agent, cfg.env.n_actions)
+    if isinstance(cfg.agent, TabularConfig):
+        return TabularQ(cfg.agent, cfg.env.n_actions)
+    if isinstance(cfg.agent, ControllerConfig):
+        return FixedController(cfg.agent, geometry)
+    raise TypeError(f"no agent for {type(cfg.agent).__name__}")
+
+
+def greedy_choice(agent: Agent, obs, pose, rng: np.random.Generator) -> int:
+    """What an evaluation does when it does not explore: the greedy action of a learner, or
+    the fixed controller's own choice."""
+    if isinstance(agent, FixedController):
+        return agent.act(pose, rng)
+    return greedy_action(agent.q_values(obs), rng)
+
+
 def train_episode(
-    env: CorridorEnv, agent: Hedger, supplied: bool, epsilon: float, rng: np.random.Generator
+    env: CorridorEnv, agent: Agent, supplied: bool, epsilon: float, rng: np.random.Generator
 ) -> Episode:
     """One training round from the start pose: the learner learns from every transition."""
     obs, info = env.reset()
     ret, steps = 0.0, 0
+    learns = not isinstance(agent, FixedController)
     while True:
         pose = info["pose"]
-        if supplied:
+        if not learns:
+            action = agent.act(pose, rng)
+        elif supplied:
             action = supplied_action(pose[2], env.geometry, rng)
         else:
             action = epsilon_greedy_action(agent.q_values(obs), epsilon, rng)
         action = avoid_bump(action, pose, env.geometry, rng)  # the action actually taken
         next_obs, reward, terminated, truncated, info = env.step(action)
-        agent.update(obs, action, reward, next_obs, terminated)
+        if learns:
+            agent.update(obs, action, reward, next_obs, terminated)
         ret += reward
         steps += 1
         obs = next_obs
@@ -83,7 +112,7 @@ def train_episode(
 
 
 def eval_episode(
-    env: CorridorEnv, agent: Hedger, noise: float, rng: np.random.Generator, record: bool
+    env: CorridorEnv, agent: Agent, noise: float, rng: np.random.Generator, record: bool
 ) -> Episode:
     """Greedy control with action noise; nothing is learned."""
     obs, info = env.reset()
@@ -94,7 +123,7 @@ def eval_episode(
         if rng.random() < noise:
             action = int(rng.integers(env.n_actions))
         else:
-            action = greedy_action(agent.q_values(obs), rng)
+            action = greedy_choice(agent, obs, pose, rng)
         action = avoid_bump(action, pose, env.geometry, rng)
         obs, reward, terminated, truncated, info = env.step(action)
         ret += reward
@@ -114,7 +143,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env, eval_env = cfg.env.make(), cfg.env.make()
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
-    agent = Hedger(cfg.agent, cfg.env.n_actions)
+    agent = make_agent(cfg, train_env.geometry)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
         range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
@@ -147,7 +176,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         evaluate(0)
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
-            fallbacks_before = int(agent.reason_counts[1:].sum())
+            reasons_before = agent.reason_counts.copy()
             ep = train_episode(train_env, agent, phase == 1, cfg.policy.epsilon, streams.policy)
             train_log.write(
                 (
@@ -157,7 +186,8 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     int(ep.success),
                     ep.ret,
                     agent.n,
-                    int(agent.reason_counts[1:].sum()) - fallbacks_before,
+                    int((agent.reason_counts - reasons_before)[1:].sum()),
+                    *(int(c) for c in (agent.reason_counts - reasons_before)[1:]),
                     round(time.perf_counter() - start, 6),
                 )
             )
@@ -167,8 +197,9 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
             bar.update()
     bar.close()
 
-    save_agent(agent, out_dir / "hedger.npz")
+    save_agent(agent, out_dir)
     summary = {
+        "agent": cfg.agent.name,
         "rounds": schedule.total,
         "seed": cfg.seed,
         "final_steps": float(np.mean(last_eval_steps)),
@@ -182,10 +213,15 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     return summary
 
 
-def save_agent(agent: Hedger, path: Path) -> None:
-    """What the Q-value map needs: the training set and the reward range seen."""
+def save_agent(agent: Agent, out_dir: Path) -> None:
+    """What the Q-value map needs: HEDGER's training set and the reward range seen
+    (hedger.npz), or the Q table (tabular.npz); a fixed controller has nothing to save."""
+    if isinstance(agent, TabularQ):
+        np.savez_compressed(out_dir / "tabular.npz", table=agent.table)
+    if not isinstance(agent, Hedger):
+        return
     np.savez_compressed(
-        path,
+        out_dir / "hedger.npz",
         points=agent.points,
         values=agent.values,
         reward_range=np.array([agent.r_min, agent.r_max]),

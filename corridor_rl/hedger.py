@@ -30,6 +30,7 @@ N_INPUTS = 4  # (d, w, θ, a)
 class HedgerConfig:
     """The `agent` config group: HEDGER's settings (SPEC.md section 3), checked on creation."""
 
+    name: str = "hedger"
     alpha: float = 0.2
     gamma: float = 0.99
     bandwidth: float = 0.06
@@ -42,6 +43,7 @@ class HedgerConfig:
     index: str = "grid"
 
     def __post_init__(self):
+        require(self.name == "hedger", "agent.name", self.name, "must be hedger here (agent=NAME)")
         require(
             is_number(self.alpha) and 0 < self.alpha <= 1,
             "agent.alpha",

@@ -74,7 +74,10 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
         raise an.PlotError(f"{out}: exists and is not a directory (--out)")
     representative = groups[0].runs[0]  # the lowest seed of the first group
     paths = an.load_paths(representative)
-    qmap = an.q_map(representative)
+    # The Q map needs HEDGER's training set: the lowest seed of the first HEDGER group, if any.
+    learners = [g.runs[0] for g in groups if g.config.agent.name == "hedger"]
+    qmap_run = learners[0] if learners else None
+    qmap = an.q_map(qmap_run) if qmap_run is not None else None
     summary = an.summarize(groups)
     curves = {g.label: an.learning_curve(g) for g in groups}
 
@@ -107,8 +110,11 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
         paths, representative.eval, env, title=f"Evaluation paths early and late ({who})"
     )
     figures["paths"] = axes[0].figure
-    ax = pl.plot_q_map(qmap, env, title=f"Learned value at the end of training ({who})")
-    figures["q_map"] = ax.figure
+    if qmap is not None:
+        label = groups[[g.runs[0] for g in groups].index(qmap_run)].label
+        qwho = f"seed {qmap_run.seed}" + (f", {label}" if label != "default" else "")
+        ax = pl.plot_q_map(qmap, env, title=f"Learned value at the end of training ({qwho})")
+        figures["q_map"] = ax.figure
 
     written = []
     try:
@@ -116,6 +122,9 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
             written.append(pl.save(fig, out / f"{name}.{fmt}"))
         summary.to_csv(out / "summary.csv", index=False)
         written.append(out / "summary.csv")
+        if len(groups) > 1:
+            an.improvements(groups).to_csv(out / "improvement.csv", index=False)
+            written.append(out / "improvement.csv")
     except OSError as ex:
         raise an.PlotError(f"{out}: cannot write ({an.one_line(ex)})") from None
     return written, an.markdown_table(summary)

@@ -130,7 +130,7 @@ def expected_summary(root: Path) -> pd.DataFrame:
     """summary.csv's numbers, computed here straight from the files with pandas."""
     rows = []
     for bw in BANDWIDTHS:
-        finals, firsts, episodes = [], [], []
+        finals, firsts, episodes, late = [], [], [], 0
         for seed in SEEDS:
             run = root / f"bw{bw}" / f"seed{seed}"
             ev = pd.read_csv(run / "eval.csv")
@@ -140,6 +140,7 @@ def expected_summary(root: Path) -> pd.DataFrame:
             within = per_eval[per_eval <= 1.5 * optimum]
             firsts.append(within.index[0] if len(within) else math.inf)
             episodes.append(ev)
+            late += int(ev[ev["round"] > 8]["success"].all())  # 8 = half of 12 + 4 rounds
         finals = np.array(finals)
         low, high = bootstrap_by_hand(finals)
         rows.append(
@@ -151,6 +152,14 @@ def expected_summary(root: Path) -> pd.DataFrame:
                 "final_steps_high": high,
                 "optimal_steps": float(optimum),
                 "final_ratio": finals.mean() / optimum,
+                # Two seeds: the 25%-trimmed mean trims nothing, and every resample's IQM is
+                # its mean, so the IQM and its band are the mean's.
+                "final_steps_iqm": finals.mean(),
+                "final_steps_iqm_low": low,
+                "final_steps_iqm_high": high,
+                "median_ratio": np.median(finals) / optimum,
+                "worst_ratio": finals.max() / optimum,
+                "seeds_goal_late": late,
                 "round_within_1.5x": float(np.median(firsts)),
                 "seeds_within_1.5x": int(np.isfinite(firsts).sum()),
                 "success_rate": pd.concat(episodes)["success"].mean(),

@@ -1,4 +1,8 @@
 # HEDGER (SPEC.md section 3). index: grid (fast) or brute (the reference).
+defaults:
+  - base_hedger
+  - _self_
+
 alpha: 0.2
 gamma: 0.99
 bandwidth: 0.06

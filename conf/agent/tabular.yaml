@@ -1,0 +1,5 @@
+# Tabular Q-learning over a uniform grid of (d, w, θ): the plain baseline (corridor_rl/tabular.py).
+# Keys and defaults: TabularConfig (alpha, gamma, bins_d, bins_w, bins_theta, q_init).
+defaults:
+  - base_tabular
+  - _self_

@@ -1,0 +1,160 @@
+"""The search behind `conf/experiment/tuned.yaml`: random search, then successive halving.
+
+HEDGER's settings (α, γ, h, κ, k), the exploration rate ε and the phase split (80 rounds in all)
+are drawn from a seeded generator; every candidate runs the default experiment's protocol on the
+search seeds 0-19 only (the tuned preset is reported on seeds 20-39, which this never sees):
+
+  stage 1: N_CANDIDATES candidates on seeds 0-3
+  stage 2: the best STAGE2 of them on seeds 0-9
+  stage 3: the best STAGE3 of those on seeds 0-19
+
+A candidate's score is the median over seeds of its final steps to goal as a ratio to the optimum
+(final steps = mean of the last three evaluations, as `corridor-rl plot` defines it), plus a
+penalty for every seed that misses the goal in an evaluation after round 40. Every run's result
+goes to outputs/tune/trials.csv, so each number in docs/tuning.md traces back to a config and seed.
+
+    .venv/bin/python scripts/tune.py            # about 25 minutes on 2 cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from corridor_rl.analysis import FINAL_EVALS
+from corridor_rl.config import PolicyConfig, ScheduleConfig, TrainConfig
+from corridor_rl.experiment import run_experiment
+from corridor_rl.hedger import HedgerConfig
+
+SEARCH_SEED = 2026
+N_CANDIDATES = 64
+STAGES = ((N_CANDIDATES, range(0, 4)), (16, range(0, 10)), (5, range(0, 20)))
+ROUNDS = 80
+LATE_ROUND = 40  # a tuned learner must reach the goal in every evaluation after this round
+OPTIMUM = 71
+
+
+def report_settings() -> dict:
+    """The report's settings as a candidate (the config defaults)."""
+    a, p, s = HedgerConfig(), PolicyConfig(), ScheduleConfig()
+    return {
+        "alpha": a.alpha,
+        "gamma": a.gamma,
+        "bandwidth": a.bandwidth,
+        "kappa": a.kappa,
+        "min_points": a.min_points,
+        "epsilon": p.epsilon,
+        "phase1_rounds": s.phase1_rounds,
+    }
+
+
+def draw_candidate(rng: np.random.Generator) -> dict:
+    """One point of the search space; ranges cover the report's settings and the quick sweep
+    that found larger α, slightly smaller h and less exploration better."""
+    return {
+        "alpha": round(float(rng.uniform(0.3, 1.0)), 3),
+        "gamma": float(rng.choice([0.95, 0.97, 0.98, 0.99, 0.995])),
+        "bandwidth": round(float(rng.uniform(0.045, 0.085)), 4),
+        "kappa": round(float(np.exp(rng.uniform(np.log(0.002), np.log(0.05)))), 4),
+        "min_points": int(rng.choice([5, 6, 8, 10])),
+        "epsilon": round(float(rng.uniform(0.0, 0.15)), 3),
+        "phase1_rounds": int(rng.choice([5, 10, 20, 30, 40])),
+    }
+
+
+def config_of(candidate: dict, seed: int) -> TrainConfig:
+    agent_keys = ("alpha", "gamma", "bandwidth", "kappa", "min_points")
+    return TrainConfig(
+        agent=HedgerConfig(**{k: candidate[k] for k in agent_keys}),
+        policy=PolicyConfig(epsilon=candidate["epsilon"]),
+        schedule=ScheduleConfig(
+            phase1_rounds=candidate["phase1_rounds"],
+            phase2_rounds=ROUNDS - candidate["phase1_rounds"],
+        ),
+        seed=seed,
+        progress=False,
+    )
+
+
+def run_trial(job: tuple[int, dict, int]) -> dict:
+    """One candidate on one seed: its final ratio and whether it failed late."""
+    cid, candidate, seed = job
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = run_experiment(config_of(candidate, seed), Path(tmp))
+        evals = pd.read_csv(Path(tmp) / "eval.csv")
+    per_round = evals.groupby("round")["steps"].mean()
+    final = float(per_round.iloc[-FINAL_EVALS:].mean())
+    late = evals[evals["round"] > LATE_ROUND]
+    return {
+        "candidate": cid,
+        "seed": seed,
+        **candidate,
+        "final_steps": final,
+        "ratio": final / OPTIMUM,
+        "late_failures": int((late["success"] == 0).sum()),
+        "wall_s": summary["wall_s"],
+    }
+
+
+def score(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per candidate: median ratio + 0.1 per seed with a late failure (lower is better)."""
+    g = trials.groupby("candidate")
+    table = pd.DataFrame(
+        {
+            "seeds": g["seed"].count(),
+            "median_ratio": g["ratio"].median(),
+            "worst_ratio": g["ratio"].max(),
+            "seeds_failing_late": g["late_failures"].apply(lambda s: int((s > 0).sum())),
+        }
+    )
+    table["score"] = table["median_ratio"] + 0.1 * table["seeds_failing_late"]
+    return table.sort_values("score")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("outputs/tune"))
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(SEARCH_SEED)
+    candidates = {0: report_settings()}
+    candidates.update({i: draw_candidate(rng) for i in range(1, N_CANDIDATES)})
+    trials = pd.DataFrame()
+    alive = list(candidates)
+    with Pool(args.jobs) as pool:
+        for stage, (keep, seeds) in enumerate(STAGES, start=1):
+            ranked = score(trials) if len(trials) else None
+            if ranked is not None:
+                alive = [c for c in ranked.index if c in alive][:keep]
+            done = set(zip(trials.get("candidate", []), trials.get("seed", []), strict=True))
+            jobs = [(c, candidates[c], s) for c in alive for s in seeds if (c, s) not in done]
+            rows = list(
+                tqdm(
+                    pool.imap_unordered(run_trial, jobs),
+                    total=len(jobs),
+                    desc=f"stage {stage}: {len(alive)} candidates x {len(seeds)} seeds",
+                )
+            )
+            trials = pd.concat([trials, pd.DataFrame(rows)], ignore_index=True)
+            trials.sort_values(["candidate", "seed"]).to_csv(args.out / "trials.csv", index=False)
+    ranked = score(trials[trials["candidate"].isin(alive)])
+    best = int(ranked.index[0])
+    (args.out / "best.json").write_text(json.dumps(candidates[best], indent=2) + "\n")
+    ranked.join(pd.DataFrame(candidates).T).to_csv(args.out / "finalists.csv")
+    print(ranked.join(pd.DataFrame(candidates).T).to_string())
+    print(f"best candidate {best}: {json.dumps(candidates[best])}")
+    if not math.isfinite(ranked["score"].iloc[0]):
+        raise SystemExit("no candidate finished")
+
+
+if __name__ == "__main__":
+    main()
