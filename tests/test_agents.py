@@ -42,9 +42,8 @@ def test_scripted_action_by_hand(x, y, heading_deg, expected):
 
 
 def test_scripted_action_ties_go_to_the_smaller_turn():
-    # Bearing 90; from heading 75 the lattice headings 105 (action 0, turn 30) and 75 + 360 - 30
-    # = 45?  No: 75 + 30k. Closest to 90 are 75 + 30 = 105 and 75 + 360 = 75 (k=12): both 15 off.
-    # The 360-degree turn (straight on, turn angle 0) is the smaller turn.
+    # Bearing 90; from heading 75 the closest lattice headings are 105 (action 0, a 30-degree
+    # turn) and 75 (action 11, straight on), both 15 off: straight on is the smaller turn.
     assert scripted_action(150.0, 40.0, 75.0 * DEG, Geometry()) == 11
     # From heading 105: 75 (turn -30, action 10) and 105 (straight, action 11) tie; straight wins.
     assert scripted_action(150.0, 40.0, 105.0 * DEG, Geometry()) == 11
