@@ -3,7 +3,7 @@ PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: setup run smoke test soak lint bench clean
+.PHONY: setup run smoke test soak lint bench study clean
 
 setup: $(VENV_STAMP)
 
@@ -35,6 +35,10 @@ lint: setup
 
 bench: setup
 	$(PY) scripts/bench.py
+
+# The study (docs/study.md): every sweep of conf/sweep/ it names, 20 seeds each, then the report.
+study: setup
+	$(PY) scripts/study.py
 
 clean:
 	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache

@@ -542,21 +542,25 @@ def improvements(groups: list[Group]) -> pd.DataFrame:
 def markdown_table(summary: pd.DataFrame) -> str:
     """The summary as a short Markdown table for the terminal."""
     header = (
-        "| group | seeds | final steps to goal (95% CI) | optimum | × optimum "
+        "| group | seeds | final steps to goal (95% CI) | IQM (95% CI) | optimum | × optimum "
         "| round within 1.5× optimum (median) | goal reached |"
     )
-    lines = [header, "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [header, "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for row in summary.to_dict("records"):
         ci = ""
         if math.isfinite(row["final_steps_low"]):
             ci = f" [{row['final_steps_low']:.1f}, {row['final_steps_high']:.1f}]"
+        iqm_ci_text = ""
+        if math.isfinite(row["final_steps_iqm_low"]):
+            iqm_ci_text = f" [{row['final_steps_iqm_low']:.1f}, {row['final_steps_iqm_high']:.1f}]"
         within = row["round_within_1.5x"]
         reached = f"{within:g}" if math.isfinite(within) else "never"
         if row["seeds"] > 1:
             reached += f" ({row['seeds_within_1.5x']} of {row['seeds']} seeds get there)"
         lines.append(
             f"| {row['group']} | {row['seeds']} | {row['final_steps']:.1f}{ci} "
-            f"| {row['optimal_steps']:g} | {row['final_ratio']:.2f} | {reached} "
+            f"| {row['final_steps_iqm']:.1f}{iqm_ci_text} | {row['optimal_steps']:g} "
+            f"| {row['final_ratio']:.2f} | {reached} "
             f"| {row['success_rate']:.0%} |"
         )
     return "\n".join(lines)

@@ -29,6 +29,7 @@ TRAIN_COLUMNS = (
     "training_points",
     "fallbacks",
     *(f"fallback_{reason}" for reason in REASONS[1:]),
+    "predictions",
     "wall_s",
 )
 PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
@@ -188,6 +189,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     agent.n,
                     int((agent.reason_counts - reasons_before)[1:].sum()),
                     *(int(c) for c in (agent.reason_counts - reasons_before)[1:]),
+                    int((agent.reason_counts - reasons_before).sum()),
                     round(time.perf_counter() - start, 6),
                 )
             )

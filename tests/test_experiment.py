@@ -53,6 +53,15 @@ def test_smoke_run_writes_every_output(smoke_run: Path):
     # Every step adds one training point.
     assert list(train["training_points"]) == list(train["steps"].cumsum())
     assert train["wall_s"].is_monotonic_increasing
+    # The reasons add up to the fallbacks; 13 predictions per training step (Algorithm 2's 12
+    # for q' and 1 for q_t), of which a terminal step makes only the one for q_t.
+    reasons = [f"fallback_{r}" for r in ("too_few", "singular", "outside_hull", "out_of_bounds")]
+    assert (train[reasons].sum(axis=1) == train["fallbacks"]).all()
+    assert (train["predictions"] == 13 * train["steps"] - 12 * train["success"]).all()
+    summary_reasons = json.loads((smoke_run / "summary.json").read_text())["fallbacks"]
+    assert [int(train[f"fallback_{r}"].sum()) for r in summary_reasons] == list(
+        summary_reasons.values()
+    )
 
     paths = pd.read_csv(smoke_run / "paths.csv")
     assert tuple(paths.columns) == PATH_COLUMNS
@@ -148,7 +157,19 @@ PRESETS = {
     ("+experiment=smoke", "+sweep=default"): (4, 4, 300, {"seed": "range(0,10)"}),
     ("+sweep=ablation",): (
         30, 50, 2000, {"agent.ivh": "true,false", "agent.q_bounds": "true,false",
-                       "seed": "range(0,10)"},
+                       "seed": "range(0,20)"},
+    ),
+    ("+sweep=phases",): (
+        30, 50, 2000, {"schedule": "{phase1_rounds:0,phase2_rounds:80},"
+                       "{phase1_rounds:10,phase2_rounds:70},{phase1_rounds:30,phase2_rounds:50},"
+                       "{phase1_rounds:50,phase2_rounds:30}", "seed": "range(0,20)"},
+    ),
+    ("+sweep=controllers",): (
+        30, 50, 2000, {"agent": "controller", "agent.controller": "supplied,scripted",
+                       "seed": "range(0,20)"},
+    ),
+    ("+sweep=tabular",): (
+        30, 50, 2000, {"agent": "tabular", "agent.bins_d": "8,16", "seed": "range(0,20)"},
     ),
     ("+sweep=supplied",): (
         30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},

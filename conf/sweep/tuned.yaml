@@ -1,0 +1,9 @@
+# @package _global_
+# The tuned preset (conf/experiment/tuned.yaml, found by scripts/tune.py on seeds 0-19) on
+# seeds 20-39, which the search never saw.
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      +experiment: tuned
+      seed: range(20,40)

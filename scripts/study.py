@@ -1,0 +1,447 @@
+"""`make study`: does the report's conclusion hold, and how close to the optimum can HEDGER get?
+
+Runs every sweep of the study (conf/sweep/*.yaml, 20 seeds each, on every core through Hydra's
+joblib launcher), draws each with `corridor-rl plot`, and writes docs/study.md: one section per
+claim, with its tables (mean and IQM with 95% bootstrap intervals, probability of improvement),
+its figures and the commands behind them. Runs already complete with the same config are kept
+(resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
+
+    .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import plateau  # noqa: E402
+
+from corridor_rl import analysis as an  # noqa: E402
+from corridor_rl import plotting as pl  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+RUNS = ROOT / "outputs" / "study"
+DOCS = ROOT / "docs"
+FIGURES = DOCS / "study"
+REPORT = DOCS / "study.md"
+CLI = [sys.executable, "-m", "corridor_rl.cli"]
+
+
+@dataclass
+class Sweep:
+    """One `corridor-rl train +sweep=NAME` of the study, and how to name its groups."""
+
+    name: str
+    what: str
+
+    @property
+    def runs(self) -> Path:
+        return RUNS / self.name
+
+    @property
+    def command(self) -> str:
+        return f"corridor-rl train +sweep={self.name} hydra.sweep.dir=outputs/study/{self.name}"
+
+    @property
+    def plot_command(self) -> str:
+        return f"corridor-rl plot outputs/study/{self.name} --out docs/study/{self.name}"
+
+
+SWEEPS = [
+    Sweep("ablation", "safe approximation on and off"),
+    Sweep("phases", "phase splits"),
+    Sweep("controllers", "fixed controllers"),
+    Sweep("tabular", "tabular Q-learning"),
+    Sweep("tuned", "the tuned preset on unseen seeds"),
+]
+
+
+# -- running --------------------------------------------------------------------------------
+def run_sweep(sweep: Sweep) -> float:
+    """Run the sweep (skipping completed jobs) and plot it; returns the wall time in seconds."""
+    start = time.perf_counter()
+    sweep.runs.mkdir(parents=True, exist_ok=True)
+    log = sweep.runs.parent / f"{sweep.name}.log"
+    with open(log, "w") as out:
+        subprocess.run(
+            [*CLI, "train", f"+sweep={sweep.name}", f"hydra.sweep.dir={sweep.runs}",
+             "hydra/launcher=joblib", "progress=false", "resume=true"],
+            check=True, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+        )  # fmt: skip
+        subprocess.run(
+            [*CLI, "plot", str(sweep.runs), "--out", str(FIGURES / sweep.name)],
+            check=True, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+        )  # fmt: skip
+    return time.perf_counter() - start
+
+
+def groups_of(sweep: Sweep) -> list[an.Group]:
+    runs, _ = an.load_runs(sweep.runs)
+    groups, _ = an.group_runs(runs)
+    return groups
+
+
+# -- naming groups ----------------------------------------------------------------------------
+def arm_name(group: an.Group) -> str:
+    """A reader's name for a group: what it is, not which keys differ."""
+    c = group.config
+    kind = c.agent.name
+    if kind == "controller":
+        return {"supplied": "supplied controller", "scripted": "scripted controller"}[
+            c.agent.controller
+        ]
+    if kind == "tabular":
+        a = c.agent
+        return f"tabular Q ({a.bins_d}×{a.bins_w}×{a.bins_theta} bins)"
+    s = c.schedule
+    return f"HEDGER {s.phase1_rounds}/{s.phase2_rounds}"
+
+
+def ablation_name(group: an.Group) -> str:
+    a = group.config.agent
+    return f"hull {'on' if a.ivh else 'off'}, bounds {'on' if a.q_bounds else 'off'}"
+
+
+# -- tables -----------------------------------------------------------------------------------
+def fmt(value: float, digits: int = 1) -> str:
+    return "never" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.DataFrame]:
+    """The study's table: one row per group, steps as raw numbers and ratios to the optimum."""
+    summary = an.summarize(groups)
+    summary.insert(0, "arm", names)
+    lines = [
+        "| arm | seeds | final steps, mean [95% CI] | IQM [95% CI] | median × optimum "
+        "| worst seed × optimum | first round ≤ 1.5× optimum (median) "
+        "| seeds reaching the goal in every evaluation of the second half |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in summary.to_dict("records"):
+        lines.append(
+            f"| {row['arm']} | {row['seeds']} | {row['final_steps']:.1f} "
+            f"[{fmt(row['final_steps_low'])}, {fmt(row['final_steps_high'])}] "
+            f"| {row['final_steps_iqm']:.1f} [{fmt(row['final_steps_iqm_low'])}, "
+            f"{fmt(row['final_steps_iqm_high'])}] | {row['median_ratio']:.2f} "
+            f"| {row['worst_ratio']:.2f} | {fmt(row['round_within_1.5x'], 0)} "
+            f"({row['seeds_within_1.5x']} seeds) | {row['seeds_goal_late']} of {row['seeds']} |"
+        )
+    return "\n".join(lines), summary
+
+
+def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
+    x, y = an.final_steps(a), an.final_steps(b)
+    p = an.probability_of_improvement(x, y)
+    low, high = an.improvement_ci(x, y)
+    return (
+        f"P({name_a} needs fewer final steps than {name_b}) = {p:.2f} "
+        f"[{fmt(low, 2)}, {fmt(high, 2)}]"
+    )
+
+
+def curves_figure(groups: list[an.Group], names: list[str], path: Path, title: str) -> Path:
+    curves = {name: an.learning_curve(g) for g, name in zip(groups, names, strict=True)}
+    ax = pl.plot_steps_to_goal(
+        curves,
+        optimal_steps=groups[0].optimal_steps,
+        phase_switch=sorted(
+            {g.config.schedule.phase1_rounds for g in groups if g.config.schedule.phase1_rounds}
+        ),
+        cutoff=groups[0].config.env.max_steps,
+        episodes=groups[0].config.eval.episodes,
+    )
+    ax.set_title(title)
+    return pl.save(ax.figure, path)
+
+
+# -- sections ---------------------------------------------------------------------------------
+def section_ablation(groups) -> str:
+    names = [ablation_name(g) for g in groups]
+    table, summary = results_table(groups, names)
+    by = dict(zip(names, groups, strict=True))
+    on = by["hull on, bounds on"]
+    lines = [improvement_line(on, by[n], "hull on, bounds on", n) for n in names if by[n] is not on]
+    late = {n: late_success(g) for n, g in by.items()}
+    return f"""## 1. Safe approximation works
+
+`{SWEEPS[0].command}` then `{SWEEPS[0].plot_command}`: the independent variable hull
+(`agent.ivh`) and the Q bounds (`agent.q_bounds`) on and off, the report's settings otherwise.
+
+{table}
+
+{bullets(lines)}
+
+Share of evaluation episodes after round 40 that reach the goal: {
+        ", ".join(f"{n} {v:.0%}" for n, v in late.items())
+    }.
+
+![Figure 4, ablation](study/ablation/steps_to_goal.png)
+
+The hull is what makes the approximation safe: without it the learner follows its own
+extrapolated Q-values as soon as it drives, and from round 40 on it rarely reaches the goal at
+all. The Q bounds matter little once the hull is on (the hull already refuses the queries whose
+predictions would leave the bounds), which the probability of improvement between the two
+hull-on arms shows: it stays near one half.
+"""
+
+
+def late_success(group: an.Group, after: int = 40) -> float:
+    episodes = pd.concat([r.eval[r.eval["round"] > after] for r in group.runs])
+    return float(episodes["success"].mean())
+
+
+def section_phases(groups) -> str:
+    names = [arm_name(g) for g in groups]
+    table, summary = results_table(groups, names)
+    by = dict(zip(names, groups, strict=True))
+    scratch = by["HEDGER 0/80"]
+    lines = [
+        improvement_line(by[n], scratch, n, "HEDGER 0/80") for n in names if n != "HEDGER 0/80"
+    ]
+    curves_figure(groups, names, FIGURES / "phases_curves.png", "Phase splits, 80 rounds in all")
+    return f"""## 2. Two-phase learning
+
+`{SWEEPS[1].command}` then `{SWEEPS[1].plot_command}`: 0, 10, 30 (the report's) or 50 of the 80
+rounds under the supplied controller, the rest under learned control.
+
+{table}
+
+{bullets(lines)}
+
+![Phase splits](study/phases_curves.png)
+
+Watching the supplied controller is what gets the learner to the goal at all within 80 rounds:
+from scratch (0/80) most seeds are still cut off at the step limit late in training. Any amount
+of supplied control helps; beyond that the split mostly decides how long the learner has to
+improve on its teacher in phase two.
+"""
+
+
+def section_baselines(report, tuned, controllers, tabular) -> str:
+    groups = [report, tuned, *controllers, *tabular]
+    names = [
+        "HEDGER, report settings (seeds 0-19)",
+        "HEDGER, tuned (seeds 20-39)",
+        *[arm_name(g) for g in controllers],
+        *[arm_name(g) for g in tabular],
+    ]
+    table, summary = results_table(groups, names)
+    supplied = next(g for g in controllers if g.config.agent.controller == "supplied")
+    lines = [
+        improvement_line(report, supplied, "HEDGER report", "supplied controller"),
+        improvement_line(tuned, supplied, "HEDGER tuned", "supplied controller"),
+        improvement_line(tuned, report, "HEDGER tuned", "HEDGER report"),
+        *[improvement_line(report, t, "HEDGER report", arm_name(t)) for t in tabular],
+    ]
+    curves_figure(
+        [report, tuned, *tabular, supplied],
+        ["HEDGER report", "HEDGER tuned", *[arm_name(t) for t in tabular], "supplied controller"],
+        FIGURES / "baselines_curves.png",
+        "Learners and the supplied controller, same evaluation",
+    )
+    teacher_score = float(an.final_steps(supplied).mean())
+    beats = int((an.final_steps(tuned) < teacher_score).sum())
+    beats_report = int((an.final_steps(report) < teacher_score).sum())
+    return f"""## 3. Close to optimal, and better than its teacher?
+
+`{SWEEPS[2].command}`, `{SWEEPS[3].command}` and `{SWEEPS[4].command}` (each then plotted as
+above); the report-settings row is the ablation's hull-on, bounds-on arm. Fixed controllers run
+through exactly the learner's evaluation (the same start headings, noise draws and bump
+avoidance; `agent=controller`), so a teacher is a row of the same table. The optimum is 71 steps;
+a controller that heads for the target needs about 77 under the evaluation noise of 5%.
+
+{table}
+
+{bullets(lines)}
+
+The supplied controller's own score is {teacher_score:.1f} steps: {beats_report} of
+{len(report.runs)} report-settings seeds and {beats} of {len(tuned.runs)} tuned seeds end better.
+
+![Learners against the supplied controller](study/baselines_curves.png)
+"""
+
+
+def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
+    summary = an.summarize([tuned]).iloc[0]
+    preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
+    search = ""
+    if trials is not None:
+        n_candidates = trials["candidate"].nunique()
+        search = (
+            f"The search (`.venv/bin/python scripts/tune.py`, every trial in "
+            f"[tuning/trials.csv](study/tuning/trials.csv), the finalists in "
+            f"[tuning/finalists.csv](study/tuning/finalists.csv)) drew {n_candidates} candidate "
+            f"settings from a seeded generator (the report's settings among them) and ran "
+            f"{len(trials)} experiments on seeds 0-19 only, by successive halving: every "
+            "candidate on 4 seeds, the best 16 on 10, the best 5 on all 20; the score is the "
+            "median final ratio plus 0.1 per seed that misses the goal after round 40."
+        )
+    return f"""## 4. The tuned preset
+
+{search}
+
+`conf/experiment/tuned.yaml`:
+
+```yaml
+{preset.strip()}
+```
+
+On seeds 20-39, which the search never saw (`{SWEEPS[4].command}`): median final steps
+{summary["median_ratio"]:.2f}× the optimum (target ≤ 1.20×), worst seed
+{summary["worst_ratio"]:.2f}×, {summary["seeds_goal_late"]} of {summary["seeds"]} seeds reach the
+goal in every evaluation after round 40 (target ≥ 19).
+"""
+
+
+def section_diagnosis(report, tuned) -> str:
+    rates = {name: plateau.fallback_rates(g) for name, g in (("report", report), ("tuned", tuned))}
+    ax = None
+    fig = pl.new_figure(7.5, 4.2)
+    ax = fig.add_subplot()
+    for (name, table), style in zip(rates.items(), ("-", "--"), strict=True):
+        for i, column in enumerate(table.columns):
+            ax.plot(table.index, table[column], style, color=f"C{i}",
+                    label=f"{column.removeprefix('fallback_')} ({name})")  # fmt: skip
+    ax.set_xlabel("training round")
+    ax.set_ylabel("share of training's predictions")
+    ax.set_title("HEDGER's refusals by reason (20 seeds pooled)")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    pl.save(fig, FIGURES / "fallbacks.png")
+    diag = {}
+    for name, group in (("report settings", report), ("tuned", tuned)):
+        states = pd.concat([plateau.path_states(run) for run in group.runs])
+        diag[name] = plateau.summarize_paths(states)
+    rows = [
+        ("median learned max Q / optimal Q*", "q_over_q_star", 3),
+        ("median gap between the best two actions, / max Q", "relative_gap", 3),
+        ("median standard error of the prediction, / max Q", "relative_se", 3),
+        ("median RMS residual of the local fit, / max Q", "relative_sigma", 3),
+        ("states where the gap is below 2 standard errors", "gap_below_2se", 2),
+        ("forward component of the greedy action", "greedy_forward", 2),
+        ("forward component of the best available action", "best_forward", 2),
+        ("forward component of the moves made (noise, bumps included)", "move_forward", 2),
+        ("share of steps that bump", "bumps", 3),
+        ("mean distance from the centre line (px)", "off_centre", 0),
+        ("actions predicted (not refused) per state, of 12", "ok_actions", 1),
+    ]
+    table = ["| along the last evaluation's paths | report settings | tuned |", "|---|---:|---:|"]
+    for label, key, digits in rows:
+        table.append(
+            f"| {label} | {diag['report settings'][key]:.{digits}f} "
+            f"| {diag['tuned'][key]:.{digits}f} |"
+        )
+    early = {n: t.iloc[:5].sum(axis=1).mean() for n, t in rates.items()}
+    late = {n: t.iloc[-10:].sum(axis=1).mean() for n, t in rates.items()}
+    d = diag["report settings"]
+    return f"""## 5. Why the report's settings plateau
+
+Measured on the final Q-function of every seed (hedger.npz) along its last evaluation's paths
+(paths.csv), and from train.csv's per-reason refusal counts; `scripts/plateau.py` holds the
+definitions. Q* = 10·γ^(n−1) is the optimal value, n the straight-line steps left.
+
+{chr(10).join(table)}
+
+![Refusals by reason](study/fallbacks.png)
+
+Refusals: in the first five rounds {early["report"]:.0%} of training's predictions fall back
+(report settings; tuned {early["tuned"]:.0%}), in the last ten {late["report"]:.0%}
+(tuned {late["tuned"]:.0%}); almost all of them are "too few" neighbours or "outside the hull",
+so HEDGER predicts on average only {d["ok_actions"]:.1f} of 12 actions along a final path.
+
+What limits the report's settings is not that the gaps between actions drown in the
+regression's error: the gap between the best two actions is a large share of the value
+({d["relative_gap"]:.0%} in the median) and larger than twice the prediction's standard error in
+{1 - d["gap_below_2se"]:.0%} of the states. It is that the values themselves have not
+converged: after 80 rounds the learned value along the path is {d["q_over_q_star"]:.2g} of the
+optimal value in the median, so the ranking of actions reflects how often each region was
+backed up (α = 0.2 moves a value a fifth of the way per visit, and a new point starts from the
+prediction it replaces), not how far each action takes the robot. The greedy action's forward
+component, {d["greedy_forward"]:.2f} against {d["best_forward"]:.2f} available, is that of a
+random forward controller, which is why the learner ends where its teacher is.
+"""
+
+
+def bullets(lines: list[str]) -> str:
+    return "\n".join(f"- {line}" for line in lines)
+
+
+# -- the report -------------------------------------------------------------------------------
+def write_report(walls: dict[str, float]) -> None:
+    by = {s.name: groups_of(s) for s in SWEEPS}
+    ablation, phases = by["ablation"], by["phases"]
+    report = next(g for g in ablation if g.config.agent.ivh and g.config.agent.q_bounds)
+    tuned = by["tuned"][0]
+    trials_path = RUNS.parent / "tune" / "trials.csv"
+    trials = None
+    if trials_path.is_file():
+        trials = pd.read_csv(trials_path)
+        (FIGURES / "tuning").mkdir(parents=True, exist_ok=True)
+        shutil.copy(trials_path, FIGURES / "tuning" / "trials.csv")
+        finalists = trials_path.with_name("finalists.csv")
+        if finalists.is_file():
+            shutil.copy(finalists, FIGURES / "tuning" / "finalists.csv")
+    sections = [
+        section_ablation(ablation),
+        section_phases(phases),
+        section_baselines(report, tuned, by["controllers"], by["tabular"]),
+        section_tuned(tuned, trials),
+        section_diagnosis(report, tuned),
+    ]
+    runs = sum(len(g.runs) for groups in by.values() for g in groups)
+    timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())
+    timing += (
+        f"; {sum(walls.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
+    )
+    header = f"""# The study: does the report's conclusion hold?
+
+Generated by `make study` (`scripts/study.py`) from {runs} runs; every table below is computed
+from the runs' own files by `corridor_rl/analysis.py`, the code behind `corridor-rl plot`.
+Final steps to goal are each seed's mean over its last three evaluations (5 episodes each, 5%
+action noise); intervals are 95% percentile bootstraps over seeds (10,000 resamples, seeded);
+IQM is the 25%-trimmed mean; P(A < B) is the probability that a seed of A needs fewer final
+steps than a seed of B, ties counted half (rliable's probability of improvement), with a
+bootstrap interval. The optimum is the straight-line 71 steps.
+
+Wall time of this `make study` on this machine: {timing}.
+"""
+    REPORT.write_text(header + "\n" + "\n".join(sections))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fresh", action="store_true", help="delete outputs/study first")
+    parser.add_argument("--only", nargs="*", help="run only these sweeps, then write the report")
+    args = parser.parse_args()
+    if args.fresh and RUNS.exists():
+        shutil.rmtree(RUNS)
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    walls_path = RUNS / "walls.json"
+    walls = json.loads(walls_path.read_text()) if walls_path.is_file() else {}
+    chosen = [s for s in SWEEPS if not args.only or s.name in args.only]
+    start = time.perf_counter()
+    for sweep in tqdm(chosen, desc="study", unit="sweep"):
+        fresh = not any(sweep.runs.rglob("summary.json"))
+        seconds = run_sweep(sweep)
+        if fresh:  # a sweep's time from nothing; a resumed one only redraws
+            walls[sweep.name] = seconds
+            walls_path.write_text(json.dumps(walls, indent=2))
+    if not args.only:
+        write_report({k: v for k, v in walls.items() if k in {s.name for s in SWEEPS}})
+    print(f"wrote {REPORT} in {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
