@@ -20,11 +20,13 @@ N_REASONS = 5  # the learner interface counts HEDGER's refusals; a table never r
 class TabularConfig:
     """The `agent=tabular` config group: Q-learning on a bins_d × bins_w × bins_theta grid."""
 
+    # Coarse bins and a large step: the best of a small search (3 seeds, report schedule) over
+    # α in {0.5, 1} and 8×3, 16×6, 32×6 bins of (d, w); finer grids never reach the goal.
     name: str = "tabular"
-    alpha: float = 0.2
+    alpha: float = 0.5
     gamma: float = 0.99
-    bins_d: int = 16
-    bins_w: int = 6
+    bins_d: int = 8
+    bins_w: int = 3
     bins_theta: int = 12
     q_init: float = 0.0
 

@@ -7,6 +7,7 @@ its figures and the commands behind them. Runs already complete with the same co
 (resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
 
     .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
+    .venv/bin/python scripts/study.py --runs R --docs D --set +experiment=smoke ...  # a check
 """
 
 from __future__ import annotations
@@ -69,21 +70,33 @@ SWEEPS = [
 
 
 # -- running --------------------------------------------------------------------------------
-def run_sweep(sweep: Sweep) -> float:
+def configure(runs: Path, docs: Path) -> None:
+    """Where the runs and the report go (the defaults, or a scratch place for a quick check)."""
+    global RUNS, DOCS, FIGURES, REPORT
+    RUNS, DOCS = runs.resolve(), docs.resolve()
+    FIGURES, REPORT = DOCS / "study", DOCS / "study.md"
+
+
+def run_sweep(sweep: Sweep, extra: list[str]) -> float:
     """Run the sweep (skipping completed jobs) and plot it; returns the wall time in seconds."""
     start = time.perf_counter()
     sweep.runs.mkdir(parents=True, exist_ok=True)
     log = sweep.runs.parent / f"{sweep.name}.log"
+    commands = [
+        [*CLI, "train", f"+sweep={sweep.name}", f"hydra.sweep.dir={sweep.runs}",
+         "hydra/launcher=joblib", "progress=false", "resume=true", *extra],
+        [*CLI, "plot", str(sweep.runs), "--out", str(FIGURES / sweep.name)],
+    ]  # fmt: skip
     with open(log, "w") as out:
-        subprocess.run(
-            [*CLI, "train", f"+sweep={sweep.name}", f"hydra.sweep.dir={sweep.runs}",
-             "hydra/launcher=joblib", "progress=false", "resume=true"],
-            check=True, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-        )  # fmt: skip
-        subprocess.run(
-            [*CLI, "plot", str(sweep.runs), "--out", str(FIGURES / sweep.name)],
-            check=True, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-        )  # fmt: skip
+        for command in commands:
+            done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
+            if done.returncode != 0:
+                out.flush()
+                tail = log.read_text().strip().splitlines()[-1:]
+                raise SystemExit(
+                    f"study: {' '.join(command[2:4])} failed ({done.returncode}): "
+                    f"{tail[0] if tail else ''} (whole log: {log})"
+                )
     return time.perf_counter() - start
 
 
@@ -316,7 +329,7 @@ def section_diagnosis(report, tuned) -> str:
                     label=f"{column.removeprefix('fallback_')} ({name})")  # fmt: skip
     ax.set_xlabel("training round")
     ax.set_ylabel("share of training's predictions")
-    ax.set_title("HEDGER's refusals by reason (20 seeds pooled)")
+    ax.set_title(f"HEDGER's refusals by reason ({len(report.runs)} seeds pooled)")
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     pl.save(fig, FIGURES / "fallbacks.png")
@@ -384,7 +397,7 @@ def write_report(walls: dict[str, float]) -> None:
     ablation, phases = by["ablation"], by["phases"]
     report = next(g for g in ablation if g.config.agent.ivh and g.config.agent.q_bounds)
     tuned = by["tuned"][0]
-    trials_path = RUNS.parent / "tune" / "trials.csv"
+    trials_path = ROOT / "outputs" / "tune" / "trials.csv"
     trials = None
     if trials_path.is_file():
         trials = pd.read_csv(trials_path)
@@ -423,8 +436,14 @@ Wall time of this `make study` on this machine: {timing}.
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fresh", action="store_true", help="delete outputs/study first")
-    parser.add_argument("--only", nargs="*", help="run only these sweeps, then write the report")
+    parser.add_argument("--only", nargs="*", help="run only these sweeps (no report)")
+    parser.add_argument("--runs", type=Path, default=RUNS, help="where the runs go")
+    parser.add_argument("--docs", type=Path, default=DOCS, help="where study.md goes")
+    parser.add_argument(
+        "--set", nargs="*", default=[], metavar="OVERRIDE", help="added to every sweep"
+    )
     args = parser.parse_args()
+    configure(args.runs, args.docs)
     if args.fresh and RUNS.exists():
         shutil.rmtree(RUNS)
     FIGURES.mkdir(parents=True, exist_ok=True)
@@ -434,7 +453,7 @@ def main() -> None:
     start = time.perf_counter()
     for sweep in tqdm(chosen, desc="study", unit="sweep"):
         fresh = not any(sweep.runs.rglob("summary.json"))
-        seconds = run_sweep(sweep)
+        seconds = run_sweep(sweep, args.set)
         if fresh:  # a sweep's time from nothing; a resumed one only redraws
             walls[sweep.name] = seconds
             walls_path.write_text(json.dumps(walls, indent=2))

@@ -13,7 +13,7 @@ A candidate's score is the median over seeds of its final steps to goal as a rat
 penalty for every seed that misses the goal in an evaluation after round 40. Every run's result
 goes to outputs/tune/trials.csv, so each number in docs/tuning.md traces back to a config and seed.
 
-    .venv/bin/python scripts/tune.py            # about 25 minutes on 2 cores
+    .venv/bin/python scripts/tune.py    # about 15 minutes on 2 cores; resumes if interrupted
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import tempfile
 from multiprocessing import Pool
 from pathlib import Path
@@ -35,8 +36,10 @@ from corridor_rl.experiment import run_experiment
 from corridor_rl.hedger import HedgerConfig
 
 SEARCH_SEED = 2026
-N_CANDIDATES = 64
-STAGES = ((N_CANDIDATES, range(0, 4)), (16, range(0, 10)), (5, range(0, 20)))
+N_CANDIDATES = 40
+STAGES = ((N_CANDIDATES, range(0, 4)), (12, range(0, 10)), (4, range(0, 20)))
+TRIAL_SECONDS = 120  # a trial still running after this is scored as failed (an 80-round run of a
+# working learner takes 1-3 s; the slow ones are learners lost at the 2,000-step cut-off)
 ROUNDS = 80
 LATE_ROUND = 40  # a tuned learner must reach the goal in every evaluation after this round
 OPTIMUM = 71
@@ -60,13 +63,13 @@ def draw_candidate(rng: np.random.Generator) -> dict:
     """One point of the search space; ranges cover the report's settings and the quick sweep
     that found larger α, slightly smaller h and less exploration better."""
     return {
-        "alpha": round(float(rng.uniform(0.3, 1.0)), 3),
+        "alpha": round(float(rng.uniform(0.4, 1.0)), 3),
         "gamma": float(rng.choice([0.95, 0.97, 0.98, 0.99, 0.995])),
-        "bandwidth": round(float(rng.uniform(0.045, 0.085)), 4),
-        "kappa": round(float(np.exp(rng.uniform(np.log(0.002), np.log(0.05)))), 4),
-        "min_points": int(rng.choice([5, 6, 8, 10])),
-        "epsilon": round(float(rng.uniform(0.0, 0.15)), 3),
-        "phase1_rounds": int(rng.choice([5, 10, 20, 30, 40])),
+        "bandwidth": round(float(rng.uniform(0.045, 0.08)), 4),
+        "kappa": round(float(np.exp(rng.uniform(np.log(0.003), np.log(0.03)))), 4),
+        "min_points": int(rng.choice([5, 6, 8])),
+        "epsilon": round(float(rng.uniform(0.0, 0.12)), 3),
+        "phase1_rounds": int(rng.choice([10, 20, 30, 40])),
     }
 
 
@@ -84,16 +87,38 @@ def config_of(candidate: dict, seed: int) -> TrainConfig:
     )
 
 
-def run_trial(job: tuple[int, dict, int]) -> dict:
-    """One candidate on one seed: its final ratio and whether it failed late."""
-    cid, candidate, seed = job
-    with tempfile.TemporaryDirectory() as tmp:
-        summary = run_experiment(config_of(candidate, seed), Path(tmp))
-        evals = pd.read_csv(Path(tmp) / "eval.csv")
+class TrialTimeout(Exception):
+    pass
+
+
+def _timeout(signum, frame):
+    raise TrialTimeout
+
+
+def run_trial(job: tuple[int, dict, int, Path]) -> dict:
+    """One candidate on one seed: its final ratio and whether it failed late. Cached on disk,
+    so an interrupted search resumes where it stopped."""
+    cid, candidate, seed, cache = job
+    cached = cache / f"{cid}-{seed}.json"
+    if cached.is_file():
+        return json.loads(cached.read_text())
+    signal.signal(signal.SIGALRM, _timeout)
+    signal.alarm(TRIAL_SECONDS)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            summary = run_experiment(config_of(candidate, seed), Path(tmp))
+            evals = pd.read_csv(Path(tmp) / "eval.csv")
+    except TrialTimeout:
+        row = {"candidate": cid, "seed": seed, **candidate, "final_steps": math.inf,
+               "ratio": math.inf, "late_failures": 1, "wall_s": float(TRIAL_SECONDS)}  # fmt: skip
+        cached.write_text(json.dumps(row))
+        return row
+    finally:
+        signal.alarm(0)
     per_round = evals.groupby("round")["steps"].mean()
     final = float(per_round.iloc[-FINAL_EVALS:].mean())
     late = evals[evals["round"] > LATE_ROUND]
-    return {
+    row = {
         "candidate": cid,
         "seed": seed,
         **candidate,
@@ -102,6 +127,8 @@ def run_trial(job: tuple[int, dict, int]) -> dict:
         "late_failures": int((late["success"] == 0).sum()),
         "wall_s": summary["wall_s"],
     }
+    cached.write_text(json.dumps(row))
+    return row
 
 
 def score(trials: pd.DataFrame) -> pd.DataFrame:
@@ -124,7 +151,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/tune"))
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    cache = args.out / "trials"
+    cache.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(SEARCH_SEED)
     candidates = {0: report_settings()}
     candidates.update({i: draw_candidate(rng) for i in range(1, N_CANDIDATES)})
@@ -136,7 +164,9 @@ def main() -> None:
             if ranked is not None:
                 alive = [c for c in ranked.index if c in alive][:keep]
             done = set(zip(trials.get("candidate", []), trials.get("seed", []), strict=True))
-            jobs = [(c, candidates[c], s) for c in alive for s in seeds if (c, s) not in done]
+            jobs = [
+                (c, candidates[c], s, cache) for c in alive for s in seeds if (c, s) not in done
+            ]
             rows = list(
                 tqdm(
                     pool.imap_unordered(run_trial, jobs),

@@ -169,7 +169,7 @@ PRESETS = {
                        "seed": "range(0,20)"},
     ),
     ("+sweep=tabular",): (
-        30, 50, 2000, {"agent": "tabular", "agent.bins_d": "8,16", "seed": "range(0,20)"},
+        30, 50, 2000, {"agent": "tabular", "agent.bins_d": "4,8,16", "seed": "range(0,20)"},
     ),
     ("+sweep=supplied",): (
         30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},
