@@ -5,7 +5,10 @@ Three questions, each answered from what a run wrote (train.csv, paths.csv, hedg
 - along the last evaluation's paths, how the learned Q compares with the optimal value
   Q*(s) = goal_reward · γ^(n−1), n the straight-line steps left, and how the gap between the best
   two actions compares with the local regression's own error (`path_states`);
-- where the steps go: the forward component of each move, bumps, distance from the centre line.
+- where the steps go: the forward component of each move, bumps, distance from the centre line;
+- what orders the actions: the rank correlation, across the actions HEDGER predicts at a state,
+  of their Q with how far forward each would move, and with how many training points support
+  each prediction.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import math
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from corridor_rl.analysis import Group, Run, load_paths, load_run_agent
 from corridor_rl.env import observe, turn
@@ -69,6 +73,14 @@ def path_states(run: Run) -> pd.DataFrame:
             best = int(np.argmax(q))
             top = np.sort(q[ok])[::-1]
             sigma, se = local_fit_error(agent, agent.query_input(obs, best))
+            support = [
+                len(agent.predict(agent.query_input(obs, a)).neighbors) for a in range(len(q))
+            ]
+            ranked = np.flatnonzero(ok)
+            with_forward = with_support = math.nan
+            if len(ranked) >= 3 and np.ptp(q[ranked]) > 0:
+                with_forward = stats.spearmanr(q[ranked], np.take(forward, ranked)).statistic
+                with_support = stats.spearmanr(q[ranked], np.take(support, ranked)).statistic
             rows.append(
                 {
                     "y": y,
@@ -83,6 +95,8 @@ def path_states(run: Run) -> pd.DataFrame:
                     "move_forward": (ny - y) / geometry.speed,
                     "bumped": bool(math.hypot(nx - x, ny - y) < 1e-9),
                     "off_centre": abs(x - geometry.width / 2),
+                    "rank_forward": with_forward,
+                    "rank_support": with_support,
                 }
             )
     return pd.DataFrame(rows)
@@ -104,4 +118,6 @@ def summarize_paths(states: pd.DataFrame) -> dict:
         "bumps": float(states["bumped"].mean()),
         "off_centre": float(states["off_centre"].mean()),
         "ok_actions": float(states["ok_actions"].mean()),
+        "rank_forward": float(states["rank_forward"].median()),
+        "rank_support": float(states["rank_support"].median()),
     }

@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
@@ -286,6 +287,43 @@ The supplied controller's own score is {teacher_score:.1f} steps: {beats_report}
 """
 
 
+HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline -->"
+
+
+def headline(report, tuned, controllers, tabular) -> str:
+    """README's headline table: each arm's final steps as a ratio to the optimum."""
+    best_tabular = min(tabular, key=lambda g: float(np.median(an.final_steps(g))))
+    arms = [
+        ("HEDGER, the report's settings", report),
+        ("HEDGER, tuned (`+experiment=tuned`, unseen seeds 20-39)", tuned),
+        *[(f"{arm_name(g)} alone (`agent=controller`)", g) for g in controllers],
+        (f"{arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular),
+    ]
+    lines = [
+        "| arm (20 seeds each) | median × optimum | mean × optimum [95% CI] | IQM × optimum |",
+        "|---|---:|---:|---:|",
+    ]
+    for name, g in arms:
+        final, opt = an.final_steps(g), g.optimal_steps
+        low, high = an.bootstrap_ci(final)
+        lines.append(
+            f"| {name} | {np.median(final) / opt:.2f} | {final.mean() / opt:.2f} "
+            f"[{float(low) / opt:.2f}, {float(high) / opt:.2f}] | {an.iqm(final) / opt:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def update_readme(table: str) -> None:
+    """Put the headline table between its markers in README.md, if they are there."""
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    if HEADLINE_START not in text or REPORT != ROOT / "docs" / "study.md":
+        return
+    before, rest = text.split(HEADLINE_START, 1)
+    after = rest.split(HEADLINE_END, 1)[1]
+    readme.write_text(f"{before}{HEADLINE_START}\n{table}\n{HEADLINE_END}{after}")
+
+
 def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
     summary = an.summarize([tuned]).iloc[0]
     preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
@@ -349,6 +387,8 @@ def section_diagnosis(report, tuned) -> str:
         ("share of steps that bump", "bumps", 3),
         ("mean distance from the centre line (px)", "off_centre", 0),
         ("actions predicted (not refused) per state, of 12", "ok_actions", 1),
+        ("median rank correlation of Q with the forward component", "rank_forward", 2),
+        ("median rank correlation of Q with the neighbours behind it", "rank_support", 2),
     ]
     table = ["| along the last evaluation's paths | report settings | tuned |", "|---|---:|---:|"]
     for label, key, digits in rows:
@@ -430,7 +470,9 @@ bootstrap interval. The optimum is the straight-line 71 steps.
 
 Wall time of this `make study` on this machine: {timing}.
 """
-    REPORT.write_text(header + "\n" + "\n".join(sections))
+    table = headline(report, tuned, by["controllers"], by["tabular"])
+    REPORT.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
+    update_readme(table)
 
 
 def main() -> None:

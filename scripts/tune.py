@@ -95,6 +95,17 @@ def _timeout(signum, frame):
     raise TrialTimeout
 
 
+def timed_out(ex: BaseException | None) -> bool:
+    """Whether `ex` is, or was raised from, a TrialTimeout (numba wraps it in SystemErrors)."""
+    seen = set()
+    while ex is not None and id(ex) not in seen:
+        if isinstance(ex, TrialTimeout):
+            return True
+        seen.add(id(ex))
+        ex = ex.__cause__ or ex.__context__
+    return False
+
+
 def run_trial(job: tuple[int, dict, int, Path]) -> dict:
     """One candidate on one seed: its final ratio and whether it failed late. Cached on disk,
     so an interrupted search resumes where it stopped."""
@@ -108,7 +119,11 @@ def run_trial(job: tuple[int, dict, int, Path]) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             summary = run_experiment(config_of(candidate, seed), Path(tmp))
             evals = pd.read_csv(Path(tmp) / "eval.csv")
-    except TrialTimeout:
+    except (TrialTimeout, SystemError) as ex:
+        # The alarm can fire while numba calls back into Python; it then surfaces as a
+        # SystemError raised from the TrialTimeout.
+        if not timed_out(ex):
+            raise
         row = {"candidate": cid, "seed": seed, **candidate, "final_steps": math.inf,
                "ratio": math.inf, "late_failures": 1, "wall_s": float(TRIAL_SECONDS)}  # fmt: skip
         cached.write_text(json.dumps(row))
