@@ -7,6 +7,7 @@ defaults:
   - policy: default
   - schedule: default
   - eval: default
+  - teacher: supplied
   - _self_
 
 seed: 0

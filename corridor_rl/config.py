@@ -116,6 +116,30 @@ class EvalConfig:
         )
 
 
+TEACHERS = ("supplied", "scripted", "demos")
+
+
+@dataclass
+class TeacherConfig:
+    """Who drives in phase one (SPEC.md section 6.2). `path` (a demonstration file or a folder
+    of them) is read only by `demos`; `corridor_rl.teachers.check_teacher` checks the files."""
+
+    name: str = "supplied"
+    path: str | None = None
+
+    def __post_init__(self):
+        require(
+            self.name in TEACHERS, "teacher.name", self.name, f"must be one of {', '.join(TEACHERS)}"
+        )
+        require(
+            self.name != "demos" or bool(self.path),
+            "teacher.path",
+            self.path,
+            "required with teacher=demos: a demonstration file or folder of them "
+            "(corridor-rl drive or corridor-rl demos record writes one)",
+        )
+
+
 @dataclass
 class TrainConfig:
     """Everything one run needs. `seed` fixes every random draw."""
@@ -125,6 +149,7 @@ class TrainConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    teacher: TeacherConfig = field(default_factory=TeacherConfig)
     seed: int = 0
     progress: bool = True  # a tqdm bar over rounds, shown only on a terminal
     resume: bool = False  # skip a run whose directory already holds it, completed

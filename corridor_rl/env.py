@@ -128,11 +128,14 @@ class CorridorEnv(gym.Env):
     ## Arguments
 
     `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
-    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`.
-    `info` holds `bumped`, `pose` (x, y, heading) and `steps`.
+    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`,
+    `render_mode=None` (`"rgb_array"` or `"human"`, drawn by `corridor_rl.render`).
+    `info` holds `bumped`, `pose` (x, y, heading) and `steps`. `reset(options={"heading": h})`
+    starts facing h (radians) instead of a random heading, for replaying a demonstration; the
+    random heading is drawn all the same, so later episodes start as they would have.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
     def __init__(
         self,
@@ -146,7 +149,13 @@ class CorridorEnv(gym.Env):
         start_y: float = 40.0,
         n_actions: int = 12,
         max_steps: int = 2000,
+        render_mode: str | None = None,
     ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r}: must be None or one of "
+                f"{', '.join(self.metadata['render_modes'])}"
+            )
         check_arguments(
             width,
             length,
@@ -176,12 +185,20 @@ class CorridorEnv(gym.Env):
         self.action_space = spaces.Discrete(self.n_actions)
         self.pose = (self.start_x, self.start_y, 0.0)
         self.steps = 0
+        self.render_mode = render_mode
+        self.trail = [self.pose]  # this episode's poses, for rendering
+        self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         heading = float(self.np_random.uniform(0.0, TWO_PI))
+        if options and options.get("heading") is not None:
+            heading = float(options["heading"]) % TWO_PI
         self.pose = (self.start_x, self.start_y, heading)
         self.steps = 0
+        self.trail = [self.pose]
+        if self.render_mode == "human":
+            self.render()
         return observe(*self.pose, self.geometry), self._info(bumped=False)
 
     def step(self, action):
@@ -192,10 +209,34 @@ class CorridorEnv(gym.Env):
         reward = self.goal_reward if terminated else 0.0
         truncated = (not terminated) and self.steps >= self.max_steps
         obs = observe(x, y, heading, self.geometry)
+        if self.render_mode is not None:
+            self.trail.append(self.pose)
+            if self.render_mode == "human":
+                self.render()
         return obs, reward, terminated, truncated, self._info(bumped=bumped)
 
     def _info(self, bumped: bool) -> dict:
         return {"bumped": bumped, "pose": self.pose, "steps": self.steps}
+
+    def render(self):
+        """`rgb_array`: the corridor as an (H, W, 3) uint8 array; `human`: shown in a window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        if self._renderer is None:
+            from corridor_rl.render import CorridorRenderer  # pygame only when rendering
+
+            self._renderer = CorridorRenderer(self.geometry, (self.start_x, self.start_y))
+        frame = self._renderer.draw(self.pose, self.trail)
+        if self.render_mode == "human":
+            self._renderer.show(frame, self.metadata["render_fps"])
+            return None
+        return frame
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def check_arguments(

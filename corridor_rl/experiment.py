@@ -14,8 +14,9 @@ from tqdm import tqdm
 from corridor_rl.config import TrainConfig
 from corridor_rl.env import CorridorEnv, optimal_steps
 from corridor_rl.hedger import Hedger
-from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
+from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action
 from corridor_rl.results import CsvLog
+from corridor_rl.teachers import Teacher, make_teacher
 
 EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
 TRAIN_COLUMNS = (
@@ -61,18 +62,26 @@ class Streams:
 
 
 def train_episode(
-    env: CorridorEnv, agent: Hedger, supplied: bool, epsilon: float, rng: np.random.Generator
+    env: CorridorEnv,
+    agent: Hedger,
+    teacher: Teacher | None,
+    epsilon: float,
+    rng: np.random.Generator,
+    k: int = 0,
 ) -> Episode:
-    """One training round from the start pose: the learner learns from every transition."""
-    obs, info = env.reset()
+    """One training round from the start pose: the learner learns from every transition.
+    `teacher` drives in phase one (its k-th round); None: the learner drives, epsilon-greedy."""
+    obs, info = env.reset() if teacher is None else teacher.start(env, k)
     ret, steps = 0.0, 0
     while True:
         pose = info["pose"]
-        if supplied:
-            action = supplied_action(pose[2], env.geometry, rng)
+        if teacher is not None:
+            action = teacher.action(pose, env.geometry, rng)  # bump avoidance included
+            if action is None:  # a demonstration that ended short of the goal
+                return Episode(steps, False, ret)
         else:
             action = epsilon_greedy_action(agent.q_values(obs), epsilon, rng)
-        action = avoid_bump(action, pose, env.geometry, rng)  # the action actually taken
+            action = avoid_bump(action, pose, env.geometry, rng)  # the action actually taken
         next_obs, reward, terminated, truncated, info = env.step(action)
         agent.update(obs, action, reward, next_obs, terminated)
         ret += reward
@@ -115,6 +124,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
     agent = Hedger(cfg.agent, cfg.env.n_actions)
+    teacher = make_teacher(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
         range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
@@ -148,7 +158,14 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
             fallbacks_before = int(agent.reason_counts[1:].sum())
-            ep = train_episode(train_env, agent, phase == 1, cfg.policy.epsilon, streams.policy)
+            ep = train_episode(
+                train_env,
+                agent,
+                teacher if phase == 1 else None,
+                cfg.policy.epsilon,
+                streams.policy,
+                k=round_ - 1,
+            )
             train_log.write(
                 (
                     round_,

@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from corridor_rl.checks import ConfigError, config_error_from
 from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 from corridor_rl.experiment import run_experiment, write_summary
+from corridor_rl.teachers import check_teacher
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
@@ -151,6 +152,7 @@ def check_job(cfg: DictConfig, run_dir: Path) -> None:
     """Everything that can be refused before a job starts: its config, then its directory."""
     task = task_config(cfg)
     config = build(task)
+    check_teacher(config)  # demonstrations: missing, malformed, another corridor, diverging
     summary = read_summary(run_dir)
     if summary is not None:
         check_completed_run(run_dir, summary, task, config.resume)

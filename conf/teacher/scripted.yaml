@@ -1,0 +1,3 @@
+# Phase one's controller (SPEC.md 6.2): heads for the middle of the far end, with bump avoidance.
+name: scripted
+path: null

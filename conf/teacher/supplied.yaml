@@ -1,0 +1,3 @@
+# Phase one's controller (SPEC.md 6.2): the report's random forward controller.
+name: supplied
+path: null

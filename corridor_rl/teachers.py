@@ -1,0 +1,128 @@
+"""Who drives in phase one (SPEC.md section 6.2): `supplied`, `scripted` or `demos`.
+
+A teacher starts each phase-one round (`start`) and picks every action (`action`), bump
+avoidance included, so the learner records the action actually taken. The demonstrations of
+`demos` are loaded and re-run once, before training (`check_teacher`, called by the preflight of
+`corridor-rl train`): a file that is missing, malformed, from another corridor or whose re-run
+differs is refused with one line.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from corridor_rl.checks import ConfigError
+from corridor_rl.env import TWO_PI, CorridorEnv, Geometry, turn
+from corridor_rl.policies import avoid_bump, supplied_action
+
+TIE_TOL = 1e-9  # rad: headings this close to the bearing count as equally good
+
+
+def scripted_action(pose, geometry: Geometry, target_x: float | None = None) -> int:
+    """The action whose new heading is closest to the bearing of the middle of the far end;
+    ties go to the smaller turn (then the lower action)."""
+    x, y, heading = pose
+    tx = geometry.width / 2.0 if target_x is None else target_x
+    bearing = math.atan2(geometry.length - y, tx - x)
+    offs, sizes = [], []
+    for a in range(geometry.n_actions):
+        offs.append(abs((bearing - turn(heading, a, geometry.n_actions) + math.pi) % TWO_PI - math.pi))
+        size = (a + 1) * TWO_PI / geometry.n_actions
+        sizes.append(min(size, TWO_PI - size))
+    closest = min(offs)
+    tied = [a for a in range(geometry.n_actions) if offs[a] <= closest + TIE_TOL]
+    return min(tied, key=lambda a: (sizes[a], a))
+
+
+class Teacher:
+    """Phase one's driver. `start` begins round `k` (0 for the first phase-one round)."""
+
+    name = "teacher"
+
+    def start(self, env: CorridorEnv, k: int):
+        return env.reset()
+
+    def action(self, pose, geometry: Geometry, rng: np.random.Generator) -> int | None:
+        """The action to take (None: nothing left to show, the round ends here)."""
+        raise NotImplementedError
+
+
+class Supplied(Teacher):
+    """The report's random forward controller (SPEC.md section 2)."""
+
+    name = "supplied"
+
+    def action(self, pose, geometry, rng):
+        return avoid_bump(supplied_action(pose[2], geometry, rng), pose, geometry, rng)
+
+
+class Scripted(Teacher):
+    """Heads for the middle of the far end: near the optimum (about 1.03x), never random
+    except where bump avoidance steps in."""
+
+    name = "scripted"
+
+    def action(self, pose, geometry, rng):
+        return avoid_bump(scripted_action(pose, geometry), pose, geometry, rng)
+
+
+class Noisy(Teacher):
+    """Another teacher that, with probability `noise`, takes a uniformly random action instead
+    (then avoids bumps): a clearly imperfect demonstrator for `corridor-rl demos record`."""
+
+    def __init__(self, inner: Teacher, noise: float):
+        self.inner, self.noise = inner, noise
+        self.name = f"{inner.name} controller, noise {noise:g}"
+
+    def action(self, pose, geometry, rng):
+        if rng.random() < self.noise:
+            return avoid_bump(int(rng.integers(geometry.n_actions)), pose, geometry, rng)
+        return self.inner.action(pose, geometry, rng)
+
+
+class Replay(Teacher):
+    """Phase-one round k re-runs episode k mod N of the demonstrations: its start heading, then
+    its actions as recorded (they were the actions taken, so no bump avoidance is applied)."""
+
+    name = "demos"
+
+    def __init__(self, demos):
+        self.demos = demos
+        self._actions = iter(())
+
+    def start(self, env, k):
+        demo = self.demos.episodes[k % len(self.demos.episodes)]
+        self._actions = iter(demo.actions.tolist())
+        return env.reset(options={"heading": demo.start[2]})
+
+    def action(self, pose, geometry, rng):
+        return next(self._actions, None)
+
+
+def load_demos(cfg):
+    """The checked demonstrations of `cfg.teacher.path`; ConfigError (one line) if unusable."""
+    from corridor_rl.demos import DemoError, load_path, verify
+
+    try:
+        demos = load_path(cfg.teacher.path)
+        verify(demos, cfg.env)
+    except DemoError as ex:
+        raise ConfigError(None, None, f"teacher.path={cfg.teacher.path!r}: {ex}") from None
+    return demos
+
+
+def make_teacher(cfg) -> Teacher:
+    """The phase-one teacher of a checked TrainConfig."""
+    if cfg.teacher.name == "scripted":
+        return Scripted()
+    if cfg.teacher.name == "demos":
+        return Replay(load_demos(cfg))
+    return Supplied()
+
+
+def check_teacher(cfg) -> None:
+    """Everything about the teacher that can be refused before training starts."""
+    if cfg.teacher.name == "demos":
+        load_demos(cfg)
