@@ -1,4 +1,4 @@
-"""The `corridor-rl` command: `train` (a Hydra app) and `plot`.
+"""The `corridor-rl` command: `train` (a Hydra app), `plot`, `drive`, `demos` and `animate`.
 
 User mistakes end in one line on stderr and exit code 2, never a traceback; real bugs still show
 theirs.
@@ -15,6 +15,10 @@ import traceback
 USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--help: Hydra's help)
        corridor-rl train +sweep [OVERRIDES ...]    the 10-seed sweep, on every core
        corridor-rl plot DIR [--out OUT] [--format png|pdf|svg]
+       corridor-rl drive --out demos/NAME.npz      drive the robot yourself, with the keyboard
+       corridor-rl demos record --teacher scripted|supplied --episodes N --out FILE
+       corridor-rl demos show FILE
+       corridor-rl animate RUN_DIR_OR_DEMO_FILE [--round R] [--episode E] [--out FILE.gif]
 """
 
 USER_ERROR = 2
@@ -32,8 +36,21 @@ def main(argv: list[str] | None = None) -> int:
         from corridor_rl.plot_cli import plot_command
 
         return plot_command(rest)
+    if command == "drive":
+        from corridor_rl.drive import drive_command
+
+        return drive_command(rest)
+    if command == "demos":
+        from corridor_rl.demos_cli import demos_command
+
+        return demos_command(rest)
+    if command == "animate":
+        from corridor_rl.animate import animate_command
+
+        return animate_command(rest)
     print(
-        f"corridor-rl: unknown command {command!r}; use train or plot\n{USAGE}",
+        f"corridor-rl: unknown command {command!r}; use train, plot, drive, demos or animate\n"
+        f"{USAGE}",
         end="",
         file=sys.stderr,
     )

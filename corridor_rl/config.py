@@ -129,7 +129,10 @@ class TeacherConfig:
 
     def __post_init__(self):
         require(
-            self.name in TEACHERS, "teacher.name", self.name, f"must be one of {', '.join(TEACHERS)}"
+            self.name in TEACHERS,
+            "teacher.name",
+            self.name,
+            f"must be one of {', '.join(TEACHERS)}",
         )
         require(
             self.name != "demos" or bool(self.path),

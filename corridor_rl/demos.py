@@ -250,9 +250,7 @@ def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
                 f"one of 0..{env.n_actions - 1}"
             )
         if demo.steps > env.max_steps:
-            raise DemoError(
-                f"{where}: {demo.steps} steps, more than env.max_steps={env.max_steps}"
-            )
+            raise DemoError(f"{where}: {demo.steps} steps, more than env.max_steps={env.max_steps}")
         poses, success = replay(demo, env)
         n = min(len(poses), len(demo.poses))
         diff = np.abs(poses[:n] - demo.poses[:n])

@@ -64,7 +64,9 @@ class CorridorRenderer:
         for cx, cy, radius in obstacles_of(g):
             pygame.draw.circle(surface, OBSTACLE, self.to_pixel(cx, cy), radius * s)
         surface.set_clip(None)
-        pygame.draw.rect(surface, WALL, inside.inflate(2 * WALL_PIXELS, 2 * WALL_PIXELS), WALL_PIXELS)
+        pygame.draw.rect(
+            surface, WALL, inside.inflate(2 * WALL_PIXELS, 2 * WALL_PIXELS), WALL_PIXELS
+        )
         pygame.draw.circle(surface, START, self.to_pixel(*self.start), g.robot_radius * s, 1)
         points = [self.to_pixel(x, y) for x, y, _ in trail]
         if len(points) >= 2:

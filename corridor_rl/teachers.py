@@ -28,7 +28,9 @@ def scripted_action(pose, geometry: Geometry, target_x: float | None = None) -> 
     bearing = math.atan2(geometry.length - y, tx - x)
     offs, sizes = [], []
     for a in range(geometry.n_actions):
-        offs.append(abs((bearing - turn(heading, a, geometry.n_actions) + math.pi) % TWO_PI - math.pi))
+        offs.append(
+            abs((bearing - turn(heading, a, geometry.n_actions) + math.pi) % TWO_PI - math.pi)
+        )
         size = (a + 1) * TWO_PI / geometry.n_actions
         sizes.append(min(size, TWO_PI - size))
     closest = min(offs)
@@ -109,7 +111,8 @@ def load_demos(cfg):
         demos = load_path(cfg.teacher.path)
         verify(demos, cfg.env)
     except DemoError as ex:
-        raise ConfigError(None, None, f"teacher.path={cfg.teacher.path!r}: {ex}") from None
+        message = str(ex).removeprefix(f"{cfg.teacher.path}: ")  # the file is named once
+        raise ConfigError("teacher.path", cfg.teacher.path, message) from None
     return demos
 
 

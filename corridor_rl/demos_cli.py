@@ -1,0 +1,175 @@
+"""`corridor-rl demos record|show`: demonstration files from a controller, and what is in one.
+
+`record` writes the same file `corridor-rl drive` does, driven by the scripted or the supplied
+controller (optionally with noise), so that demonstrations exist without a person and can be
+compared with human ones. Mistakes end in one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+USER_ERROR = 2
+CONTROLLERS = ("scripted", "supplied")
+
+
+class UsageError(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, not argparse's usage block
+        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def env_config(overrides: list[str]):
+    """An EnvConfig from `env.KEY=VALUE` arguments (the defaults otherwise), checked."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from corridor_rl.checks import ConfigError, config_error_from
+    from corridor_rl.config import EnvConfig
+
+    bad = [o for o in overrides if not o.startswith("env.") or "=" not in o]
+    if bad:
+        raise ConfigError(None, None, f"{bad[0]!r}: corridor settings are env.KEY=VALUE")
+    try:
+        base = OmegaConf.structured(EnvConfig)
+        merged = OmegaConf.merge(base, OmegaConf.from_dotlist([o[4:] for o in overrides]))
+        return OmegaConf.to_object(merged)
+    except ConfigError as ex:
+        raise ConfigError(None, None, str(ex)) from None
+    except OmegaConfBaseException as ex:
+        err = config_error_from(ex, [o[4:] for o in overrides])
+        raise ConfigError(None, None, f"env.{err}") from None
+
+
+def refuse_existing(path: Path, force: bool) -> None:
+    from corridor_rl.checks import ConfigError
+
+    if path.exists() and not force:
+        raise ConfigError(None, None, f"{path}: exists; choose another --out, or pass --force")
+    if path.suffix != ".npz":
+        raise ConfigError(None, None, f"--out {path}: must end in .npz")
+    if not path.parent.is_dir():
+        raise ConfigError(None, None, f"--out {path}: no such folder {path.parent}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="corridor-rl demos", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="action", required=True, parser_class=Parser)
+    rec = sub.add_parser("record", help="demonstrations by a controller")
+    rec.add_argument("--teacher", choices=CONTROLLERS, required=True)
+    rec.add_argument("--episodes", type=int, required=True, help="how many runs down the corridor")
+    rec.add_argument("--out", type=Path, required=True, help="the file to write (.npz)")
+    rec.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="probability of a uniformly random action at each step (default 0)",
+    )
+    rec.add_argument("--seed", type=int, default=0, help="start headings and noise (default 0)")
+    rec.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    rec.add_argument("env", nargs="*", metavar="env.KEY=VALUE", help="corridor settings")
+    show = sub.add_parser("show", help="the episodes of a demonstration file")
+    show.add_argument("file", type=Path, metavar="FILE")
+    return parser
+
+
+def demos_command(argv: list[str]) -> int:
+    from corridor_rl.checks import ConfigError
+    from corridor_rl.demos import DemoError
+
+    try:
+        args = build_parser().parse_args(argv)
+        if args.action == "record":
+            return record(args)
+        return show(args.file)
+    except UsageError as ex:
+        return fail(str(ex))
+    except SystemExit as ex:  # --help
+        return int(ex.code or 0)
+    except (ConfigError, DemoError) as ex:
+        return fail(str(ex))
+
+
+def record(args) -> int:
+    import numpy as np
+
+    from corridor_rl.checks import ConfigError
+    from corridor_rl.demos import DemoSet, env_record, record_episode, save
+    from corridor_rl.teachers import Noisy, Scripted, Supplied
+
+    if args.episodes < 1:
+        raise ConfigError("--episodes", args.episodes, "must be an integer >= 1")
+    if not (math.isfinite(args.noise) and 0 <= args.noise <= 1):
+        raise ConfigError("--noise", args.noise, "must be in [0, 1]")
+    if args.seed < 0:
+        raise ConfigError("--seed", args.seed, "must be an integer >= 0")
+    env_cfg = env_config(args.env)
+    refuse_existing(args.out, args.force)
+    teacher = Scripted() if args.teacher == "scripted" else Supplied()
+    if args.noise > 0:
+        teacher = Noisy(teacher, args.noise)
+    source = teacher.name if args.noise > 0 else f"{teacher.name} controller"
+    env_seed, policy_seed = np.random.SeedSequence(args.seed).spawn(2)
+    env = env_cfg.make()
+    env.reset(seed=int(env_seed.generate_state(1)[0]))
+    rng = np.random.default_rng(policy_seed)
+    episodes = [
+        record_episode(env, lambda pose: teacher.action(pose, env.geometry, rng))
+        for _ in range(args.episodes)
+    ]
+    save(args.out, DemoSet(episodes, env_record(env_cfg), f"{source} (not a person)"))
+    print(f"wrote {args.out}: {len(episodes)} episodes by the {source}, seed {args.seed}")
+    print(episode_summary(episodes, env_cfg))
+    return 0
+
+
+def episode_summary(episodes, env_cfg) -> str:
+    from corridor_rl.env import optimal_steps
+
+    steps = [d.steps for d in episodes]
+    won = sum(d.success for d in episodes)
+    opt = optimal_steps(env_cfg.make().geometry, env_cfg.start_y)
+    mean = sum(steps) / len(steps)
+    return (
+        f"{won} of {len(episodes)} reached the goal; steps mean {mean:.1f} "
+        f"({mean / opt:.2f}x the optimum {opt}), min {min(steps)}, max {max(steps)}"
+    )
+
+
+def show(path: Path) -> int:
+    from corridor_rl.config import EnvConfig
+    from corridor_rl.demos import load_path
+
+    demos = load_path(path)
+    print(f"{path}: {len(demos.episodes)} episodes; source: {demos.source}")
+    changed = {
+        k: v
+        for k, v in demos.env.items()
+        if k in EnvConfig.__dataclass_fields__ and v != getattr(EnvConfig(), k)
+    }
+    corridor = ", ".join(f"env.{k}={v}" for k, v in changed.items()) or "the default corridor"
+    print(f"corridor: {corridor}")
+    print("| episode | steps | goal | start heading (deg) |")
+    print("| ---: | ---: | :---: | ---: |")
+    for k, d in enumerate(demos.episodes):
+        heading = math.degrees(d.start[2])
+        print(f"| {k} | {d.steps} | {'yes' if d.success else 'no'} | {heading:.1f} |")
+    try:
+        env_cfg = EnvConfig(
+            **{k: v for k, v in demos.env.items() if k in EnvConfig.__dataclass_fields__}
+        )
+        print(episode_summary(demos.episodes, env_cfg))
+    except (TypeError, ValueError):
+        pass  # a corridor this version cannot build: the table says enough
+    return 0
+
+
+def fail(message: str) -> int:
+    print(f"corridor-rl: {message}", file=sys.stderr)
+    return USER_ERROR
