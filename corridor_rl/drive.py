@@ -228,7 +228,8 @@ def drive_command(argv: list[str]) -> int:
         )
     if episodes:
         won = sum(d.success for d in episodes)
-        print(f"wrote {args.out}: {len(episodes)} runs, {won} reached the goal")
+        runs = f"{len(episodes)} run{'' if len(episodes) == 1 else 's'}"
+        print(f"wrote {args.out}: {runs}, {won} reached the goal")
     else:
         print("no run finished; nothing written")
     sys.stdout.flush()

@@ -72,7 +72,7 @@ class CorridorRenderer:
         if len(points) >= 2:
             pygame.draw.lines(surface, TRAIL, False, points, 2)
         x, y, heading = pose
-        centre = self.to_pixel(x, y)
+        centre = tuple(round(v) for v in self.to_pixel(x, y))  # pygame would truncate
         radius = g.robot_radius * s
         pygame.draw.circle(surface, ROBOT, centre, radius)
         tip = (centre[0] + radius * math.cos(heading), centre[1] - radius * math.sin(heading))

@@ -1,0 +1,97 @@
+"""`corridor-rl animate`: one GIF frame per pose, of a run's evaluation episode or of a
+demonstration; mistakes end in one line and exit code 2. A short corridor keeps it quick."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from conftest import run_cli
+from PIL import Image
+
+from corridor_rl import demos as dm
+from corridor_rl.animate import animate_command
+
+SHORT = ["env.length=200", "env.reward_depth=50", "env.start_y=40"]  # about 11 steps to go
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("anim") / "run"
+    run_cli("train", "+experiment=smoke", *SHORT, "env.max_steps=60", f"hydra.run.dir={out}")
+    return out
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("anim") / "d.npz"
+    run_cli(
+        "demos",
+        "record",
+        "--teacher",
+        "scripted",
+        "--noise",
+        "0.3",
+        "--episodes",
+        "3",
+        "--out",
+        str(out),
+        *SHORT,
+    )
+    return out
+
+
+def frames(path) -> int:
+    with Image.open(path) as im:
+        return im.n_frames
+
+
+def test_run_episode_has_one_frame_per_pose(short_run, tmp_path):
+    paths = pd.read_csv(short_run / "paths.csv")
+    last = int(paths["round"].max())
+    poses = paths[(paths["round"] == last) & (paths["episode"] == 1)]
+    out = tmp_path / "a.gif"
+    proc = run_cli("animate", str(short_run), "--episode", "1", "--out", str(out))
+    assert frames(out) == len(poses) and f"{len(poses)} frames" in proc.stdout
+    # --round picks the first recorded evaluation; the default --out goes beside the run.
+    first = paths[(paths["round"] == 0) & (paths["episode"] == 0)]
+    run_cli("animate", str(short_run), "--round", "0")
+    assert frames(short_run / "animation-round0-episode0.gif") == len(first)
+
+
+def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
+    demos = dm.load(demo_file)
+    run_cli("animate", str(demo_file), "--episode", "2", "--out", str(tmp_path / "d.gif"))
+    assert frames(tmp_path / "d.gif") == demos.episodes[2].steps + 1
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["RUN", "--round", "3"], "--round 3 not recorded in paths.csv; recorded: 0, 8"),
+        (["RUN", "--episode", "7"], "--episode 7 not in round 8"),
+        (["DEMO", "--round", "1"], "only for a run directory"),
+        (["DEMO", "--episode", "3"], "--episode 3 not in the file; episodes: 0..2"),
+        (["DEMO", "--out", "OUT.png"], "must end in .gif or .mp4"),
+        (["DEMO", "--out", "EXISTING"], "exists"),
+        (["NOWHERE"], "no such run directory or demonstration file"),
+        (["EMPTYDIR"], "no .hydra/config.yaml"),
+        (["DEMO", "--fps", "0"], "--fps=0"),
+    ],
+)
+def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, args, expected):
+    existing = tmp_path / "e.gif"
+    existing.write_bytes(b"keep")
+    (tmp_path / "empty").mkdir()
+    swap = {
+        "RUN": str(short_run),
+        "DEMO": str(demo_file),
+        "OUT.png": str(tmp_path / "o.png"),
+        "EXISTING": str(existing),
+        "NOWHERE": str(tmp_path / "nope"),
+        "EMPTYDIR": str(tmp_path / "empty"),
+    }
+    assert animate_command([swap.get(a, a) for a in args]) == 2  # in process: quicker
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], lines
+    assert existing.read_bytes() == b"keep"
+    assert not list(tmp_path.glob("*.png"))

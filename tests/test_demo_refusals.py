@@ -1,0 +1,159 @@
+"""Every unusable demonstration file is refused before training: one line naming the file and
+the problem, exit code 2, no traceback and no run directory. Each case runs the real console
+script, two at a time."""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from corridor_rl import demos as dm
+from corridor_rl.config import EnvConfig
+from corridor_rl.teachers import Noisy, Scripted
+
+
+def good_arrays() -> dict:
+    env = EnvConfig().make()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    teacher = Noisy(Scripted(), 0.2)
+    eps = [dm.record_episode(env, lambda p: teacher.action(p, env.geometry, rng)) for _ in range(2)]
+    return {
+        "format_version": np.array(1),
+        "source": np.array("test"),
+        "env": np.array(json.dumps(dm.env_record(EnvConfig()))),
+        "lengths": np.array([d.steps for d in eps]),
+        "success": np.array([d.success for d in eps]),
+        "actions": np.concatenate([d.actions for d in eps]),
+        "poses": np.concatenate([d.poses for d in eps]),
+    }
+
+
+def changed(**kw) -> dict:
+    a = good_arrays()
+    for key, fn in kw.items():
+        a[key] = fn(a[key])
+    return a
+
+
+def nudge_pose(p):
+    p = p.copy()
+    p[5, 1] += 1.0  # one pose a pixel off: the re-run cannot give it
+    return p
+
+
+def bad_action(a):
+    a = a.copy()
+    a[3] = 12
+    return a
+
+
+def other_env(_):
+    return np.array(json.dumps(dm.env_record(EnvConfig(width=400.0))))
+
+
+# id -> (how to make teacher.path in a folder, substrings the message must hold)
+CASES = {
+    "no path": (None, ["teacher.path=None", "required with teacher=demos"]),
+    "missing file": ("missing", ["no such file"]),
+    "not an archive": ("text", ["not a demonstration file (not an .npz archive)"]),
+    "other arrays": ({"x": np.arange(3)}, ["not a demonstration file (no format_version"]),
+    "newer version": (changed(format_version=lambda v: np.array(2)), ["format_version=2"]),
+    "malformed": (changed(poses=lambda p: p[:-1]), ["malformed"]),
+    "other corridor": (changed(env=other_env), ["another corridor", "env.width=400.0 there"]),
+    "diverging pose": (changed(poses=nudge_pose), ["episode 0 diverges at step 5"]),
+    "diverging outcome": (changed(success=lambda s: ~s), ["episode 0 diverges", "no goal"]),
+    "bad action": (changed(actions=bad_action), ["action 12 at step 4", "0..11"]),
+    "empty folder": ("folder", ["a folder without demonstration files"]),
+    "bad file in a folder": ("folder-bad", ["b.npz", "not an .npz archive"]),
+}
+
+
+def make_path(root: Path, spec) -> str | None:
+    if spec is None:
+        return None
+    if spec == "missing":
+        return str(root / "nope.npz")
+    if spec == "text":
+        (root / "d.npz").write_text("not a demo\n")
+        return str(root / "d.npz")
+    if spec in ("folder", "folder-bad"):
+        folder = root / "demos"
+        folder.mkdir()
+        if spec == "folder-bad":
+            np.savez(folder / "a.npz", **good_arrays())
+            (folder / "b.npz").write_text("oops")
+        return str(folder)
+    np.savez(root / "d.npz", **spec)
+    return str(root / "d.npz")
+
+
+@pytest.fixture(scope="module")
+def outcomes(tmp_path_factory) -> dict:
+    root = tmp_path_factory.mktemp("demo_refusals")
+    jobs = {}
+    for name, (spec, _) in CASES.items():
+        where = root / name.replace(" ", "_")
+        where.mkdir()
+        path = make_path(where, spec)
+        jobs[name] = (where, ["teacher=demos"] + ([f"teacher.path={path}"] if path else []))
+
+    def run(item):
+        name, (where, overrides) = item
+        proc = run_cli(
+            "train",
+            "+experiment=smoke",
+            *overrides,
+            f"hydra.run.dir={where / 'run'}",
+            check=False,
+            timeout=120,
+        )
+        return name, (proc, where)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(run, jobs.items()))
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_unusable_demonstrations_are_refused_in_one_line(outcomes, name):
+    proc, where = outcomes[name]
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith("corridor-rl: config error: teacher.path=")
+    for part in CASES[name][1]:
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+    assert not (where / "run").exists()
+
+
+def test_a_sweep_with_demos_is_refused_before_any_job(tmp_path):
+    proc = run_cli(
+        "train",
+        "-m",
+        "+experiment=smoke",
+        "teacher=supplied,demos",
+        f"teacher.path={tmp_path / 'nope.npz'}",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        check=False,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "no such file" in proc.stderr
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_good_demonstrations_train(tmp_path):
+    np.savez(tmp_path / "d.npz", **good_arrays())
+    run_cli(
+        "train",
+        "+experiment=smoke",
+        "teacher=demos",
+        f"teacher.path={tmp_path / 'd.npz'}",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    )
+    assert (tmp_path / "run" / "summary.json").is_file()

@@ -1,0 +1,112 @@
+"""`corridor-rl demos record|show`: the file a controller writes replays exactly; mistakes end
+in one line and exit code 2, and nothing earlier is overwritten."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from corridor_rl import demos as dm
+from corridor_rl.config import EnvConfig
+from corridor_rl.demos_cli import demos_command
+
+
+def test_record_then_show_then_replay(tmp_path):
+    out = tmp_path / "s.npz"
+    proc = run_cli(
+        "demos",
+        "record",
+        "--teacher",
+        "scripted",
+        "--noise",
+        "0.2",
+        "--episodes",
+        "4",
+        "--out",
+        str(out),
+    )
+    assert f"wrote {out}: 4 episodes by the scripted controller, noise 0.2" in proc.stdout
+    demos = dm.load(out)
+    assert demos.source == "scripted controller, noise 0.2 (not a person)"
+    assert len(demos.episodes) == 4
+    dm.verify(demos, EnvConfig())  # re-run: the same poses
+    shown = run_cli("demos", "show", str(out)).stdout
+    assert "4 episodes; source: scripted controller, noise 0.2 (not a person)" in shown
+    for k, d in enumerate(demos.episodes):
+        assert f"| {k} | {d.steps} | {'yes' if d.success else 'no'} |" in shown
+
+
+def test_record_is_deterministic_and_seeded(tmp_path):
+    for name, seed in (("a", "1"), ("b", "1"), ("c", "2")):
+        run_cli(
+            "demos",
+            "record",
+            "--teacher",
+            "supplied",
+            "--episodes",
+            "3",
+            "--seed",
+            seed,
+            "--out",
+            str(tmp_path / f"{name}.npz"),
+        )
+    a, b, c = (dm.load(tmp_path / f"{n}.npz") for n in "abc")
+    assert all(
+        np.array_equal(x.poses, y.poses) for x, y in zip(a.episodes, b.episodes, strict=True)
+    )
+    assert not np.array_equal(a.episodes[0].poses[0], c.episodes[0].poses[0])
+
+
+def test_record_in_another_corridor(tmp_path):
+    out = tmp_path / "w.npz"
+    run_cli(
+        "demos",
+        "record",
+        "--teacher",
+        "scripted",
+        "--episodes",
+        "2",
+        "--out",
+        str(out),
+        "env.width=400",
+        "env.start_x=200",
+    )
+    demos = dm.load(out)
+    assert demos.env["width"] == 400.0
+    dm.verify(demos, EnvConfig(width=400.0, start_x=200.0))
+    with pytest.raises(dm.DemoError, match="another corridor"):
+        dm.verify(demos, EnvConfig())
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["record", "--teacher", "robot", "--episodes", "1"], "invalid choice: 'robot'"),
+        (["record", "--teacher", "scripted", "--episodes", "0"], "--episodes=0"),
+        (["record", "--teacher", "scripted", "--episodes", "1", "--noise", "2"], "--noise=2.0"),
+        (["record", "--teacher", "scripted", "--episodes", "1", "env.width=5"], "env.width=5"),
+        (["record", "--teacher", "scripted", "--episodes", "1", "env.nope=5"], "unknown key"),
+        (["record", "--teacher", "scripted", "--episodes", "1", "width=5"], "env.KEY=VALUE"),
+        (["record", "--teacher", "scripted", "--episodes", "1", "EXISTING"], "exists"),
+        (["show", "MISSING"], "no such file"),
+        (["show", "TEXT"], "not an .npz archive"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_mistakes_are_one_line_exit_2(tmp_path, capsys, args, expected):
+    existing = tmp_path / "e.npz"
+    existing.write_bytes(b"keep me")
+    (tmp_path / "t.npz").write_text("text")
+    args = [
+        a.replace("MISSING", str(tmp_path / "m.npz")).replace("TEXT", str(tmp_path / "t.npz"))
+        for a in args
+    ]
+    if args[0] == "record":
+        out = existing if "EXISTING" in args else tmp_path / "new.npz"
+        args = [a for a in args if a != "EXISTING"] + ["--out", str(out)]
+    assert demos_command(args) == 2  # in process: quicker; the CLI's own path is tested above
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], lines
+    assert existing.read_bytes() == b"keep me"
+    assert not (tmp_path / "new.npz").exists()
