@@ -130,15 +130,18 @@ def record(args) -> int:
 
 
 def episode_summary(episodes, env_cfg) -> str:
+    """How many reached the goal, and how long those took against the optimum."""
     from corridor_rl.env import optimal_steps
 
-    steps = [d.steps for d in episodes]
-    won = sum(d.success for d in episodes)
+    won = [d.steps for d in episodes if d.success]
+    head = f"{len(won)} of {len(episodes)} reached the goal"
+    if not won:
+        return head
     opt = optimal_steps(env_cfg.make().geometry, env_cfg.start_y)
-    mean = sum(steps) / len(steps)
+    mean = sum(won) / len(won)
     return (
-        f"{won} of {len(episodes)} reached the goal; steps mean {mean:.1f} "
-        f"({mean / opt:.2f}x the optimum {opt}), min {min(steps)}, max {max(steps)}"
+        f"{head}, in {mean:.1f} steps on average ({mean / opt:.2f}x the optimum {opt}; "
+        f"min {min(won)}, max {max(won)})"
     )
 
 

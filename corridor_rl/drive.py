@@ -23,6 +23,7 @@ from corridor_rl.policies import avoid_bump
 from corridor_rl.render import pygame
 
 USER_ERROR = 2
+HEADER_PIXELS = 62  # above the corridor: the run, the step and the keys
 HELP_TEXT = (
     "left/right: turn 30 deg (shift: 60)",
     "up or nothing: straight",
@@ -87,16 +88,20 @@ class DriveEnv(gym.Wrapper):
         return self._obs, reward, terminated, truncated, {**info, "action": taken}
 
     def render(self):
+        """The corridor under a strip with the run, the step and the keys."""
         frame = self.env.render()
         if not pygame.font.get_init():
             pygame.font.init()
         if self._font is None:
             self._font = pygame.font.Font(None, 17)
-        surface = pygame.surfarray.make_surface(frame.swapaxes(0, 1))
-        base = self.env.unwrapped
-        lines = (f"run {self.finished + 1}, step {base.steps}", *HELP_TEXT)
+            if pygame.display.get_init():
+                pygame.display.set_caption("corridor-rl drive")
+        lines = (f"run {self.finished + 1}, step {self.env.unwrapped.steps}", *HELP_TEXT)
+        surface = pygame.Surface((frame.shape[1], frame.shape[0] + HEADER_PIXELS))
+        surface.fill((245, 245, 245))
+        surface.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, HEADER_PIXELS))
         for i, text in enumerate(lines):
-            surface.blit(self._font.render(text, True, (20, 20, 20)), (16, 40 + 14 * i))
+            surface.blit(self._font.render(text, True, (20, 20, 20)), (6, 5 + 14 * i))
         return np.ascontiguousarray(pygame.surfarray.array3d(surface).swapaxes(0, 1))
 
 
