@@ -238,7 +238,8 @@ def replay(demo: Demo, env: CorridorEnv) -> tuple[np.ndarray, bool]:
 
 
 def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
-    """Refuse demonstrations whose re-run in this corridor differs from what was recorded."""
+    """Refuse demonstrations whose re-run in this corridor differs from what was recorded.
+    An episode longer than this run's `env.max_steps` is cut off there, in training too."""
     check_corridor(demos, env_cfg)
     env = env_cfg.make()
     for k, demo in enumerate(demos.episodes):
@@ -249,8 +250,6 @@ def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
                 f"{where}: action {int(demo.actions[bad[0]])} at step {int(bad[0]) + 1} is not "
                 f"one of 0..{env.n_actions - 1}"
             )
-        if demo.steps > env.max_steps:
-            raise DemoError(f"{where}: {demo.steps} steps, more than env.max_steps={env.max_steps}")
         poses, success = replay(demo, env)
         n = min(len(poses), len(demo.poses))
         diff = np.abs(poses[:n] - demo.poses[:n])
@@ -262,7 +261,8 @@ def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
                 f"{where} diverges at step {i}: replayed pose {fmt_pose(poses[i])}, recorded "
                 f"{fmt_pose(demo.poses[i])} (another corridor or version?)"
             )
-        if len(poses) != len(demo.poses) or success != demo.success:
+        cut_off = len(poses) - 1 == env.max_steps < demo.steps  # this run's step limit
+        if not cut_off and (len(poses) != len(demo.poses) or success != demo.success):
             raise DemoError(
                 f"{where} diverges: the replay ends after {len(poses) - 1} steps "
                 f"({'goal' if success else 'no goal'}), the recording after {demo.steps} "

@@ -153,6 +153,9 @@ PRESETS = {
     ("+sweep=supplied",): (
         30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},
     ),
+    ("+sweep=teachers",): (
+        30, 50, 2000, {"teacher": "supplied,scripted,demos", "seed": "range(0,20)"},
+    ),
 }  # fmt: skip
 
 
@@ -193,7 +196,7 @@ def test_supplied_sweep_runs_both_schedules(tmp_path: Path):
 
 def test_train_help_lists_config_groups():
     proc = run_cli("train", "--help")
-    for group in ("env", "agent", "schedule", "eval", "experiment", "sweep"):
+    for group in ("env", "agent", "schedule", "eval", "experiment", "sweep", "teacher"):
         assert group in proc.stdout
 
 

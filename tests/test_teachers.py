@@ -133,3 +133,37 @@ def test_replay_teacher_gives_the_recorded_poses_in_training():
             *_, info = env.step(a)
             poses.append(info["pose"])
         assert np.array_equal(np.array(poses), demo.poses)
+
+
+def test_a_demonstration_longer_than_max_steps_is_cut_off_not_refused(tmp_path):
+    demos = record(Noisy(Scripted(), 0.3), 2, seed=2)
+    dm.verify(demos, EnvConfig(max_steps=20))  # the same corridor; rounds end at step 20
+    cfg = tiny_config(TeacherConfig("demos", str(dm.save(tmp_path / "d.npz", demos))), phase1=2)
+    cfg.env.max_steps = 20
+    run_experiment(cfg, tmp_path)
+    train = pd.read_csv(tmp_path / "train.csv")
+    assert train[train["phase"] == 1]["steps"].tolist() == [20, 20]
+
+
+def test_the_teachers_sweep_runs_every_teacher(tmp_path):
+    from pathlib import Path
+
+    from conftest import run_cli
+
+    repo = Path(__file__).resolve().parent.parent  # teacher.path is relative to it
+    sweep_dir = tmp_path / "teachers"
+    run_cli(
+        "train", "+sweep=teachers", "hydra.sweeper.params.seed=0", "env.max_steps=100",
+        "schedule.phase1_rounds=3", "schedule.phase2_rounds=1", "eval.episodes=1",
+        "eval.every=40", "hydra/launcher=basic", f"hydra.sweep.dir={sweep_dir}", cwd=repo,
+    )  # fmt: skip
+    demos = dm.load(repo / "demos" / "scripted-noise0.2.npz")
+    steps = {}
+    for job in sorted(p for p in sweep_dir.iterdir() if p.name.isdigit()):
+        name = (job / ".hydra" / "overrides.yaml").read_text()
+        train = pd.read_csv(job / "train.csv")
+        steps[next(t for t in ("supplied", "scripted", "demos") if f"teacher={t}" in name)] = train[
+            train["phase"] == 1
+        ]["steps"].tolist()
+    assert set(steps) == {"supplied", "scripted", "demos"}
+    assert steps["demos"] == [min(d.steps, 100) for d in demos.episodes[:3]]
