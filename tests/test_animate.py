@@ -17,7 +17,7 @@ SHORT = ["env.length=200", "env.reward_depth=50", "env.start_y=40"]  # about 11 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("anim") / "run"
-    run_cli("train", "+experiment=smoke", *SHORT, "env.max_steps=60", f"hydra.run.dir={out}")
+    run_cli("train", "+experiment=smoke", *SHORT, "env.max_steps=25", f"hydra.run.dir={out}")
     return out
 
 
@@ -54,7 +54,7 @@ def test_run_episode_has_one_frame_per_pose(short_run, tmp_path):
     assert frames(out) == len(poses) and f"{len(poses)} frames" in proc.stdout
     # --round picks the first recorded evaluation; the default --out goes beside the run.
     first = paths[(paths["round"] == 0) & (paths["episode"] == 0)]
-    run_cli("animate", str(short_run), "--round", "0")
+    assert animate_command([str(short_run), "--round", "0"]) == 0  # in process: quicker
     assert frames(short_run / "animation-round0-episode0.gif") == len(first)
 
 
