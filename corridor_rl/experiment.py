@@ -15,9 +15,10 @@ from corridor_rl.config import TrainConfig
 from corridor_rl.controllers import ControllerConfig, FixedController
 from corridor_rl.env import CorridorEnv, optimal_steps
 from corridor_rl.hedger import REASONS, Hedger, HedgerConfig
-from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
+from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action
 from corridor_rl.results import CsvLog
 from corridor_rl.tabular import TabularConfig, TabularQ
+from corridor_rl.teachers import Teacher, make_teacher
 
 EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
 TRAIN_COLUMNS = (
@@ -87,21 +88,29 @@ def greedy_choice(agent: Agent, obs, pose, rng: np.random.Generator) -> int:
 
 
 def train_episode(
-    env: CorridorEnv, agent: Agent, supplied: bool, epsilon: float, rng: np.random.Generator
+    env: CorridorEnv,
+    agent: Agent,
+    teacher: Teacher | None,
+    epsilon: float,
+    rng: np.random.Generator,
+    k: int = 0,
 ) -> Episode:
-    """One training round from the start pose: the learner learns from every transition."""
-    obs, info = env.reset()
+    """One training round from the start pose: the learner learns from every transition.
+    `teacher` drives in phase one (its k-th round); None: the learner drives, epsilon-greedy."""
+    obs, info = env.reset() if teacher is None else teacher.start(env, k)
     ret, steps = 0.0, 0
     learns = not isinstance(agent, FixedController)
     while True:
         pose = info["pose"]
         if not learns:
-            action = agent.act(pose, rng)
-        elif supplied:
-            action = supplied_action(pose[2], env.geometry, rng)
+            action = agent.act(pose, rng)  # a fixed controller drives every round
+        elif teacher is not None:
+            action = teacher.action(pose, env.geometry, rng)  # bump avoidance included
+            if action is None:  # a demonstration that ended short of the goal
+                return Episode(steps, False, ret)
         else:
             action = epsilon_greedy_action(agent.q_values(obs), epsilon, rng)
-        action = avoid_bump(action, pose, env.geometry, rng)  # the action actually taken
+            action = avoid_bump(action, pose, env.geometry, rng)  # the action actually taken
         next_obs, reward, terminated, truncated, info = env.step(action)
         if learns:
             agent.update(obs, action, reward, next_obs, terminated)
@@ -145,6 +154,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
     agent = make_agent(cfg, train_env.geometry)
+    teacher = make_teacher(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
         range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
@@ -178,7 +188,14 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
             reasons_before = agent.reason_counts.copy()
-            ep = train_episode(train_env, agent, phase == 1, cfg.policy.epsilon, streams.policy)
+            ep = train_episode(
+                train_env,
+                agent,
+                teacher if phase == 1 and not isinstance(agent, FixedController) else None,
+                cfg.policy.epsilon,
+                streams.policy,
+                k=round_ - 1,
+            )
             train_log.write(
                 (
                     round_,

@@ -15,10 +15,11 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from corridor_rl.controllers import ControllerConfig, FixedController, scripted_action
+from corridor_rl.controllers import ControllerConfig, FixedController
 from corridor_rl.env import CorridorEnv, Geometry, turn
 from corridor_rl.experiment import eval_episode
 from corridor_rl.tabular import TabularConfig, TabularQ
+from corridor_rl.teachers import scripted_action
 
 DEG = math.pi / 180.0
 
@@ -38,17 +39,17 @@ DEG = math.pi / 180.0
     ],
 )
 def test_scripted_action_by_hand(x, y, heading_deg, expected):
-    assert scripted_action(x, y, heading_deg * DEG, Geometry()) == expected
+    assert scripted_action((x, y, heading_deg * DEG), Geometry()) == expected
 
 
 def test_scripted_action_ties_go_to_the_smaller_turn():
     # Bearing 90; from heading 75 the closest lattice headings are 105 (action 0, a 30-degree
     # turn) and 75 (action 11, straight on), both 15 off: straight on is the smaller turn.
-    assert scripted_action(150.0, 40.0, 75.0 * DEG, Geometry()) == 11
+    assert scripted_action((150.0, 40.0, 75.0 * DEG), Geometry()) == 11
     # From heading 105: 75 (turn -30, action 10) and 105 (straight, action 11) tie; straight wins.
-    assert scripted_action(150.0, 40.0, 105.0 * DEG, Geometry()) == 11
+    assert scripted_action((150.0, 40.0, 105.0 * DEG), Geometry()) == 11
     # From 60: 90 exactly (action 0).
-    assert scripted_action(150.0, 40.0, 60.0 * DEG, Geometry()) == 0
+    assert scripted_action((150.0, 40.0, 60.0 * DEG), Geometry()) == 0
 
 
 def test_scripted_action_is_closest_to_the_bearing_everywhere():
@@ -56,7 +57,7 @@ def test_scripted_action_is_closest_to_the_bearing_everywhere():
     g = Geometry()
     for _ in range(500):
         x, y, h = rng.uniform(10, 290), rng.uniform(10, 750), rng.uniform(0, 2 * math.pi)
-        a = scripted_action(x, y, h, g)
+        a = scripted_action((x, y, h), g)
         bearing = math.atan2(g.length - y, g.width / 2 - x)
         off = [
             abs((turn(h, b, 12) - bearing + math.pi) % (2 * math.pi) - math.pi) for b in range(12)
@@ -75,7 +76,7 @@ class ScriptedLearner:
     def q_values(self, obs):
         x, y, heading = self.env.pose
         q = np.zeros(12)
-        q[scripted_action(x, y, heading, self.env.geometry)] = 1.0
+        q[scripted_action((x, y, heading), self.env.geometry)] = 1.0
         return q
 
 
