@@ -18,6 +18,7 @@ USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--h
 """
 
 USER_ERROR = 2
+JOB_FAILED = 1  # a job of a sweep ended without its result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,6 +62,7 @@ def train_command(overrides: list[str]) -> int:
 
     from corridor_rl import train_app
     from corridor_rl.checks import ConfigError, config_error_from
+    from corridor_rl.job_failure import failed_job
     from corridor_rl.train_app import Refusal, RunDirError, hydra_main
 
     overrides = expand_sweep_shorthand(overrides)
@@ -73,6 +75,12 @@ def train_command(overrides: list[str]) -> int:
             hydra_main()
         except Refusal as refusal:  # Preflight's, before Hydra wrote anything
             raise refusal.error from None
+        except Exception as ex:  # a job of a cluster sweep: name it and its log
+            failed = failed_job(ex)
+            if failed is None:
+                raise
+            print(f"corridor-rl: {failed.report()}", file=sys.stderr)
+            return USER_ERROR if failed.config_error else JOB_FAILED
     except ConfigError as ex:
         return fail(f"config error: {ex}")
     except RunDirError as ex:

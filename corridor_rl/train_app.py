@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from corridor_rl.checks import ConfigError, config_error_from
 from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 from corridor_rl.experiment import run_experiment, write_summary
+from corridor_rl.job_failure import log_in_job
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
@@ -263,7 +264,16 @@ def train(cfg: DictConfig) -> dict:
     return summary
 
 
+def train_task(cfg: DictConfig) -> dict:
+    """`train` as Hydra's task: in a cluster job, an error is also written to the job's log."""
+    try:
+        return train(cfg)
+    except Exception as ex:
+        log_in_job(ex)
+        raise
+
+
 register_configs()
 hydra_main = hydra.main(version_base="1.3", config_path=str(find_conf_dir()), config_name="config")(
-    train
+    train_task
 )
