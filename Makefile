@@ -3,7 +3,7 @@ PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: setup run smoke test soak lint bench clean
+.PHONY: setup run smoke test test-slurm soak lint bench clean
 
 setup: $(VENV_STAMP)
 
@@ -25,6 +25,11 @@ smoke: setup
 
 test: setup
 	$(PY) -m pytest -q
+
+# The tests marked slurm, on a one-node SLURM cluster stood up on this machine and taken down
+# after (needs root; installs slurm-wlm, munge, slurmdbd and MariaDB with apt where missing).
+test-slurm: setup
+	scripts/slurm_cluster.sh $(PY) -m pytest -q -m slurm
 
 soak: setup
 	$(PY) -m pytest -q -m slow

@@ -217,9 +217,7 @@ def test_job_that_crashes_before_its_task_is_reported(tmp_path, partition):
     sweep = tmp_path / "sweep"
     sweep.mkdir()
     (sweep / "1").write_text("not a directory\n")
-    proc = run_cli(
-        "train", *SMOKE, *launcher(partition), f"hydra.sweep.dir={sweep}", check=False
-    )
+    proc = run_cli("train", *SMOKE, *launcher(partition), f"hydra.sweep.dir={sweep}", check=False)
     assert proc.returncode == 1, proc.stderr
     array = array_id(sweep)
     report = REPORT.search(proc.stderr)
