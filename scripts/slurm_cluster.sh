@@ -63,7 +63,8 @@ stop_daemons() {
     local status=$? i pid
     trap - EXIT INT TERM
     if [ -n "$CMD_PID" ] && kill -0 "$CMD_PID" 2>/dev/null; then
-        kill -TERM "$CMD_PID" 2>/dev/null || true # interrupted: the command stops first
+        # Interrupted: the command and every process it started stop first.
+        kill -TERM -- "-$CMD_PID" 2>/dev/null || true
         wait "$CMD_PID" 2>/dev/null || true
     fi
     if [[ " ${NAMES[*]} " == *" slurmctld "* ]]; then
@@ -229,9 +230,13 @@ wait_for "node $HOST idle in sinfo" 60 node_idle
 say "cluster up: node $HOST, $NODE_HW (state in $STATE)"
 
 # --- the command ------------------------------------------------------------------------------
-# In the background, so that a signal to this script reaches its trap at once.
+# In the background, so that a signal to this script reaches its trap at once, and in a process
+# group of its own (job control on), so that the trap can stop all of it and that it keeps the
+# default SIGINT handling a plain background command would lose.
+set -m
 "$@" &
 CMD_PID=$!
+set +m
 status=0
 wait "$CMD_PID" || status=$?
 CMD_PID=""
