@@ -22,12 +22,14 @@ class FailedJob:
     log: Path  # the job's stderr, where submitit and the task write
     reason: str  # one line
     config_error: bool = False  # the task refused its config (a user error, exit 2)
+    on_slurm: bool = True  # else submitit_local's, a process on this machine
 
     def report(self) -> str:
         array = self.job_id.partition("_")[0]
+        where = f" (squeue -j {array})" if self.on_slurm else ""
         return (
             f"job {self.job_id} failed: {self.reason}; log: {self.log}; rerun the sweep with "
-            f"resume=true once its other jobs have ended (squeue -j {array})"
+            f"resume=true once its other jobs have ended{where}"
         )
 
 
@@ -58,7 +60,8 @@ def from_submitit_job(job, ex: BaseException) -> FailedJob | None:
         reason = f"ended {state} without a result"
     else:
         reason = last_error_line(str(ex)) or f"ended {state}"
-    return FailedJob(str(job.job_id), job.paths.stderr, reason)
+    on_slurm = type(job).__name__ == "SlurmJob"
+    return FailedJob(str(job.job_id), job.paths.stderr, reason, on_slurm=on_slurm)
 
 
 def from_job_return(job_return, owners: list, ex: BaseException) -> FailedJob | None:
@@ -69,10 +72,11 @@ def from_job_return(job_return, owners: list, ex: BaseException) -> FailedJob | 
     if not isinstance(job_return, JobReturn) or job_return.status != JobStatus.FAILED:
         return None
     launchers = [getattr(o, "launcher", None) for o in owners]
-    folders = [getattr(la, "params", {}).get("submitit_folder") for la in launchers if la]
-    folder = next((f for f in folders if f), None)
-    if folder is None:
+    submitit = [la for la in launchers if la and getattr(la, "params", {}).get("submitit_folder")]
+    if not submitit:
         return None  # not a submitit sweep: the caller reports the error as it always has
+    folder = submitit[0].params["submitit_folder"]
+    on_slurm = getattr(submitit[0], "_EXECUTOR", "") == "slurm"
     from submitit.core.utils import JobPaths
 
     from corridor_rl.checks import ConfigError
@@ -80,7 +84,8 @@ def from_job_return(job_return, owners: list, ex: BaseException) -> FailedJob | 
     job_id = str(job_return.hydra_cfg.hydra.job.id)
     config_error = isinstance(ex, ConfigError)
     reason = f"config error: {ex}" if config_error else f"{type(ex).__name__}: {ex}"
-    return FailedJob(job_id, JobPaths(folder, job_id).stderr, first_line(reason), config_error)
+    log = JobPaths(folder, job_id).stderr
+    return FailedJob(job_id, log, first_line(reason), config_error, on_slurm)
 
 
 def log_in_job(ex: Exception) -> None:
