@@ -67,6 +67,7 @@ SWEEPS = [
     Sweep("controllers", "fixed controllers"),
     Sweep("tabular", "tabular Q-learning"),
     Sweep("tuned", "the tuned preset on unseen seeds"),
+    Sweep("teachers", "phase one's teachers"),
 ]
 
 
@@ -120,7 +121,8 @@ def arm_name(group: an.Group) -> str:
         a = c.agent
         return f"tabular Q ({a.bins_d}×{a.bins_w}×{a.bins_theta} bins)"
     s = c.schedule
-    return f"HEDGER {s.phase1_rounds}/{s.phase2_rounds}"
+    teacher = "" if c.teacher.name == "supplied" else f", teacher {c.teacher.name}"
+    return f"HEDGER {s.phase1_rounds}/{s.phase2_rounds}{teacher}"
 
 
 def ablation_name(group: an.Group) -> str:
@@ -324,6 +326,67 @@ def update_readme(table: str) -> None:
     readme.write_text(f"{before}{HEADLINE_START}\n{table}\n{HEADLINE_END}{after}")
 
 
+def section_teachers(groups, controllers) -> str:
+    from corridor_rl.demos import load_path
+
+    by = {g.config.teacher.name: g for g in groups}
+    names = {
+        "supplied": "supplied (random forward)",
+        "scripted": "scripted (heads for the target)",
+        "demos": "demonstrations (the scripted controller with noise 0.2, not a person)",
+    }
+    order = [t for t in names if t in by]
+    table, summary = results_table([by[t] for t in order], [names[t] for t in order])
+    own = {c.config.agent.controller: float(an.final_steps(c).mean()) for c in controllers}
+    demo_file = by["demos"].config.teacher.path if "demos" in by else None
+    if demo_file:
+        episodes = load_path(ROOT / demo_file).episodes
+        own["demos"] = float(np.mean([e.steps for e in episodes]))
+    optimum = groups[0].optimal_steps
+    rows = ["| teacher | the teacher's own steps (× optimum) | its learner (× optimum, median) "
+            "| learner seeds better than the teacher |", "|---|---:|---:|---:|"]  # fmt: skip
+    for t in order:
+        final = an.final_steps(by[t])
+        mine = own.get(t, math.nan)
+        rows.append(
+            f"| {names[t]} | {mine:.1f} ({mine / optimum:.2f}) | "
+            f"{np.median(final) / optimum:.2f} | {int((final < mine).sum())} of {len(final)} |"
+        )
+    lines = [improvement_line(by[a], by[b], a, b) for a in order for b in order if a < b]
+    phase_one = {t: float(an.steps_table(by[t])[30].mean()) for t in order}
+    title = "Phase one's teacher, the report's settings"
+    curves_figure([by[t] for t in order], [names[t] for t in order],
+                  FIGURES / "teachers_curves.png", title)  # fmt: skip
+    return f"""## 6. Teachers: does a better teacher make a better learner?
+
+`{SWEEPS[5].command}` (then plotted as above): the report's settings with phase one driven by
+the supplied controller, by the scripted controller that heads for the target (SPEC.md 6.2), or
+by replaying recorded demonstrations (`teacher=demos`, `{demo_file}`: made by
+`corridor-rl demos record --teacher scripted --noise 0.2 --episodes 30 --seed 0`, so a noisy
+scripted controller, not a person). The teachers' own steps: the supplied and scripted rows come
+from the controllers sweep (evaluated with the learner's 5% noise), the demonstrations' from
+the file (no evaluation noise).
+
+{table}
+
+{chr(10).join(rows)}
+
+{bullets(lines)}
+
+Steps to goal of the greedy policy at round 30, the end of phase one: {
+        ", ".join(f"{t} {v:.0f}" for t, v in phase_one.items())
+    }.
+
+![Teachers](study/teachers_curves.png)
+
+A near-perfect teacher does not make a near-perfect learner. The scripted controller drives one
+narrow line, so after phase one HEDGER refuses almost everywhere off it and its greedy policy
+is lost as soon as noise pushes it aside; in phase two it recovers to about where the other
+learners end. The noisy demonstrations show the route with variety around it and give the best
+learner of the three; none of the learners comes close to the scripted controller itself.
+"""
+
+
 def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
     summary = an.summarize([tuned]).iloc[0]
     preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
@@ -452,6 +515,7 @@ def write_report(walls: dict[str, float]) -> None:
         section_baselines(report, tuned, by["controllers"], by["tabular"]),
         section_tuned(tuned, trials),
         section_diagnosis(report, tuned),
+        section_teachers(by["teachers"], by["controllers"]),
     ]
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
     timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())

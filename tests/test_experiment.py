@@ -153,6 +153,7 @@ PRESETS = {
     ("+experiment=report",): (30, 50, 2000, None),
     ("+experiment=smoke",): (4, 4, 300, None),
     ("+experiment=no_supplied",): (0, 80, 2000, None),
+    ("+experiment=tuned",): (20, 60, 2000, None),
     ("+sweep=default",): (30, 50, 2000, {"seed": "range(0,10)"}),
     ("+experiment=smoke", "+sweep=default"): (4, 4, 300, {"seed": "range(0,10)"}),
     ("+sweep=ablation",): (
@@ -168,6 +169,7 @@ PRESETS = {
         30, 50, 2000, {"agent": "controller", "agent.controller": "supplied,scripted",
                        "seed": "range(0,20)"},
     ),
+    ("+sweep=tuned",): (20, 60, 2000, {"+experiment": "tuned", "seed": "range(20,40)"}),
     ("+sweep=tabular",): (
         30, 50, 2000, {"agent": "tabular", "agent.bins_d": "4,8,16", "seed": "range(0,20)"},
     ),
