@@ -9,10 +9,6 @@ defaults:
   - eval: default
   - _self_
 
-seed: 0
-progress: true
-resume: false
-
 hydra:
   callbacks:
     # Checks every job's config and run directory before Hydra writes anything.

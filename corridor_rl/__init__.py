@@ -11,5 +11,5 @@ if "corridor_rl/Corridor-v0" not in registry:
     register(
         id="corridor_rl/Corridor-v0",
         entry_point="corridor_rl.env:CorridorEnv",
-        max_episode_steps=CorridorEnv().max_steps,
+        # No max_episode_steps: the env truncates at its own `max_steps` (one time limit).
     )

@@ -25,18 +25,17 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
+from corridor_rl import kernels
 from corridor_rl.checks import ConfigError
-from corridor_rl.config import PRESENTATION_KEYS, TrainConfig
+from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.env import observe, optimal_steps
+from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
 
-EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
-PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 CI_SEED = 0  # the bootstrap's own seed: the same band on every call
 NEAR_OPTIMAL = 1.5  # "learned" once steps to goal falls within this factor of the optimum
-FINAL_EVALS = 3  # final steps to goal: the mean over this many last evaluations
 
 
 class PlotError(Exception):
@@ -154,7 +153,7 @@ def load_run(path: Path) -> Run:
 def read_config(path: Path) -> tuple[TrainConfig, dict]:
     try:
         loaded = OmegaConf.load(path)
-        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), loaded)
+        merged = structured(loaded)
         config = OmegaConf.to_object(merged)
         plain = OmegaConf.to_container(merged, resolve=True)
     except ConfigError as ex:
@@ -402,14 +401,15 @@ def first_round_within(row: pd.Series, limit: float) -> float:
 def summarize(groups: list[Group]) -> pd.DataFrame:
     """summary.csv: one row per group.
 
-    final_steps is the mean over seeds of each seed's mean over its last three evaluations,
+    final_steps is the mean over seeds of each seed's `schema.final_steps` (the mean over the
+    episodes of its last FINAL_EVALS evaluations, as in its summary.json),
     with a 95% bootstrap interval; round_within_1.5x is the median over seeds of the first
     round at which steps to goal is at most 1.5x the optimum (inf when more than half the seeds
     never got there); success_rate is over every evaluation episode of every seed."""
     rows = []
     for group in groups:
         table = steps_table(group)
-        final = table.iloc[:, -FINAL_EVALS:].mean(axis=1).to_numpy()
+        final = np.array([final_steps(r.eval["round"], r.eval["steps"]) for r in group.runs])
         low, high = bootstrap_ci(final)
         optimum = group.optimal_steps
         reached = table.apply(first_round_within, axis=1, limit=NEAR_OPTIMAL * optimum)
@@ -485,7 +485,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
         for j, x in enumerate(xs):
             q, reasons = agent.q_values_with_reasons(observe(x, y, heading, geometry))
             value[i, j] = q.max()
-            refused[i, j] = bool(np.all(reasons != 0))  # every action fell back
+            refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
     return QMap(x_edges, y_edges, value, refused, heading, q_default)
 
 

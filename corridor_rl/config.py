@@ -1,15 +1,20 @@
-"""The structured configs behind `conf/`: one dataclass per group, checked when built.
+"""The structured configs behind `conf/`: one dataclass per group, the only place defaults live.
 
-Hydra composes `conf/config.yaml` against `TrainConfig`, so an unknown key or a wrong type fails
-at composition; `build` then rejects keys added with `+` and builds these dataclasses, whose
-`__post_init__` range checks raise one `ConfigError` before any work starts.
+Each dataclass is registered in Hydra's ConfigStore as `base_<group>` in its group (the agent
+group holds one dataclass per agent kind, `base_<name>`); every YAML file in `conf/<group>/`
+starts from it through its `defaults` list, so an unknown key or a wrong type fails at
+composition with Hydra's own message, and a YAML file only states what differs. `build` then
+rejects keys added with `+` and builds the dataclasses, whose `__post_init__` range checks raise
+one `ConfigError` before any work starts: each value is checked there, once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -17,7 +22,9 @@ from omegaconf.errors import OmegaConfBaseException
 
 from corridor_rl.checks import config_error_from, is_int, is_number, require, unknown_key
 from corridor_rl.env import CorridorEnv, check_arguments
-from corridor_rl.hedger import HedgerConfig
+from corridor_rl.neighbors import INDEX_KINDS
+
+N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
 
 
 @dataclass
@@ -40,6 +47,75 @@ class EnvConfig:
 
     def make(self) -> CorridorEnv:
         return CorridorEnv(**self.__dict__)
+
+
+@dataclass
+class HedgerConfig:
+    """`agent=hedger`: HEDGER's settings (SPEC.md section 3)."""
+
+    name: str = "hedger"
+    alpha: float = 0.2
+    gamma: float = 0.99
+    bandwidth: float = 0.06
+    kappa: float = 0.01
+    min_points: int = 5
+    q_default: float = 0.0
+    rcond: float = 1e-10
+    ivh: bool = True
+    q_bounds: bool = True
+    index: str = "grid"
+
+    def __post_init__(self):
+        require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
+        require(
+            is_number(self.alpha) and 0 < self.alpha <= 1,
+            "agent.alpha",
+            self.alpha,
+            "must be in (0, 1]",
+        )
+        require(
+            is_number(self.gamma) and 0 <= self.gamma < 1,
+            "agent.gamma",
+            self.gamma,
+            "must be in [0, 1)",
+        )
+        require(
+            is_number(self.bandwidth) and self.bandwidth > 0,
+            "agent.bandwidth",
+            self.bandwidth,
+            "must be > 0",
+        )
+        require(
+            is_number(self.kappa) and 0 < self.kappa < 1,
+            "agent.kappa",
+            self.kappa,
+            "must be in (0, 1)",
+        )
+        require(
+            is_int(self.min_points) and self.min_points >= N_INPUTS + 1,
+            "agent.min_points",
+            self.min_points,
+            f"must be an integer >= {N_INPUTS + 1} (4 inputs + intercept)",
+        )
+        require(
+            is_number(self.q_default), "agent.q_default", self.q_default, "must be a finite number"
+        )
+        require(is_number(self.rcond) and self.rcond > 0, "agent.rcond", self.rcond, "must be > 0")
+        require(
+            self.index in INDEX_KINDS,
+            "agent.index",
+            self.index,
+            f"must be one of {', '.join(INDEX_KINDS)}",
+        )
+
+    @property
+    def radius(self) -> float:
+        """D = h·sqrt(ln(1/κ)): beyond it a neighbour's weight would fall below κ."""
+        return self.bandwidth * math.sqrt(math.log(1.0 / self.kappa))
+
+
+# Every agent kind, by `agent.name`: its config dataclass (registered as agent/base_<name>).
+AGENT_CONFIGS: dict[str, type] = {"hedger": HedgerConfig}
 
 
 @dataclass
@@ -121,7 +197,7 @@ class TrainConfig:
     """Everything one run needs. `seed` fixes every random draw."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
-    agent: HedgerConfig = field(default_factory=HedgerConfig)
+    agent: Any = field(default_factory=HedgerConfig)  # one of AGENT_CONFIGS, by agent.name
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -131,6 +207,12 @@ class TrainConfig:
 
     def __post_init__(self):
         require(is_int(self.seed) and self.seed >= 0, "seed", self.seed, "must be an integer >= 0")
+        require(
+            type(self.agent) in AGENT_CONFIGS.values(),
+            "agent",
+            type(self.agent).__name__,
+            f"must be one of the agent configs: {', '.join(AGENT_CONFIGS)}",
+        )
 
 
 # Keys that say how a run is shown or resumed, not what it computes.
@@ -158,9 +240,37 @@ def _reject_unknown(raw: dict, schema: type, prefix: str) -> None:
     for key, value in raw.items():
         if key not in hints:
             raise unknown_key(f"{prefix}{key}", value, schema)
-        if dataclasses.is_dataclass(hints[key]) and isinstance(value, dict):
-            _reject_unknown(value, hints[key], prefix=f"{prefix}{key}.")
+        child = hints[key]
+        if schema is TrainConfig and key == "agent" and isinstance(value, dict):
+            child = agent_schema(value.get("name", "hedger"))
+        if dataclasses.is_dataclass(child) and isinstance(value, dict):
+            _reject_unknown(value, child, prefix=f"{prefix}{key}.")
+
+
+def agent_schema(name) -> type:
+    """The config dataclass of agent kind `name`."""
+    require(name in AGENT_CONFIGS, "agent.name", name, f"must be one of {', '.join(AGENT_CONFIGS)}")
+    return AGENT_CONFIGS[name]
+
+
+def structured(config) -> DictConfig:
+    """A saved or plain config (e.g. a run's .hydra/config.yaml) merged onto the schema of its
+    agent kind, for `OmegaConf.to_object` to build and check."""
+    agent = config.get("agent") or {}
+    name = agent.get("name", "hedger") if hasattr(agent, "get") else "hedger"
+    base = OmegaConf.structured(TrainConfig(agent=agent_schema(name)()))
+    return OmegaConf.merge(base, config)
+
+
+GROUPS = {"env": EnvConfig, "policy": PolicyConfig, "schedule": ScheduleConfig, "eval": EvalConfig}
 
 
 def register_configs() -> None:
-    ConfigStore.instance().store(name="base_config", node=TrainConfig)
+    """Hydra's structured-config pattern: the top level as `base_config`, each group's
+    dataclass as `base_<group>` in its group, each agent kind as `agent/base_<name>`."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=TrainConfig)
+    for group, node in GROUPS.items():
+        cs.store(group=group, name=f"base_{group}", node=node)
+    for name, node in AGENT_CONFIGS.items():
+        cs.store(group="agent", name=f"base_{name}", node=node)

@@ -3,36 +3,22 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from corridor_rl import kernels
 from corridor_rl.checks import is_int, is_number, require
+from corridor_rl.kernels import TWO_PI, Geometry
 
-TWO_PI = 2.0 * math.pi
+__all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "observe"]
 
-
-@dataclass(frozen=True)
-class Geometry:
-    """The corridor and the robot: everything a move needs, shared by the env and the policies."""
-
-    width: float = 300.0
-    length: float = 800.0
-    robot_radius: float = 10.0
-    speed: float = 10.0
-    reward_depth: float = 50.0
-    n_actions: int = 12
-
-    @property
-    def goal_y(self) -> float:
-        return self.length - self.reward_depth
-
-
-def turn(heading: float, action: int, n_actions: int) -> float:
-    """Heading after `action`: a counterclockwise turn of (action+1)·360/n_actions degrees."""
-    return (heading + (action + 1) * TWO_PI / n_actions) % TWO_PI
+# The rules themselves are compiled (kernels.py), so that the episode loops that run in numba and
+# this environment step by the very same code.
+turn = kernels.turn
+move = kernels.move  # (x, y, heading, action, geometry) -> (x', y', heading', bumped)
+blocked_actions = kernels.blocked_actions  # which actions would bump into a wall from a pose
 
 
 def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
@@ -40,34 +26,9 @@ def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geomet
     return move(x, y, heading, action, geometry)[3]
 
 
-def blocked_actions(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
-    """Boolean mask over all actions: which would bump into a wall from this pose."""
-    return np.array([is_blocked(x, y, heading, a, geometry) for a in range(geometry.n_actions)])
-
-
-def _crosses_wall(x: float, y: float, geometry: Geometry) -> bool:
-    r = geometry.robot_radius
-    return x < r or x > geometry.width - r or y < r
-
-
-def move(x: float, y: float, heading: float, action: int, geometry: Geometry):
-    """One step of the dynamics: returns (x', y', heading', bumped). A blocked robot only turns."""
-    new_heading = turn(heading, action, geometry.n_actions)
-    nx = x + geometry.speed * math.cos(new_heading)
-    ny = y + geometry.speed * math.sin(new_heading)
-    if _crosses_wall(nx, ny, geometry):
-        return x, y, new_heading, True
-    return nx, ny, new_heading, False
-
-
 def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
     """The observation (d, w, θ) of SPEC.md section 1, each component in [0, 1]."""
-    d = (geometry.length - y) / geometry.length
-    w = x / geometry.width
-    bearing = math.atan2(geometry.length - y, geometry.width / 2.0 - x)
-    theta = ((bearing - heading + math.pi) % TWO_PI) / TWO_PI
-    # Plain min/max: np.clip costs more than the rest of a step.
-    return np.array([min(max(d, 0.0), 1.0), min(max(w, 0.0), 1.0), min(max(theta, 0.0), 1.0)])
+    return np.array(kernels.observe3(x, y, heading, geometry))
 
 
 def optimal_steps(geometry: Geometry, start_y: float) -> int:
@@ -122,8 +83,9 @@ class CorridorEnv(gym.Env):
 
     ## Episode End
 
-    Terminated on entering the reward area. Truncated after `max_steps` steps (the registered
-    environment also applies gymnasium's `TimeLimit` with the same number).
+    Terminated on entering the reward area. Truncated after `max_steps` steps: the time limit
+    lives here only (the registration adds no `TimeLimit`), so the environment and the
+    experiment's compiled episode loops cut an episode at the same step.
 
     ## Arguments
 
@@ -177,6 +139,11 @@ class CorridorEnv(gym.Env):
         self.pose = (self.start_x, self.start_y, 0.0)
         self.steps = 0
 
+    @property
+    def task(self) -> kernels.Task:
+        """What the compiled episode loops need of this environment."""
+        return kernels.Task(self.geometry, self.goal_reward, self.max_steps)
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         heading = float(self.np_random.uniform(0.0, TWO_PI))
@@ -186,6 +153,7 @@ class CorridorEnv(gym.Env):
 
     def step(self, action):
         x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
+        x, y, heading = float(x), float(y), float(heading)
         self.pose = (x, y, heading)
         self.steps += 1
         terminated = (not bumped) and y >= self.geometry.goal_y

@@ -11,24 +11,27 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from corridor_rl.config import TrainConfig
+from corridor_rl import kernels
+from corridor_rl.checks import ConfigError
+from corridor_rl.config import HedgerConfig, TrainConfig
 from corridor_rl.env import CorridorEnv, optimal_steps
 from corridor_rl.hedger import Hedger
 from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
 from corridor_rl.results import CsvLog
+from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
 
-EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
-TRAIN_COLUMNS = (
-    "round",
-    "phase",
-    "steps",
-    "success",
-    "return",
-    "training_points",
-    "fallbacks",
-    "wall_s",
-)
-PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
+__all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
+
+# Agent kinds by config dataclass: each is built as Agent(config, n_actions).
+AGENTS: dict[type, type] = {HedgerConfig: Hedger}
+
+
+def make_agent(cfg: TrainConfig):
+    """The learner that `cfg.agent` describes."""
+    for config_type, agent_type in AGENTS.items():
+        if isinstance(cfg.agent, config_type):
+            return agent_type(cfg.agent, cfg.env.n_actions)
+    raise ConfigError("agent", type(cfg.agent).__name__, "no agent is built from this config")
 
 
 @dataclass
@@ -61,9 +64,26 @@ class Streams:
 
 
 def train_episode(
-    env: CorridorEnv, agent: Hedger, supplied: bool, epsilon: float, rng: np.random.Generator
+    env: CorridorEnv, agent, supplied: bool, epsilon: float, rng: np.random.Generator
 ) -> Episode:
-    """One training round from the start pose: the learner learns from every transition."""
+    """One training round from the start pose: the learner learns from every transition.
+    HEDGER runs the whole episode compiled; any other agent goes through the Python loop."""
+    if isinstance(agent, Hedger):
+        return train_episode_compiled(env, agent, supplied, epsilon, rng)
+    return train_episode_python(env, agent, supplied, epsilon, rng)
+
+
+def eval_episode(
+    env: CorridorEnv, agent, noise: float, rng: np.random.Generator, record: bool
+) -> Episode:
+    """Greedy control with action noise; nothing is learned. Compiled for HEDGER."""
+    if isinstance(agent, Hedger):
+        return eval_episode_compiled(env, agent, noise, rng, record)
+    return eval_episode_python(env, agent, noise, rng, record)
+
+
+# -- any agent: `q_values(obs)` over the discrete actions, `update(obs, action, r, obs', done)` --
+def train_episode_python(env, agent, supplied, epsilon, rng) -> Episode:
     obs, info = env.reset()
     ret, steps = 0.0, 0
     while True:
@@ -82,10 +102,7 @@ def train_episode(
             return Episode(steps, bool(terminated), ret)
 
 
-def eval_episode(
-    env: CorridorEnv, agent: Hedger, noise: float, rng: np.random.Generator, record: bool
-) -> Episode:
-    """Greedy control with action noise; nothing is learned."""
+def eval_episode_python(env, agent, noise, rng, record) -> Episode:
     obs, info = env.reset()
     ret, steps = 0.0, 0
     poses = [info["pose"]] if record else None
@@ -105,6 +122,26 @@ def eval_episode(
             return Episode(steps, bool(terminated), ret, poses)
 
 
+# -- HEDGER: the same loops in kernels.py, drawing the same random numbers in the same order ----
+def train_episode_compiled(env, agent: Hedger, supplied, epsilon, rng) -> Episode:
+    _, info = env.reset()  # the start heading comes from the environment's own generator
+    agent.reserve(env.max_steps)  # the kernel appends one point per step
+    steps, terminated, ret = kernels.train_episode(
+        agent.model, env.task, info["pose"], rng, bool(supplied), float(epsilon)
+    )
+    return Episode(int(steps), bool(terminated), float(ret))
+
+
+def eval_episode_compiled(env, agent: Hedger, noise, rng, record) -> Episode:
+    _, info = env.reset()
+    buffer = np.empty((env.max_steps + 1 if record else 0, 3))
+    steps, terminated, ret = kernels.eval_episode(
+        agent.model, env.task, info["pose"], rng, float(noise), buffer
+    )
+    poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
+    return Episode(int(steps), bool(terminated), float(ret), poses)
+
+
 def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
     """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then the
     learned Q-function (hedger.npz); returns the summary, which the caller writes last."""
@@ -114,7 +151,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env, eval_env = cfg.env.make(), cfg.env.make()
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
-    agent = Hedger(cfg.agent, cfg.env.n_actions)
+    agent = make_agent(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
         range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
@@ -123,7 +160,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     bar = tqdm(
         total=schedule.total, desc="train", unit="round", disable=not (show and sys.stderr.isatty())
     )
-    last_eval_steps = []
+    eval_rows = []  # (round, steps) of every evaluation episode, for the final steps
     with (
         CsvLog(out_dir / "eval.csv", EVAL_COLUMNS) as eval_log,
         CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
@@ -131,7 +168,6 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     ):
 
         def evaluate(round_: int) -> None:
-            last_eval_steps.clear()
             record = round_ in (0, schedule.total)  # Figure 5's early and late paths
             for episode in range(cfg.eval.episodes):
                 ep = eval_episode(eval_env, agent, cfg.eval.noise, streams.evaluation, record)
@@ -142,7 +178,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     path_log.write_many(
                         (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
                     )
-                last_eval_steps.append(ep.steps)
+                eval_rows.append((round_, ep.steps))
 
         evaluate(0)
         for round_ in range(1, schedule.total + 1):
@@ -167,11 +203,12 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
             bar.update()
     bar.close()
 
-    save_agent(agent, out_dir / "hedger.npz")
+    if isinstance(agent, Hedger):
+        save_agent(agent, out_dir / "hedger.npz")
     summary = {
         "rounds": schedule.total,
         "seed": cfg.seed,
-        "final_steps": float(np.mean(last_eval_steps)),
+        "final_steps": final_steps(*zip(*eval_rows, strict=True)),
         "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y),
         "training_points": agent.n,
         "fallbacks": agent.fallbacks,
@@ -194,7 +231,7 @@ def save_agent(agent: Hedger, path: Path) -> None:
 
 def load_agent(path: Path, cfg: TrainConfig) -> Hedger:
     data = np.load(path)
-    agent = Hedger(cfg.agent, cfg.env.n_actions)
+    agent = make_agent(cfg)
     for x, q in zip(data["points"], data["values"], strict=True):
         agent.add(x, float(q))
     agent.r_min, agent.r_max = (float(v) for v in data["reward_range"])

@@ -1,31 +1,535 @@
-"""HEDGER's arithmetic as numba kernels: Algorithm 1 on a candidate set, batched over actions,
-and Algorithm 2's update. They run 13 times per training step, so they avoid LAPACK calls
-(whose overhead dominates 5×5 systems), Python objects and per-call allocations.
+"""Everything that runs compiled: the simulator's step, the action module, HEDGER's Algorithms 1
+and 2, the neighbour index and the episode loops, as numba kernels.
 
-Both neighbour indexes feed these kernels the same candidates in the same order, so the fast
-index and brute force give bitwise-identical predictions.
+Read it in this order: the bundles (what travels between Python and the kernels), the simulator
+and the action module (SPEC.md sections 1-2), HEDGER (section 3: `predict_actions` is Algorithm
+1, `learn` is Algorithm 2, each step numbered as in the spec), then the episode loops, then the
+machinery behind them (the neighbour index, the binned sums, the 5×5 linear algebra).
+
+Every compiled function lives in this one file, on purpose: numba's on-disk cache checks only
+the file that holds a function, so a kernel that called into another module would keep running
+its stale compiled copy after that module changed. With one file, any edit here recompiles
+everything, and nothing compiled depends on code outside it.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)
+TWO_PI = 2.0 * math.pi
+FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading
+OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)  # names: schema.REASONS
 P = 5  # regression parameters: 4 inputs + intercept
+NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
 CHUNK = 16  # points per chunk of a grid bucket's chain
-SUBDIV = 3  # grid cells per radius D along each coordinate
-
-# Every compiled function lives in this one file: numba's cache only notices changes to the file
-# that holds a function, so a kernel calling into another module could run stale code.
+SUBDIV = 2  # grid cells per radius D along each coordinate
 
 
-# -- neighbour search (see neighbors.py) ------------------------------------------------------
+# == The bundles ================================================================================
+# Named tuples, which numba passes as typed records: a kernel takes a handful of them instead of
+# dozens of loose arrays. Arrays inside are shared with Python, so a kernel can write to them.
 
 
-@njit(cache=True, inline="always")
+class Geometry(NamedTuple):
+    """The corridor and the robot (SPEC.md section 1): everything a move needs."""
+
+    width: float = 300.0
+    length: float = 800.0
+    robot_radius: float = 10.0
+    speed: float = 10.0
+    reward_depth: float = 50.0
+    n_actions: int = 12
+
+    @property
+    def goal_y(self) -> float:
+        return self.length - self.reward_depth
+
+
+class Task(NamedTuple):
+    """What an episode needs beyond the geometry: its reward and its time limit."""
+
+    geometry: Geometry
+    goal_reward: float
+    max_steps: int
+
+
+class Store(NamedTuple):
+    """HEDGER's training set S and its running statistics. Rows [0, size[0]) are in use."""
+
+    points: np.ndarray  # (capacity, 4): x = (d, w, θ, a)
+    values: np.ndarray  # (capacity,): q
+    size: np.ndarray  # [n], an array so kernels can advance it
+    rewards: np.ndarray  # [r_min, r_max] seen so far (Algorithm 2, step 1)
+    reason_counts: np.ndarray  # per reason code, over the predictions that training made
+
+
+class Index(NamedTuple):
+    """The grid over the state coordinates (see neighbors.py); brute force uses none of it."""
+
+    use_grid: bool
+    bucket_head: np.ndarray
+    bucket_tail: np.ndarray
+    chunk_points: np.ndarray
+    chunk_ids: np.ndarray
+    chunk_len: np.ndarray
+    chunk_next: np.ndarray
+    n_chunks: np.ndarray  # [chunks in use]
+    marks: np.ndarray  # bitset over point indices, all zero between queries
+    scratch: np.ndarray  # a partial distance per point index
+    cell_side: float
+    cells_per_dim: int
+    n_buckets: int
+
+
+class Params(NamedTuple):
+    """HEDGER's settings as the kernels use them (HedgerConfig, derived once)."""
+
+    action_inputs: np.ndarray  # a = (i+1)/n_actions for each discrete action i
+    radius2: float  # D²
+    h2: float  # h²
+    min_points: int
+    rcond: float
+    use_ivh: bool
+    use_bounds: bool
+    q_default: float
+    alpha: float
+    gamma: float
+
+
+class Model(NamedTuple):
+    store: Store
+    index: Index
+    params: Params
+
+
+class Candidates(NamedTuple):
+    """Training points that may be neighbours of a query at one state, in index order, with
+    their inputs and values copied side by side and their squared distance over the state
+    coordinates (the action term is added per query)."""
+
+    ids: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    part: np.ndarray
+
+
+class Batch(NamedTuple):
+    """Predictions at one state for a set of action inputs, with what they were made from: the
+    candidates (to list any query's neighbours), the training-set size and the Q bounds (so a
+    later step can tell whether the batch still holds)."""
+
+    q: np.ndarray
+    reasons: np.ndarray
+    cands: Candidates
+    n: int
+    q_min: float
+    q_max: float
+    state: tuple[float, float, float]
+
+
+class Bins(NamedTuple):
+    """Candidates sorted into bins by the range of actions they serve (see `_binned`)."""
+
+    sums: np.ndarray
+    first: np.ndarray
+    nxt: np.ndarray
+    off: np.ndarray
+    reach: int
+
+
+# == The simulator (SPEC.md section 1) ==========================================================
+
+
+@njit(cache=True, error_model="numpy")
+def turn(heading, action, n_actions):
+    """Heading after `action`: a counterclockwise turn of (action+1)·360/n_actions degrees."""
+    return (heading + (action + 1) * TWO_PI / n_actions) % TWO_PI
+
+
+@njit(cache=True, error_model="numpy")
+def move(x, y, heading, action, geometry):
+    """One step of the dynamics: (x', y', heading', bumped). A blocked robot only turns."""
+    new_heading = turn(heading, action, geometry.n_actions)
+    nx = x + geometry.speed * math.cos(new_heading)
+    ny = y + geometry.speed * math.sin(new_heading)
+    r = geometry.robot_radius
+    if nx < r or nx > geometry.width - r or ny < r:  # the disc would cross a wall
+        return x, y, new_heading, True
+    return nx, ny, new_heading, False
+
+
+@njit(cache=True, error_model="numpy")
+def observe3(x, y, heading, geometry):
+    """The observation (d, w, θ), each clipped to [0, 1]."""
+    d = (geometry.length - y) / geometry.length
+    w = x / geometry.width
+    bearing = math.atan2(geometry.length - y, geometry.width / 2.0 - x)
+    theta = ((bearing - heading + math.pi) % TWO_PI) / TWO_PI
+    return min(max(d, 0.0), 1.0), min(max(w, 0.0), 1.0), min(max(theta, 0.0), 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def blocked_actions(x, y, heading, geometry):
+    """Boolean mask over all actions: which would bump into a wall from this pose."""
+    out = np.empty(geometry.n_actions, dtype=np.bool_)
+    for a in range(geometry.n_actions):
+        out[a] = move(x, y, heading, a, geometry)[3]
+    return out
+
+
+# == The action module (SPEC.md section 2) ======================================================
+
+
+@njit(cache=True, error_model="numpy")
+def supplied_action(heading, geometry, rng):
+    """Phase one's controller: uniform among the actions whose new heading points forward."""
+    n = geometry.n_actions
+    forward = np.empty(n, dtype=np.int64)
+    m = 0
+    for a in range(n):
+        # sin(π) is 1.2e-16, not 0: a heading along the wall must not count as forward.
+        if math.sin(turn(heading, a, n)) > FORWARD_TOL:
+            forward[m] = a
+            m += 1
+    if m == 0:  # possible only with n_actions = 2 and a sideways heading
+        return rng.integers(0, n)
+    return forward[rng.integers(0, m)]
+
+
+@njit(cache=True, error_model="numpy")
+def greedy_action(q, rng):
+    """argmax of q, ties between equal best actions broken uniformly at random."""
+    top = q.max()
+    best = np.flatnonzero(q == top)
+    if best.shape[0] == 1:
+        return best[0]
+    return best[rng.integers(0, best.shape[0])]
+
+
+@njit(cache=True, error_model="numpy")
+def epsilon_greedy_action(q, epsilon, rng):
+    """With probability epsilon a uniformly random action, else greedy."""
+    if rng.random() < epsilon:
+        return rng.integers(0, q.shape[0])
+    return greedy_action(q, rng)
+
+
+@njit(cache=True, error_model="numpy")
+def avoid_bump(action, pose, geometry, rng):
+    """Replace a blocked action by one drawn uniformly from the unblocked ones; when every
+    move is blocked, keep the action (the robot turns in place)."""
+    x, y, heading = pose
+    if not move(x, y, heading, action, geometry)[3]:
+        return action
+    free = np.flatnonzero(~blocked_actions(x, y, heading, geometry))
+    if free.shape[0] == 0:
+        return action
+    return free[rng.integers(0, free.shape[0])]
+
+
+# == HEDGER (SPEC.md section 3) =================================================================
+
+
+@njit(cache=True, error_model="numpy")
+def q_bounds(store, params):
+    """[q_min, q_max] = [r_min, r_max] / (1 - γ)."""
+    scale = 1.0 / (1.0 - params.gamma)
+    return store.rewards[0] * scale, store.rewards[1] * scale
+
+
+@njit(cache=True, error_model="numpy")
+def predict_actions(model, state, xs):
+    """Algorithm 1 at one state for every action input in xs: the one prediction entry point,
+    behind `predict` (one input), `q_values` (every action) and `learn` (q' and q_t).
+
+    The grid gathers the candidates once for all of xs (step 1's search by state) and sorts
+    them into bins once; brute force, the reference, scans every point for every query."""
+    store, index, params = model
+    n = store.size[0]
+    q_min, q_max = q_bounds(store, params)
+    cands = state_candidates(store, index, state, params.radius2)
+    if xs.shape[0] == 1:  # one query: only its own neighbours matter (the same sums, less work)
+        cands = _neighbours_only(cands, xs[0], params.radius2)
+    q = np.empty(xs.shape[0])
+    reasons = np.empty(xs.shape[0], dtype=np.int64)
+    work = (np.empty((5, P, P)), np.empty((2, NS)))  # _lwr's scratch: matrices, sums
+    bounds = (q_min, q_max)
+    if index.use_grid:
+        bins = _binned(cands, params)
+        for j in range(xs.shape[0]):
+            a = _group(xs[j], params.action_inputs)  # -1 off the action grid
+            q[j], reasons[j] = _lwr(cands, bins, state, a, xs[j], params, bounds, work)
+    else:
+        for j in range(xs.shape[0]):
+            a = _group(xs[j], params.action_inputs)
+            own = brute_candidates(store, state, xs[j], params.radius2)
+            q[j], reasons[j] = _lwr(own, _binned(own, params), state, a, xs[j], params, bounds,
+                                    work)  # fmt: skip
+    return Batch(q, reasons, cands, n, q_min, q_max, state)
+
+
+@njit(cache=True, error_model="numpy")
+def _lwr(cands, bins, state, a, xa, params, bounds, work):
+    """Algorithm 1, steps 1-5, for one query (state, xa) on its candidates: (q, reason)."""
+    x0, x1, x2 = state
+    mats, rows = work
+    total = _query_sums(cands, bins, a, xa, params, rows[0], rows[1])
+    # Step 1: fewer than k neighbours strictly closer than D.
+    if int(total[14]) < params.min_points:
+        return params.q_default, TOO_FEW
+    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    _fill_symmetric(xtx, total, 0)
+    _fill_symmetric(xtwx, total, 15)
+    # Step 2: M = (X'X)⁻¹ = inv'·inv with inv = L⁻¹; singular when badly conditioned.
+    if not _cholesky(xtx, low):
+        return params.q_default, SINGULAR
+    _invert_lower(low, inv)
+    if reciprocal_condition(xtx, low, inv) < params.rcond:
+        return params.q_default, SINGULAR
+    # Step 3: the independent variable hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
+    if params.use_ivh and not _inside_hull(cands, bins, state, a, xa, params, inv):
+        return params.q_default, OUTSIDE_HULL
+    # Step 4: weighted least squares of q on X, by Cholesky of X'WX; prediction x̃'β.
+    if not _cholesky(xtwx, low):
+        return params.q_default, SINGULAR
+    beta = _solve_cholesky(low, total[30:35], mats[4, 0])
+    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * xa
+    if not math.isfinite(q):  # never let NaN or inf reach the training set
+        return params.q_default, SINGULAR
+    # Step 5: the Q bounds.
+    q_min, q_max = bounds
+    if params.use_bounds and (q < q_min or q > q_max):
+        return params.q_default, OUT_OF_BOUNDS
+    return q, OK
+
+
+@njit(cache=True, error_model="numpy")
+def learn(model, transition, batch):
+    """Algorithm 2 on one transition (s, action, r, s', terminal); returns (q_t, reason,
+    neighbours, weights) of step 3 and appends the new point to the set and the index.
+
+    `batch` is what the caller already predicted at s for every action (the policy's choice),
+    or `no_batch()`: when it was made on this very set and these bounds, it gives q_t and its
+    neighbours bit for bit, and saves a query."""
+    store, index, params = model
+    state, action, reward, next_state, terminal = transition
+    xa = params.action_inputs[action]
+    # Step 1: the reward range, before any prediction (it sets the bounds of steps 2 and 3).
+    store.rewards[0] = min(store.rewards[0], reward)
+    store.rewards[1] = max(store.rewards[1], reward)
+    # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
+    q_next = 0.0
+    if not terminal:
+        after = predict_actions(model, next_state, params.action_inputs)
+        q_next = after.q.max()
+        for r in after.reasons:
+            store.reason_counts[r] += 1
+    # Step 3: (q_t, K, w) = predict(s, a).
+    if _batch_holds(batch, model, state):
+        q_t, reason, ids, w = _one_of(batch, action, xa, params)
+    else:
+        own = predict_actions(model, state, params.action_inputs[action : action + 1])
+        q_t, reason, ids, w = _one_of(own, 0, xa, params)
+    store.reason_counts[reason] += 1
+    # Step 4: q_new = q_t + α(r + γq' − q_t); append (x, q_new) to S.
+    q_new = q_t + params.alpha * (reward + params.gamma * q_next - q_t)
+    # Step 5: pull each neighbour towards q_new by its own weight (none if q_t fell back).
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        store.values[i] += params.alpha * w[j] * (q_new - store.values[i])
+    append_point(model, (state[0], state[1], state[2], xa), q_new)
+    return q_t, reason, ids, w
+
+
+@njit(cache=True, error_model="numpy")
+def _one_of(batch, j, xa, params):
+    """Query j of a batch (action input xa): q, reason, and its neighbours and weights when it
+    used them."""
+    if batch.reasons[j] != OK:
+        return batch.q[j], batch.reasons[j], np.empty(0, dtype=np.int64), np.empty(0)
+    ids, w = neighbours_and_weights(batch.cands, xa, params)
+    return batch.q[j], batch.reasons[j], ids, w
+
+
+@njit(cache=True, error_model="numpy")
+def _batch_holds(batch, model, state):
+    """Whether `batch` was made at `state`, for every action, on the current set and bounds."""
+    store, _, params = model
+    q_min, q_max = q_bounds(store, params)
+    return (batch.n == store.size[0] and batch.q.shape[0] == params.action_inputs.shape[0]
+            and batch.q_min == q_min and batch.q_max == q_max and batch.state[0] == state[0]
+            and batch.state[1] == state[1] and batch.state[2] == state[2])  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def no_batch():
+    """A batch that never holds: `learn` then predicts q_t itself."""
+    empty = Candidates(np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty(0), np.empty(0))
+    return Batch(np.empty(0), np.empty(0, dtype=np.int64), empty, -1, 0.0, 0.0,
+                 (math.nan, math.nan, math.nan))  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def append_point(model, x, q):
+    """Row n of the set becomes (x, q), and the index learns of it. The caller made room."""
+    store, index, _ = model
+    i = store.size[0]
+    if i >= store.values.shape[0] or (
+        index.use_grid
+        and (index.n_chunks[0] >= index.chunk_len.shape[0] or i >= index.scratch.shape[0])
+    ):
+        raise RuntimeError("no room for a training point: reserve first")  # fmt: skip
+    for r in range(4):
+        store.points[i, r] = x[r]
+    store.values[i] = q
+    if index.use_grid:
+        grid_insert(index, i, x)
+    store.size[0] = i + 1
+
+
+@njit(cache=True, error_model="numpy")
+def neighbours_and_weights(cands, xa, params):
+    """The neighbours of the query with action input xa among the candidates, in index order,
+    with the weights the fit gave them (for Algorithm 2's step 5)."""
+    m = 0
+    ids = np.empty(cands.ids.shape[0], dtype=np.int64)
+    w = np.empty(cands.ids.shape[0])
+    for j in range(cands.ids.shape[0]):
+        da = cands.x[j, 3] - xa
+        if is_neighbour(cands.part[j], da, params.radius2):
+            ids[m] = cands.ids[j]
+            w[m] = weight(cands.part[j], da, params.h2)
+            m += 1
+    return ids[:m], w[:m]
+
+
+@njit(cache=True, error_model="numpy")
+def _neighbours_only(cands, xa, radius2):
+    keep = np.flatnonzero(neighbour_mask(cands, xa, radius2))
+    return Candidates(cands.ids[keep], cands.x[keep], cands.q[keep], cands.part[keep])
+
+
+@njit(cache=True, error_model="numpy")
+def neighbour_mask(cands, xa, radius2):
+    keep = np.empty(cands.ids.shape[0], dtype=np.bool_)
+    for j in range(cands.ids.shape[0]):
+        keep[j] = is_neighbour(cands.part[j], cands.x[j, 3] - xa, radius2)
+    return keep
+
+
+@njit(cache=True, error_model="numpy")
+def neighbour_ids(cands, xa, radius2):
+    """The candidates that are neighbours of the query with action input xa, in index order."""
+    return cands.ids[neighbour_mask(cands, xa, radius2)]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def is_neighbour(part, da, radius2):
+    """Step 1's test, ‖x_i − x‖² < D², as state part + action part: the one place it is
+    written, so every index and every path tests a point with the same arithmetic."""
+    return part + da * da < radius2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def state_factor(part, h2):
+    return math.exp(-part / h2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def action_factor(da, h2):
+    return math.exp(-(da * da) / h2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def weight(part, da, h2):
+    """Step 4's weight exp(−‖x_i − x‖²/h²), factored as exp(−part/h²)·exp(−da²/h²) so that
+    points sharing a state part share its factor across actions (see `_binned`)."""
+    return state_factor(part, h2) * action_factor(da, h2)
+
+
+# == The episode loops ==========================================================================
+# One training or evaluation episode of the experiment (SPEC.md sections 2 and 4) for HEDGER, as
+# experiment.py's Python loops do it for any agent, drawing the same random numbers in the same
+# order, so both give the same bytes. The caller resets the environment (which draws the start
+# heading) and, for training, reserves room for task.max_steps new points.
+
+
+@njit(cache=True, error_model="numpy")
+def _step(pose, action, task):
+    """The environment's step: (pose', reward, terminated, bumped)."""
+    x, y, heading, bumped = move(pose[0], pose[1], pose[2], action, task.geometry)
+    terminated = (not bumped) and y >= task.geometry.length - task.geometry.reward_depth
+    reward = task.goal_reward if terminated else 0.0
+    return (x, y, heading), reward, terminated
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record(poses, i, pose):
+    if poses.shape[0] > 0:  # an empty buffer: the caller keeps no path
+        poses[i, 0] = pose[0]
+        poses[i, 1] = pose[1]
+        poses[i, 2] = pose[2]
+
+
+@njit(cache=True, error_model="numpy")
+def train_episode(model, task, pose, rng, supplied, epsilon):
+    """One training round from `pose`: supplied or ε-greedy control with bump avoidance; HEDGER
+    learns from every transition. Returns (steps, terminated, return)."""
+    geometry = task.geometry
+    params = model.params
+    obs = observe3(pose[0], pose[1], pose[2], geometry)
+    ret = 0.0
+    steps = 0
+    while True:
+        if supplied:
+            action = supplied_action(pose[2], geometry, rng)
+            batch = no_batch()
+        else:
+            batch = predict_actions(model, obs, params.action_inputs)
+            action = epsilon_greedy_action(batch.q, epsilon, rng)
+        action = avoid_bump(action, pose, geometry, rng)  # the action actually taken
+        pose, reward, terminated = _step(pose, action, task)
+        next_obs = observe3(pose[0], pose[1], pose[2], geometry)
+        learn(model, (obs, action, reward, next_obs, terminated), batch)
+        ret += reward
+        steps += 1
+        obs = next_obs
+        if terminated or steps >= task.max_steps:
+            return steps, terminated, ret
+
+
+@njit(cache=True, error_model="numpy")
+def eval_episode(model, task, pose, rng, noise, poses):
+    """One evaluation episode from `pose`: greedy with action noise, bump avoidance, nothing
+    learned. Fills poses[0..steps] and returns (steps, terminated, return)."""
+    geometry = task.geometry
+    action_inputs = model.params.action_inputs
+    _record(poses, 0, pose)
+    ret = 0.0
+    steps = 0
+    while True:
+        if rng.random() < noise:
+            action = rng.integers(0, geometry.n_actions)
+        else:
+            obs = observe3(pose[0], pose[1], pose[2], geometry)
+            action = greedy_action(predict_actions(model, obs, action_inputs).q, rng)
+        action = avoid_bump(action, pose, geometry, rng)
+        pose, reward, terminated = _step(pose, action, task)
+        ret += reward
+        steps += 1
+        _record(poses, steps, pose)
+        if terminated or steps >= task.max_steps:
+            return steps, terminated, ret
+
+
+# == The neighbour index (see neighbors.py) =====================================================
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _cell(v, cell_side, cells_per_dim):
     c = int(v / cell_side)
     if c < 0:
@@ -35,7 +539,7 @@ def _cell(v, cell_side, cells_per_dim):
     return c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _gap(v, cell, cell_side):
     """Distance from v to the nearest point of cell number `cell` along one coordinate."""
     lo = cell * cell_side
@@ -45,38 +549,39 @@ def _gap(v, cell, cell_side):
     return v - hi if v > hi else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _bucket(c0, c1, c2, cells_per_dim, n_buckets):
     if cells_per_dim * cells_per_dim * cells_per_dim <= n_buckets:  # one bucket per cell
         return (c0 * cells_per_dim + c1) * cells_per_dim + c2
     return ((c0 * 73856093) ^ (c1 * 19349663) ^ (c2 * 83492791)) % n_buckets
 
 
-@njit(cache=True)
-def grid_insert(bucket_head, bucket_tail, chunk_points, chunk_ids, chunk_len, chunk_next,
-                n_chunks, i, x, cell_side, cells_per_dim, n_buckets):  # fmt: skip
-    b = _bucket(_cell(x[0], cell_side, cells_per_dim), _cell(x[1], cell_side, cells_per_dim),
-                _cell(x[2], cell_side, cells_per_dim), cells_per_dim, n_buckets)  # fmt: skip
-    c = bucket_tail[b]
-    if c == -1 or chunk_len[c] == CHUNK:
-        new = n_chunks[0]
-        n_chunks[0] += 1
-        chunk_len[new] = 0
-        chunk_next[new] = -1
+@njit(cache=True, error_model="numpy")
+def grid_insert(index, i, x):
+    """Append point number i (input x) to its bucket's last chunk, opening one when full."""
+    cs, cpd = index.cell_side, index.cells_per_dim
+    b = _bucket(_cell(x[0], cs, cpd), _cell(x[1], cs, cpd), _cell(x[2], cs, cpd), cpd,
+                index.n_buckets)  # fmt: skip
+    c = index.bucket_tail[b]
+    if c == -1 or index.chunk_len[c] == CHUNK:
+        new = index.n_chunks[0]
+        index.n_chunks[0] += 1
+        index.chunk_len[new] = 0
+        index.chunk_next[new] = -1
         if c == -1:
-            bucket_head[b] = new
+            index.bucket_head[b] = new
         else:
-            chunk_next[c] = new
-        bucket_tail[b] = new
+            index.chunk_next[c] = new
+        index.bucket_tail[b] = new
         c = new
-    k = chunk_len[c]
+    k = index.chunk_len[c]
     for r in range(4):
-        chunk_points[c, k, r] = x[r]
-    chunk_ids[c, k] = i
-    chunk_len[c] = k + 1
+        index.chunk_points[c, k, r] = x[r]
+    index.chunk_ids[c, k] = i
+    index.chunk_len[c] = k + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _partial_d2(p0, p1, p2, s0, s1, s2):
     """Squared distance over the three state coordinates; the action term is added last."""
     d0 = p0 - s0
@@ -85,21 +590,57 @@ def _partial_d2(p0, p1, p2, s0, s1, s2):
     return (d0 * d0 + d1 * d1) + d2 * d2
 
 
-@njit(cache=True)
-def brute_candidates(points, n, x0, x1, x2, x3, radius2):
-    """Brute force, the reference: every point's distance to the one query (x0, x1, x2, x3).
-    Returns the neighbours' indices (ascending) and their partial squared distances."""
+@njit(cache=True, error_model="numpy")
+def _copy_candidates(store, ids, part):
+    """The candidates' inputs and values, copied side by side for the per-query passes."""
+    c = ids.shape[0]
+    cx = np.empty((c, 4))
+    cq = np.empty(c)
+    for j in range(c):
+        i = ids[j]
+        for r in range(4):
+            cx[j, r] = store.points[i, r]
+        cq[j] = store.values[i]
+    return Candidates(ids, cx, cq, part)
+
+
+@njit(cache=True, error_model="numpy")
+def brute_candidates(store, state, xa, radius2):
+    """Brute force, the reference: every point tested against the one query (state, xa)."""
+    n = store.size[0]
+    points = store.points
+    s0, s1, s2 = state
     keep = np.empty(n, dtype=np.int64)
     part = np.empty(n, dtype=np.float64)
     m = 0
     for i in range(n):
-        p = _partial_d2(points[i, 0], points[i, 1], points[i, 2], x0, x1, x2)
-        da = points[i, 3] - x3
-        if p + da * da < radius2:
+        p = _partial_d2(points[i, 0], points[i, 1], points[i, 2], s0, s1, s2)
+        if is_neighbour(p, points[i, 3] - xa, radius2):
             keep[m] = i
             part[m] = p
             m += 1
-    return keep[:m], part[:m]
+    return _copy_candidates(store, keep[:m], part[:m])
+
+
+@njit(cache=True, error_model="numpy")
+def state_candidates(store, index, state, radius2):
+    """Every point whose partial squared distance to `state` is below D², in index order: the
+    only points that can be neighbours of a query at this state, whatever its action."""
+    if index.use_grid:
+        ids, part = gather_candidates(store, index, state, radius2)
+        return _copy_candidates(store, ids, part)
+    n = store.size[0]
+    s0, s1, s2 = state
+    ids = np.empty(n, dtype=np.int64)
+    part = np.empty(n)
+    m = 0
+    for i in range(n):
+        p = _partial_d2(store.points[i, 0], store.points[i, 1], store.points[i, 2], s0, s1, s2)
+        if p < radius2:
+            ids[m] = i
+            part[m] = p
+            m += 1
+    return _copy_candidates(store, ids[:m], part[:m])
 
 
 # ctz for 64-bit words by de Bruijn multiplication (numba has no count-trailing-zeros).
@@ -110,34 +651,33 @@ for _k in range(64):
     _DEBRUIJN_TABLE[(((1 << _k) * _DEBRUIJN_INT) & 0xFFFFFFFFFFFFFFFF) >> 58] = _k
 
 
-@njit(cache=True)
-def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
-                      chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
-                      cells_per_dim, n_buckets):  # fmt: skip
-    """Grid: indices (ascending) of the first n points with partial d² < D², and those d²,
-    for every action at the state (s0, s1, s2) at once."""
+@njit(cache=True, error_model="numpy")
+def gather_candidates(store, index, state, radius2):
+    """Grid: indices (ascending) of the first n points with partial d² < D², and those d²."""
+    n = store.size[0]
+    s0, s1, s2 = state
+    cell_side, cpd, n_buckets = index.cell_side, index.cells_per_dim, index.n_buckets
+    marks, scratch = index.marks, index.scratch
     # The cells within SUBDIV of the query's cell in each coordinate, less those whose nearest
-    # point is already D or more away.
-    # A small margin keeps points at exactly D (up to rounding) among the cells looked at; the
-    # exact test below decides.
+    # point is already D or more away. A small margin keeps points at exactly D (up to
+    # rounding) among the cells looked at; the exact test below decides.
     reach = math.sqrt(radius2) * (1.0 + 1e-9) + 1e-12
-    hashed = cells_per_dim * cells_per_dim * cells_per_dim > n_buckets
+    hashed = cpd * cpd * cpd > n_buckets
     buckets = np.empty((2 * SUBDIV + 2) ** 3, dtype=np.int64)
     nb = 0
-    for k0 in range(_cell(s0 - reach, cell_side, cells_per_dim),
-                    _cell(s0 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+    for k0 in range(_cell(s0 - reach, cell_side, cpd), _cell(s0 + reach, cell_side, cpd) + 1):
         g0 = _gap(s0, k0, cell_side)
-        for k1 in range(_cell(s1 - reach, cell_side, cells_per_dim),
-                        _cell(s1 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+        for k1 in range(_cell(s1 - reach, cell_side, cpd),
+                        _cell(s1 + reach, cell_side, cpd) + 1):  # fmt: skip
             g1 = _gap(s1, k1, cell_side)
-            for k2 in range(_cell(s2 - reach, cell_side, cells_per_dim),
-                            _cell(s2 + reach, cell_side, cells_per_dim) + 1):  # fmt: skip
+            for k2 in range(_cell(s2 - reach, cell_side, cpd),
+                            _cell(s2 + reach, cell_side, cpd) + 1):  # fmt: skip
                 g2 = _gap(s2, k2, cell_side)
                 if g0 * g0 + g1 * g1 + g2 * g2 >= reach * reach:
                     continue
                 if nb == buckets.shape[0]:  # numba checks no bounds: never write past the end
                     raise RuntimeError("grid query spans more cells than SUBDIV allows")
-                buckets[nb] = _bucket(k0, k1, k2, cells_per_dim, n_buckets)
+                buckets[nb] = _bucket(k0, k1, k2, cpd, n_buckets)
                 nb += 1
     if hashed:  # several cells may share a bucket: walk each bucket once
         buckets[:nb].sort()
@@ -148,21 +688,21 @@ def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
     for j in range(nb):
         if hashed and j > 0 and buckets[j] == buckets[j - 1]:
             continue
-        c = bucket_head[buckets[j]]
+        c = index.bucket_head[buckets[j]]
         while c != -1:
-            for k in range(chunk_len[c]):
-                i = chunk_ids[c, k]
+            for k in range(index.chunk_len[c]):
+                i = index.chunk_ids[c, k]
                 if i >= n:
                     continue
-                p = _partial_d2(chunk_points[c, k, 0], chunk_points[c, k, 1],
-                                chunk_points[c, k, 2], s0, s1, s2)  # fmt: skip
+                cp = index.chunk_points
+                p = _partial_d2(cp[c, k, 0], cp[c, k, 1], cp[c, k, 2], s0, s1, s2)
                 if p < radius2:
                     marks[i >> 6] |= np.uint64(1) << np.uint64(i & 63)
                     scratch[i] = p
                     m += 1
                     lowest = min(lowest, i)
                     highest = max(highest, i)
-            c = chunk_next[c]
+            c = index.chunk_next[c]
     keep = np.empty(m, dtype=np.int64)
     part = np.empty(m, dtype=np.float64)
     if m == 0:
@@ -182,89 +722,18 @@ def gather_candidates(points, n, s0, s1, s2, radius2, bucket_head, chunk_points,
     return keep, part
 
 
-# -- linear algebra and Algorithms 1 and 2 ---------------------------------------------------
-
-
-@njit(cache=True, inline="always")
-def _cholesky(a, low):
-    """Lower Cholesky factor of the P×P symmetric matrix a into low; False if not PD."""
-    for i in range(P):
-        for j in range(i + 1):
-            s = a[i, j]
-            for k in range(j):
-                s -= low[i, k] * low[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                low[i, i] = math.sqrt(s)
-            else:
-                low[i, j] = s / low[j, j]
-    return True
-
-
-@njit(cache=True, inline="always")
-def _invert_lower(low, inv):
-    """inv = low⁻¹ for a lower-triangular P×P matrix."""
-    for j in range(P):
-        inv[j, j] = 1.0 / low[j, j]
-        for i in range(j + 1, P):
-            s = 0.0
-            for k in range(j, i):
-                s -= low[i, k] * inv[k, j]
-            inv[i, j] = s / low[i, i]
-        for i in range(j):
-            inv[i, j] = 0.0
-
-
-@njit(cache=True, inline="always")
-def _lower_norm2(inv, z0, z1, z2, z3):
-    """‖inv·(z, 1)‖², which is (z, 1)' M (z, 1) when M = inv'inv."""
-    total = 0.0
-    for r in range(P):
-        s = inv[r, 4]
-        s += inv[r, 0] * z0
-        s += inv[r, 1] * z1
-        s += inv[r, 2] * z2
-        s += inv[r, 3] * z3
-        total += s * s
-    return total
-
-
-@njit(cache=True)
-def reciprocal_condition(a, low, inv):
-    """1-norm reciprocal condition number of SPD a, 1 / (‖a‖₁ ‖a⁻¹‖₁) as LAPACK defines it,
-    from its Cholesky factor (low) and that factor's inverse (inv); a⁻¹ = inv'·inv."""
-    norm_a = 0.0
-    norm_inv = 0.0
-    for c in range(P):
-        col_a = 0.0
-        col_inv = 0.0
-        for r in range(P):
-            col_a += abs(a[r, c])
-            s = 0.0
-            for k in range(P):
-                s += inv[k, r] * inv[k, c]
-            col_inv += abs(s)
-        norm_a = max(norm_a, col_a)
-        norm_inv = max(norm_inv, col_inv)
-    return 1.0 / (norm_a * norm_inv)
-
-
-# fmt: off
-# -- sums over neighbour sets -------------------------------------------------------------------
+# == Sums over neighbour sets ===================================================================
 # A prediction needs 35 running sums over its neighbours: X'X (for the hull), X'WX and X'Wq (for
-# the fit). The 12 queries of a batch share their state, so a point's weight factors as
-# w = exp(-p/h²)·exp(-(a_i - a)²/h²), with p its squared distance over the state coordinates.
+# the fit). The queries of a batch share their state, so a point's weight factors (`weight`).
 # A point whose action input is one of the actions (its group g) is a neighbour of a contiguous
 # range [lo, hi] of actions around g; points with the same (g, lo, hi) form a bin, whose sums of
 # exp(-p/h²)-weighted terms are made once and shared by every action in the range, each scaling
-# them by exp(-(a_g - a)²/h²). A single query puts its neighbours into the same bins in the same
-# (index) order and combines the bins in the same order, so it gives bit for bit what the batch
-# gives, with either index. Points off the action grid are summed per query.
-NS = 35  # per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
+# them by exp(-(a_g - a)²/h²). Every query combines its bins in one fixed order, then adds the
+# points off the action grid one by one, so a single query gives bit for bit what a batch gives,
+# with either index. A query off the action grid (a = -1) sums each neighbour on its own.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_point(s, p0, p1, p2, p3, q, e):
     s[0] += p0 * p0
     s[1] += p0 * p1
@@ -307,7 +776,7 @@ def _add_point(s, p0, p1, p2, p3, q, e):
     s[34] += e * q
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def action_reach(action_inputs, radius2):
     """(spacing, reach): the actions' even spacing, and how many actions apart a point and a
     query can be and still be neighbours."""
@@ -316,178 +785,140 @@ def action_reach(action_inputs, radius2):
     return spacing, min(int(math.sqrt(radius2) / spacing) + 1, n_act - 1)
 
 
-@njit(cache=True, inline="always")
-def _group(aj, action_inputs, spacing):
-    """The action whose input is exactly aj, or -1 for a point off the action grid."""
+@njit(cache=True, error_model="numpy")
+def _group(aj, action_inputs):
+    """The action whose input is exactly aj, or -1 for an input off the action grid."""
+    n_act = action_inputs.shape[0]
+    spacing = (action_inputs[n_act - 1] - action_inputs[0]) / (n_act - 1)
     k = int(round((aj - action_inputs[0]) / spacing))
-    if 0 <= k < action_inputs.shape[0] and action_inputs[k] == aj:
+    if 0 <= k < n_act and action_inputs[k] == aj:
         return k
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _bin_of(p, g, action_inputs, radius2, reach):
-    """The bin of an on-grid point: the range of actions it is a neighbour of, found with the
-    very test d² = p + (a_g - a)² < D²; |a_g - a| only grows away from g, so the range ends at
-    the first failure on each side."""
+    """The bin of an on-grid point: the range of actions it is a neighbour of, found with
+    `is_neighbour` itself; |a_g - a| only grows away from g, so the range ends at the first
+    failure on each side."""
     n_act = action_inputs.shape[0]
     ag = action_inputs[g]
     lo = g
-    while lo > 0:
-        da = ag - action_inputs[lo - 1]
-        if not p + da * da < radius2:
-            break
+    while lo > 0 and is_neighbour(p, ag - action_inputs[lo - 1], radius2):
         lo -= 1
     hi = g
-    while hi < n_act - 1:
-        da = ag - action_inputs[hi + 1]
-        if not p + da * da < radius2:
-            break
+    while hi < n_act - 1 and is_neighbour(p, ag - action_inputs[hi + 1], radius2):
         hi += 1
     if g - lo > reach or hi - g > reach:  # numba checks no bounds: never index past the end
         raise RuntimeError("a neighbour's action range exceeds the reach")
     return (g * (reach + 1) + (g - lo)) * (reach + 1) + (hi - g)
 
 
-@njit(cache=True)
-def _binned(cx, cq, cp, keep, action_inputs, radius2, h2, use_bins):
-    """Sort the kept candidates into bins (sums, first member, next member) and list the
-    off-grid ones (all of them without use_bins); all in index order."""
+@njit(cache=True, error_model="numpy")
+def _binned(cands, params):
+    """Sort the candidates into bins (sums, first member, next member) and list the off-grid
+    ones; all in index order."""
+    action_inputs, radius2 = params.action_inputs, params.radius2
     n_act = action_inputs.shape[0]
-    spacing, reach = action_reach(action_inputs, radius2)
+    _, reach = action_reach(action_inputs, radius2)
     n_bins = n_act * (reach + 1) * (reach + 1)
-    sums = np.zeros((n_bins, NS))
+    c = cands.ids.shape[0]
+    sums = np.empty((n_bins, NS))  # a bin's row is zeroed when its first member arrives
     first = np.full(n_bins, -1, dtype=np.int64)
     last = np.empty(n_bins, dtype=np.int64)
-    nxt = np.empty(cp.shape[0], dtype=np.int64)
-    off = np.empty(cp.shape[0], dtype=np.int64)
+    nxt = np.empty(c, dtype=np.int64)
+    off = np.empty(c, dtype=np.int64)
     n_off = 0
-    for j in range(cp.shape[0]):
-        if not keep[j]:
-            continue
-        g = _group(cx[j, 3], action_inputs, spacing) if use_bins else -1
+    cx, cp = cands.x, cands.part
+    for j in range(c):
+        g = _group(cx[j, 3], action_inputs)
         if g < 0:
             off[n_off] = j
             n_off += 1
             continue
         b = _bin_of(cp[j], g, action_inputs, radius2, reach)
-        _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cq[j], math.exp(-cp[j] / h2))
+        if first[b] == -1:
+            sums[b, :] = 0.0
+        _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
+                   state_factor(cp[j], params.h2))  # fmt: skip
         nxt[j] = -1
         if first[b] == -1:
             first[b] = j
         else:
             nxt[last[b]] = j
         last[b] = j
-    return sums, first, nxt, off[:n_off], reach
+    return Bins(sums, first, nxt, off[:n_off], reach)
 
 
-@njit(cache=True)
-def _query_sums(a, xa, cx, cq, cp, action_inputs, radius2, h2, sums, first, off, reach, total):
-    """total = the 35 sums over the neighbours of query action a (input xa; a = -1 when xa is
-    off the grid): its bins in a fixed order, each scaled by exp(-(a_g - xa)²/h²), then the
-    off-grid neighbours, each with its own weight."""
+@njit(cache=True, error_model="numpy")
+def _query_sums(cands, bins, a, xa, params, total, extra):
+    """The 35 sums over the neighbours of the query with action input xa (action a, or -1 off
+    the grid): its bins in a fixed order, each scaled by its action factor, then the off-grid
+    neighbours, each with its own weight, into `total` (`extra`: scratch of NS entries)."""
     total[:] = 0.0
+    h2, radius2 = params.h2, params.radius2
+    cx, cp = cands.x, cands.part
     if a >= 0:
-        n_act = action_inputs.shape[0]
+        n_act = params.action_inputs.shape[0]
+        reach = bins.reach
         for g in range(max(a - reach, 0), min(a + reach, n_act - 1) + 1):
-            da = action_inputs[g] - xa
-            f = math.exp(-(da * da) / h2)
+            f = action_factor(params.action_inputs[g] - xa, h2)
             for dl in range(max(g - a, 0), reach + 1):
                 for dh in range(max(a - g, 0), reach + 1):
                     b = (g * (reach + 1) + dl) * (reach + 1) + dh
-                    if first[b] == -1:
+                    if bins.first[b] == -1:
                         continue
-                    s = sums[b]
+                    s = bins.sums[b]
                     for k in range(15):
                         total[k] += s[k]
                     for k in range(15, NS):
                         total[k] += f * s[k]
-    if off.shape[0] > 0:
-        extra = np.zeros(NS)
-        for j in off:
+        singles = bins.off
+    else:
+        singles = np.arange(cands.ids.shape[0])
+    if singles.shape[0] > 0:
+        extra[:] = 0.0
+        for j in singles:
             da = cx[j, 3] - xa
-            if cp[j] + da * da < radius2:
-                w = math.exp(-cp[j] / h2) * math.exp(-(da * da) / h2)
-                _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cq[j], w)
+            if is_neighbour(cp[j], da, radius2):
+                _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
+                           weight(cp[j], da, h2))  # fmt: skip
         for k in range(NS):
             total[k] += extra[k]
+    return total
 
 
-@njit(cache=True)
-def _inside_hull(a, xa, x0, x1, x2, inv, cx, cp, action_inputs, radius2, first, nxt, off,
-                 reach):
+@njit(cache=True, error_model="numpy")
+def _inside_hull(cands, bins, state, a, xa, params, inv):
     """Step 3: x̃'Mx̃ <= max_i of the hat matrix's diagonal, so the first neighbour whose
     leverage reaches x̃'Mx̃ settles it, in whatever order they are visited."""
-    lev = _lower_norm2(inv, x0, x1, x2, xa)
+    cx = cands.x
+    lev = _lower_norm2(inv, state[0], state[1], state[2], xa)
     if a >= 0:
-        n_act = action_inputs.shape[0]
+        n_act = params.action_inputs.shape[0]
+        reach = bins.reach
         for g in range(max(a - reach, 0), min(a + reach, n_act - 1) + 1):
             for dl in range(max(g - a, 0), reach + 1):
                 for dh in range(max(a - g, 0), reach + 1):
-                    j = first[(g * (reach + 1) + dl) * (reach + 1) + dh]
+                    j = bins.first[(g * (reach + 1) + dl) * (reach + 1) + dh]
                     while j != -1:
                         if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= lev:
                             return True
-                        j = nxt[j]
-    for j in off:
-        da = cx[j, 3] - xa
-        if cp[j] + da * da < radius2:
+                        j = bins.nxt[j]
+        singles = bins.off
+    else:
+        singles = np.arange(cands.ids.shape[0])
+    for j in singles:
+        if is_neighbour(cands.part[j], cx[j, 3] - xa, params.radius2):
             if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= lev:
                 return True
     return False
 
 
-@njit(cache=True)
-def lwr_predict(a, xa, x0, x1, x2, cx, cq, cp, action_inputs, radius2, h2, min_points, rcond,
-                q_min, q_max, use_ivh, use_bounds, q_default, sums, first, nxt, off, reach,
-                total, work):
-    """Algorithm 1 for query action a (input xa) at state (x0, x1, x2), on binned candidates.
-    Returns (q, reason)."""
-    _query_sums(a, xa, cx, cq, cp, action_inputs, radius2, h2, sums, first, off, reach, total)
-    t = total
-    # Step 1: fewer than k neighbours.
-    if int(t[14]) < min_points:
-        return q_default, TOO_FEW
-    xtx = work[0]
-    xtwx = work[1]
-    low = work[2]
-    inv = work[3]
-    _fill_symmetric(xtx, t, 0)
-    _fill_symmetric(xtwx, t, 15)
-    # Step 2: M = (X'X)⁻¹ = inv'inv with inv = L⁻¹; singular when badly conditioned.
-    if not _cholesky(xtx, low):
-        return q_default, SINGULAR
-    _invert_lower(low, inv)
-    if reciprocal_condition(xtx, low, inv) < rcond:
-        return q_default, SINGULAR
-    # Step 3: the independent variable hull.
-    if use_ivh and not _inside_hull(a, xa, x0, x1, x2, inv, cx, cp, action_inputs, radius2,
-                                    first, nxt, off, reach):
-        return q_default, OUTSIDE_HULL
-    # Step 4: weighted least squares of q on X, by Cholesky of X'WX.
-    if not _cholesky(xtwx, low):
-        return q_default, SINGULAR
-    beta = work[4, 0]
-    for r in range(P):
-        s = t[30 + r]
-        for k in range(r):
-            s -= low[r, k] * beta[k]
-        beta[r] = s / low[r, r]
-    for r in range(P - 1, -1, -1):
-        s = beta[r]
-        for k in range(r + 1, P):
-            s -= low[k, r] * beta[k]
-        beta[r] = s / low[r, r]
-    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * xa
-    if not math.isfinite(q):  # never let NaN or inf reach the training set
-        return q_default, SINGULAR
-    # Step 5: the Q bounds.
-    if use_bounds and (q < q_min or q > q_max):
-        return q_default, OUT_OF_BOUNDS
-    return q, OK
+# == 5×5 linear algebra, written out (LAPACK's call overhead dominates systems this small) ======
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _fill_symmetric(a, t, o):
     """a = the symmetric 5×5 matrix whose upper triangle, row by row, is t[o:o+15]."""
     k = o
@@ -498,159 +929,82 @@ def _fill_symmetric(a, t, o):
             k += 1
 
 
-@njit(cache=True)
-def _contiguous(points, values, cand):
-    """The candidates' inputs and values, copied next to each other for the per-query passes."""
-    c = cand.shape[0]
-    cx = np.empty((c, 4))
-    cq = np.empty(c)
-    for j in range(c):
-        i = cand[j]
-        cx[j, 0] = points[i, 0]
-        cx[j, 1] = points[i, 1]
-        cx[j, 2] = points[i, 2]
-        cx[j, 3] = points[i, 3]
-        cq[j] = values[i]
-    return cx, cq
+@njit(cache=True, error_model="numpy", inline="always")
+def _cholesky(a, low):
+    """Lower Cholesky factor of the P×P symmetric matrix a into low; False if not PD."""
+    for i in range(P):
+        for j in range(i + 1):
+            s = a[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                low[i, i] = math.sqrt(s)
+            else:
+                low[i, j] = s / low[j, j]
+    return True
 
 
-@njit(cache=True)
-def q_values_kernel(points, values, n, s0, s1, s2, action_inputs, use_grid, bucket_head,
-                    chunk_points, chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
-                    cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
-                    use_ivh, use_bounds, q_default):
-    """Q at one state for every action, with the reasons, and (grid only) the candidates
-    (indices, inputs, partial squared distances) from which `neighbors_and_weights` gives any
-    action's neighbours. The grid gathers once for all actions and bins the candidates once;
-    brute force, the reference, scans every point for every query."""
-    n_act = action_inputs.shape[0]
-    q = np.empty(n_act)
-    reasons = np.empty(n_act, dtype=np.int64)
-    work = np.empty((5, P, P))
-    total = np.empty(NS)
-    if use_grid:
-        cand, part = gather_candidates(points, n, s0, s1, s2, radius2, bucket_head,
-                                       chunk_points, chunk_ids, chunk_len, chunk_next, marks,
-                                       scratch, cell_side, cells_per_dim, n_buckets)
-        cx, cq = _contiguous(points, values, cand)
-        keep = np.ones(cand.shape[0], dtype=np.bool_)
-        sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2,
-                                               True)
-        for a in range(n_act):
-            q[a], reasons[a] = lwr_predict(a, action_inputs[a], s0, s1, s2, cx, cq, part,
-                                           action_inputs, radius2, h2, min_points, rcond,
-                                           q_min, q_max, use_ivh, use_bounds, q_default, sums,
-                                           first, nxt, off, reach, total, work)
-        return q, reasons, cand, cx, part
-    for a in range(n_act):
-        x = np.array([s0, s1, s2, action_inputs[a]])
-        q[a], reasons[a], _, _ = single_query(points, values, x, brute_candidates(
-            points, n, s0, s1, s2, action_inputs[a], radius2), action_inputs, radius2, h2,
-            min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default)
-    # Brute force keeps no shared candidates: its batch cannot stand in for a later query.
-    return q, reasons, np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty(0)
+@njit(cache=True, error_model="numpy", inline="always")
+def _solve_cholesky(low, rhs, beta):
+    """beta = (low·low')⁻¹·rhs, by forward then back substitution."""
+    for r in range(P):
+        s = rhs[r]
+        for k in range(r):
+            s -= low[r, k] * beta[k]
+        beta[r] = s / low[r, r]
+    for r in range(P - 1, -1, -1):
+        s = beta[r]
+        for k in range(r + 1, P):
+            s -= low[k, r] * beta[k]
+        beta[r] = s / low[r, r]
+    return beta
 
 
-@njit(cache=True)
-def single_query(points, values, x, candidates, action_inputs, radius2, h2, min_points, rcond,
-                 q_min, q_max, use_ivh, use_bounds, q_default):
-    """One query on its candidates: (q, reason, neighbour indices, weights); no neighbours on
-    a fallback. Its neighbours go through the same bins as in a batch."""
-    cand, part = candidates
-    cx, cq = _contiguous(points, values, cand)
-    keep = np.empty(cand.shape[0], dtype=np.bool_)
-    for j in range(cand.shape[0]):
-        da = cx[j, 3] - x[3]
-        keep[j] = part[j] + da * da < radius2  # step 1: strictly closer than D
-    spacing, _ = action_reach(action_inputs, radius2)
-    a = _group(x[3], action_inputs, spacing)  # -1 off the grid: every neighbour on its own
-    sums, first, nxt, off, reach = _binned(cx, cq, part, keep, action_inputs, radius2, h2, a >= 0)
-    q, reason = lwr_predict(a, x[3], x[0], x[1], x[2], cx, cq, part, action_inputs, radius2,
-                            h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default,
-                            sums, first, nxt, off, reach, np.empty(NS), np.empty((5, P, P)))
-    if reason != OK:
-        return q, reason, np.empty(0, dtype=np.int64), np.empty(0)
-    idx, w = neighbors_and_weights(cand, cx, part, x[3], radius2, h2)
-    return q, reason, idx, w
+@njit(cache=True, error_model="numpy", inline="always")
+def _invert_lower(low, inv):
+    """inv = low⁻¹ for a lower-triangular P×P matrix."""
+    for j in range(P):
+        inv[j, j] = 1.0 / low[j, j]
+        for i in range(j + 1, P):
+            s = 0.0
+            for k in range(j, i):
+                s -= low[i, k] * inv[k, j]
+            inv[i, j] = s / low[i, i]
+        for i in range(j):
+            inv[i, j] = 0.0
 
 
-@njit(cache=True)
-def neighbors_and_weights(cand, cx, part, xa, radius2, h2):
-    """The neighbours of query action input xa among the candidates, in insertion order, with
-    the weights the fit used, exp(-p/h²)·exp(-(a_i - xa)²/h²), for Algorithm 2's step 5."""
-    m = 0
-    idx = np.empty(cand.shape[0], dtype=np.int64)
-    w = np.empty(cand.shape[0])
-    for j in range(cand.shape[0]):
-        da = cx[j, 3] - xa
-        if part[j] + da * da < radius2:
-            idx[m] = cand[j]
-            w[m] = math.exp(-part[j] / h2) * math.exp(-(da * da) / h2)
-            m += 1
-    return idx[:m], w[:m]
+@njit(cache=True, error_model="numpy", inline="always")
+def _lower_norm2(inv, z0, z1, z2, z3):
+    """‖inv·(z, 1)‖², which is (z, 1)' M (z, 1) when M = inv'inv."""
+    total = 0.0
+    for r in range(P):
+        s = inv[r, 4]
+        s += inv[r, 0] * z0
+        s += inv[r, 1] * z1
+        s += inv[r, 2] * z2
+        s += inv[r, 3] * z3
+        total += s * s
+    return total
 
 
-@njit(cache=True)
-def predict_kernel(points, values, n, x, use_grid, bucket_head, chunk_points, chunk_ids,
-                   chunk_len, chunk_next, marks, scratch, cell_side, cells_per_dim, n_buckets,
-                   radius2, h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds, q_default,
-                   action_inputs):
-    """One query: (q, reason, neighbour indices, weights); no neighbours on a fallback."""
-    if use_grid:
-        candidates = gather_candidates(points, n, x[0], x[1], x[2], radius2, bucket_head,
-                                       chunk_points, chunk_ids, chunk_len, chunk_next, marks,
-                                       scratch, cell_side, cells_per_dim, n_buckets)
-    else:
-        candidates = brute_candidates(points, n, x[0], x[1], x[2], x[3], radius2)
-    return single_query(points, values, x, candidates, action_inputs, radius2, h2, min_points,
-                        rcond, q_min, q_max, use_ivh, use_bounds, q_default)
-
-
-@njit(cache=True)
-def train_step_kernel(points, values, n, x, t0, t1, t2, terminal, reward, alpha, gamma,
-                      action_inputs, reason_counts, batch, use_grid, bucket_head, chunk_points,
-                      chunk_ids, chunk_len, chunk_next, marks, scratch, cell_side,
-                      cells_per_dim, n_buckets, radius2, h2, min_points, rcond, q_min, q_max,
-                      use_ivh, use_bounds, q_default):
-    """Algorithm 2 steps 2-5; writes the new point at row n (the caller makes room first).
-    `batch` = (usable, action, q, reasons, cand, cx, part): the grid's batch at s on this very
-    training set and these bounds, when the policy just made one; it gives q_t exactly."""
-    # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
-    q_next = 0.0
-    if not terminal:
-        qs, rs, _, _, _ = q_values_kernel(points, values, n, t0, t1, t2, action_inputs, use_grid,
-                                 bucket_head, chunk_points, chunk_ids, chunk_len, chunk_next,
-                                 marks, scratch, cell_side, cells_per_dim, n_buckets, radius2,
-                                 h2, min_points, rcond, q_min, q_max, use_ivh, use_bounds,
-                                 q_default)
-        q_next = qs.max()
-        for r in rs:
-            reason_counts[r] += 1
-    # Step 3: q_t with the neighbours and weights it used.
-    usable, action, batch_q, batch_reasons, cand, cx, part = batch
-    if usable:
-        q_t = batch_q[action]
-        reason = batch_reasons[action]
-        if reason == OK:
-            idx, w = neighbors_and_weights(cand, cx, part, x[3], radius2, h2)
-        else:
-            idx, w = np.empty(0, dtype=np.int64), np.empty(0)
-    else:
-        q_t, reason, idx, w = predict_kernel(points, values, n, x, use_grid, bucket_head,
-                                             chunk_points, chunk_ids, chunk_len, chunk_next,
-                                             marks, scratch, cell_side, cells_per_dim,
-                                             n_buckets, radius2, h2, min_points, rcond, q_min,
-                                             q_max, use_ivh, use_bounds, q_default,
-                                             action_inputs)
-    reason_counts[reason] += 1
-    # Step 4: the new point.
-    q_new = q_t + alpha * (reward + gamma * q_next - q_t)
-    for r in range(4):
-        points[n, r] = x[r]
-    values[n] = q_new
-    # Step 5: pull each neighbour towards q_new by its own weight (none if q_t fell back).
-    for j in range(idx.shape[0]):
-        i = idx[j]
-        values[i] += alpha * w[j] * (q_new - values[i])
-    return q_t, reason, idx, w
-# fmt: on
+@njit(cache=True, error_model="numpy")
+def reciprocal_condition(a, low, inv):
+    """1-norm reciprocal condition number of SPD a, 1 / (‖a‖₁ ‖a⁻¹‖₁) as LAPACK defines it,
+    from its Cholesky factor (low) and that factor's inverse (inv); a⁻¹ = inv'·inv."""
+    norm_a = 0.0
+    norm_inv = 0.0
+    for c in range(P):
+        col_a = 0.0
+        col_inv = 0.0
+        for r in range(P):
+            col_a += abs(a[r, c])
+            s = 0.0
+            for k in range(P):
+                s += inv[k, r] * inv[k, c]
+            col_inv += abs(s)
+        norm_a = max(norm_a, col_a)
+        norm_inv = max(norm_inv, col_inv)
+    return 1.0 / (norm_a * norm_inv)

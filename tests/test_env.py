@@ -52,10 +52,12 @@ def test_check_env_passes_on_a_bare_instance():
         check_env(CorridorEnv())
 
 
-def test_make_registered_env_with_time_limit():
+def test_make_registered_env_has_one_time_limit():
+    # The time limit is the env's own max_steps; the registration adds no TimeLimit wrapper.
     env = gym.make("corridor_rl/Corridor-v0")
-    assert env.spec.max_episode_steps == 2000
+    assert env.spec.max_episode_steps is None
     assert isinstance(env.unwrapped, CorridorEnv)
+    assert env.unwrapped.max_steps == 2000
     assert env.observation_space == gym.spaces.Box(0.0, 1.0, (3,), np.float64)
     assert env.action_space == gym.spaces.Discrete(12)
     obs, info = env.reset(seed=3)
@@ -63,8 +65,8 @@ def test_make_registered_env_with_time_limit():
     assert set(info) >= {"bumped", "pose", "steps"}
 
 
-def test_registered_time_limit_truncates_at_max_episode_steps():
-    env = gym.make("corridor_rl/Corridor-v0", max_episode_steps=7)
+def test_registered_env_truncates_at_its_max_steps():
+    env = gym.make("corridor_rl/Corridor-v0", max_steps=7)
     env.reset(seed=0)
     for t in range(1, 8):
         # action 5 turns by 180 degrees: the robot shuffles back and forth, never reaching the goal

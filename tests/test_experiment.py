@@ -67,8 +67,10 @@ def test_smoke_run_writes_every_output(smoke_run: Path):
     assert summary["rounds"] == rounds
     assert summary["optimal_steps"] == 71
     assert summary["training_points"] == train["training_points"].iloc[-1]
-    last = evals[evals["round"] == rounds]["steps"].mean()
-    assert summary["final_steps"] == pytest.approx(last)
+    # Final steps to goal: every episode of the last three evaluations (rounds 4, 6 and 8).
+    last3 = evals[evals["round"].isin([4, 6, 8])]["steps"]
+    assert len(last3) == 3 * SMOKE["episodes"]
+    assert summary["final_steps"] == pytest.approx(last3.mean(), rel=1e-15)
     assert set(summary["fallbacks"]) == {"too_few", "singular", "outside_hull", "out_of_bounds"}
     assert summary["wall_s"] > 0
     assert (smoke_run / ".hydra" / "config.yaml").exists()

@@ -1,2 +1,5 @@
 # Learned control in phase two: epsilon-greedy (SPEC.md section 2).
-epsilon: 0.1
+# Every key and its default: corridor_rl/config.py (policy); set only what differs here.
+defaults:
+  - base_policy
+  - _self_

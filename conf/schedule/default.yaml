@@ -1,3 +1,5 @@
 # Supplied control for phase1_rounds rounds, then learned control (SPEC.md section 4).
-phase1_rounds: 30
-phase2_rounds: 50
+# Every key and its default: corridor_rl/config.py (schedule); set only what differs here.
+defaults:
+  - base_schedule
+  - _self_

@@ -1,0 +1,42 @@
+"""What a run writes, defined once: the CSV columns, HEDGER's fallback reasons and "final steps
+to goal", for the runner (experiment.py) and for `corridor-rl plot` (analysis.py) alike."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from corridor_rl import kernels
+
+EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
+TRAIN_COLUMNS = (
+    "round",
+    "phase",
+    "steps",
+    "success",
+    "return",
+    "training_points",
+    "fallbacks",
+    "wall_s",
+)
+PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
+
+# A prediction's reason, by the code the kernels return: "ok", or why HEDGER fell back.
+_REASON_NAMES = {
+    kernels.OK: "ok",
+    kernels.TOO_FEW: "too_few",
+    kernels.SINGULAR: "singular",
+    kernels.OUTSIDE_HULL: "outside_hull",
+    kernels.OUT_OF_BOUNDS: "out_of_bounds",
+}
+REASONS = tuple(_REASON_NAMES[code] for code in range(len(_REASON_NAMES)))
+FALLBACK_REASONS = REASONS[1:]
+
+FINAL_EVALS = 3  # final steps to goal: over the episodes of this many last evaluations
+
+
+def final_steps(rounds, steps) -> float:
+    """Final steps to goal of one run: the mean steps over every episode of its last
+    FINAL_EVALS evaluations (fewer if it made fewer), from eval.csv's round and steps."""
+    rounds, steps = np.asarray(rounds), np.asarray(steps, dtype=np.float64)
+    last = np.unique(rounds)[-FINAL_EVALS:]
+    return float(steps[np.isin(rounds, last)].mean())
