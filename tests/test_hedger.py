@@ -564,7 +564,8 @@ def test_neighbour_set_matches_brute_force_on_random_data(index):
     centres = rng.uniform(0, 1, (6, 4))
     pts = np.vstack([np.clip(c + rng.normal(0, 0.05, (300, 4)), 0, 1) for c in centres])
     pts = pts[rng.permutation(len(pts))]
-    h = make(pts, np.zeros(len(pts)), bandwidth=0.06, ivh=False)
+    h = make(pts, np.zeros(len(pts)), bandwidth=0.06, ivh=False, index=index)
+    assert h.index.kind == index
     radius = h.config.radius
     checked = 0
     for x in np.vstack([pts[:100], rng.uniform(0, 1, (100, 4))]):
@@ -576,3 +577,94 @@ def test_neighbour_set_matches_brute_force_on_random_data(index):
         elif p.reason == "too_few":
             assert len(k) < 5
     assert checked > 80
+
+
+# -- The on-grid (binned) path, the one training uses ---------------------------------------------
+
+
+def lattice_cloud(rng, n, lo=0.0, hi=1.0):
+    """Points whose action input lies on the lattice (i+1)/12, as every training point does."""
+    pts = rng.uniform(lo, hi, size=(n, 4))
+    pts[:, 3] = (rng.integers(N_ACTIONS, size=n) + 1) / N_ACTIONS
+    return pts
+
+
+@pytest.mark.parametrize("index", ["grid", "brute"])
+@pytest.mark.parametrize("bandwidth", [0.15, 0.3, 10.0])
+def test_binned_path_matches_lstsq_and_the_hat_matrix(index, bandwidth):
+    # Queries at lattice actions go through the bins (a point's sums shared across the range
+    # of actions it serves, weights factored); checked against lstsq and the explicit hat
+    # matrix on that query's own brute-force neighbour set, for every action of q_values.
+    rng = np.random.default_rng(30)
+    pts = lattice_cloud(rng, 400, 0.2, 0.8)
+    vals = np.sin(3 * pts[:, 0]) + pts[:, 1] - 2 * pts[:, 3] ** 2 + rng.normal(0, 0.1, 400)
+    h = make(pts, vals, bandwidth=bandwidth, index=index)
+    radius = h.config.radius
+    seen = {"ok": 0, "outside_hull": 0}
+    for s in rng.uniform(0.15, 0.85, (25, 3)):
+        q = h.q_values(s)
+        for a in range(N_ACTIONS):
+            x = np.array([*s, (a + 1) / N_ACTIONS])
+            k = brute_neighbors(pts, x, radius)
+            p = h.predict(x)
+            assert q[a] == p.q  # the batch and the single query: bit for bit
+            if len(k) < 5:
+                assert p.reason == "too_few"
+                continue
+            t, hmax = hat_test(pts[k], x)
+            if abs(t - hmax) < 1e-9 * hmax:
+                continue  # a tie to rounding
+            if t > hmax:
+                assert p.reason == "outside_hull"
+                seen["outside_hull"] += 1
+                continue
+            assert p.reason == "ok", (s, a, p.reason)
+            expected, w = wls_prediction(pts[k], vals[k], x, bandwidth)
+            assert np.array_equal(p.neighbors, k)
+            np.testing.assert_allclose(p.weights, w, rtol=1e-12)
+            assert p.q == pytest.approx(expected, rel=1e-8, abs=1e-10)
+            seen["ok"] += 1
+    assert seen["ok"] > 50
+    if bandwidth < 1:
+        assert seen["outside_hull"] > 5
+
+
+# -- The batch that update may reuse --------------------------------------------------------------
+
+
+def test_update_with_the_policys_batch_equals_update_without():
+    rng = np.random.default_rng(31)
+    pts = lattice_cloud(rng, 300, 0.3, 0.7)
+    vals = rng.normal(size=300)
+    with_batch, without = make(pts, vals, bandwidth=0.2), make(pts, vals, bandwidth=0.2)
+    state = np.array([0.5, 0.5, 0.5])
+    for t in range(60):
+        action = int(rng.integers(N_ACTIONS))
+        nxt = np.clip(state + rng.normal(0, 0.03, 3), 0.3, 0.7)
+        reward = 1.0 if t == 30 else 0.0  # widens the bounds: the batch made before must not hold
+        batch = with_batch.batch(state)
+        assert np.array_equal(batch.q, with_batch.q_values(state))
+        pa = with_batch.update(state, action, reward, nxt, False, batch=batch)
+        pb = without.update(state, action, reward, nxt, False)
+        assert (pa.q, pa.reason) == (pb.q, pb.reason)
+        assert np.array_equal(pa.neighbors, pb.neighbors)
+        assert np.array_equal(pa.weights, pb.weights)
+        state = nxt
+    assert np.array_equal(with_batch.values, without.values)
+
+
+def test_a_stale_batch_is_not_used():
+    # A batch made before the training set changed must not stand in for q_t: update predicts
+    # afresh, exactly as without a batch.
+    rng = np.random.default_rng(32)
+    pts = lattice_cloud(rng, 200, 0.3, 0.7)
+    vals = rng.normal(size=200)
+    a, b = make(pts, vals, bandwidth=0.2), make(pts, vals, bandwidth=0.2)
+    s = [0.5, 0.5, 0.5]
+    stale = a.batch(s)
+    for h in (a, b):
+        h.add([0.5, 0.5, 0.5, 0.5], 40.0)  # a new neighbour: q_t changes
+    pa = a.update(s, 5, 0.0, s, True, batch=stale)
+    pb = b.update(s, 5, 0.0, s, True)
+    assert pa.q == pb.q and pa.q != stale.q[5]
+    assert np.array_equal(a.values, b.values)
