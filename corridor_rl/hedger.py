@@ -48,6 +48,7 @@ class Hedger:
         self.index = NeighborIndex(config.index, config.radius)
         self.params = kernels.Params(
             action_inputs=self.action_inputs,
+            inv_spacing=(n_actions - 1) / (self.action_inputs[-1] - self.action_inputs[0]),
             radius2=self.index.radius2,
             h2=config.bandwidth * config.bandwidth,
             min_points=config.min_points,

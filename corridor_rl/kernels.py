@@ -89,6 +89,7 @@ class Params(NamedTuple):
     """HEDGER's settings as the kernels use them (HedgerConfig, derived once)."""
 
     action_inputs: np.ndarray  # a = (i+1)/n_actions for each discrete action i
+    inv_spacing: float  # 1 / the spacing of action_inputs
     radius2: float  # D²
     h2: float  # h²
     min_points: int
@@ -261,11 +262,11 @@ def predict_actions(model, state, xs):
     if index.use_grid:
         bins = _binned(cands, params)
         for j in range(xs.shape[0]):
-            a = _group(xs[j], params.action_inputs)  # -1 off the action grid
+            a = _group(xs[j], params)  # -1 off the action grid
             q[j], reasons[j] = _lwr(cands, bins, state, a, xs[j], params, bounds, work)
     else:
         for j in range(xs.shape[0]):
-            a = _group(xs[j], params.action_inputs)
+            a = _group(xs[j], params)
             own = brute_candidates(store, state, xs[j], params.radius2)
             q[j], reasons[j] = _lwr(own, _binned(own, params), state, a, xs[j], params, bounds,
                                     work)  # fmt: skip
@@ -785,13 +786,12 @@ def action_reach(action_inputs, radius2):
     return spacing, min(int(math.sqrt(radius2) / spacing) + 1, n_act - 1)
 
 
-@njit(cache=True, error_model="numpy")
-def _group(aj, action_inputs):
+@njit(cache=True, error_model="numpy", inline="always")
+def _group(aj, params):
     """The action whose input is exactly aj, or -1 for an input off the action grid."""
-    n_act = action_inputs.shape[0]
-    spacing = (action_inputs[n_act - 1] - action_inputs[0]) / (n_act - 1)
-    k = int(round((aj - action_inputs[0]) / spacing))
-    if 0 <= k < n_act and action_inputs[k] == aj:
+    action_inputs = params.action_inputs
+    k = int(math.floor((aj - action_inputs[0]) * params.inv_spacing + 0.5))  # the nearest
+    if 0 <= k < action_inputs.shape[0] and action_inputs[k] == aj:
         return k
     return -1
 
@@ -831,7 +831,7 @@ def _binned(cands, params):
     n_off = 0
     cx, cp = cands.x, cands.part
     for j in range(c):
-        g = _group(cx[j, 3], action_inputs)
+        g = _group(cx[j, 3], params)
         if g < 0:
             off[n_off] = j
             n_off += 1

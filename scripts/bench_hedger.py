@@ -60,7 +60,7 @@ def time_per_call(agent: Hedger, states: np.ndarray, min_seconds: float = 0.5) -
 
 
 def mean_neighbors(agent: Hedger, states: np.ndarray) -> float:
-    counts = [len(agent.index.query(agent._points, agent.n, np.r_[s, a]))
+    counts = [len(agent.index.query(agent.points, agent.n, np.r_[s, a]))
               for s in states for a in agent.action_inputs]  # fmt: skip
     return float(np.mean(counts))
 
