@@ -38,28 +38,32 @@ def experiment_config(index: str, rounds: int = 80, eval_every: int = 5) -> Trai
 def timed_experiment(cfg: TrainConfig, out_dir: Path) -> tuple[float, pd.DataFrame, dict]:
     """Wall time of run_experiment alone (no process start, no config composition), its
     train.csv, and its steps (training and evaluation) and final steps to goal."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     summary = run_experiment(cfg, out_dir)
     wall = time.perf_counter() - start
+    cpu = time.process_time() - cpu
     train = pd.read_csv(out_dir / "train.csv")
     evals = pd.read_csv(out_dir / "eval.csv")
     steps = int(train["steps"].sum() + evals["steps"].sum())
-    return wall, train, {"steps": steps, "final_steps": summary["final_steps"]}
+    return wall, train, {"steps": steps, "final_steps": summary["final_steps"], "cpu_s": cpu}
 
 
-def whole_process(args: list[str], repeats: int) -> tuple[float, float]:
-    """Median wall time of `corridor-rl train ARGS` as a process, and the peak RSS (MB) of
-    the largest child so far."""
-    times = []
+def whole_process(args: list[str], repeats: int) -> tuple[float, float, float]:
+    """Median wall time and CPU time (user + system) of `corridor-rl train ARGS` as a process,
+    and the peak RSS (MB) of the largest child so far."""
+    times, cpus = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
             start = time.perf_counter()
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             subprocess.run([*CLI, *args, f"hydra.run.dir={tmp}/{i}",
                             f"hydra.sweep.dir={tmp}/sweep{i}"],
                            check=True, capture_output=True)  # fmt: skip
             times.append(time.perf_counter() - start)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return statistics.median(times), peak_mb
+    return statistics.median(times), statistics.median(cpus), peak_mb
 
 
 def per_step_us(train: pd.DataFrame, first: int, last: int) -> float:
@@ -107,17 +111,19 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
         # The default experiment, in process, grid and brute force alternating.
         timed_experiment(experiment_config("grid"), tmp)  # warm the kernels' cache
         walls = {"grid": [], "brute": []}
+        cpus = {"grid": [], "brute": []}
         for _ in tqdm(range(repeats), desc="default experiment", leave=False):
             for index in walls:
                 wall, _, info = timed_experiment(experiment_config(index), tmp)
                 walls[index].append(wall)
+                cpus[index].append(info["cpu_s"])
         for index, w in walls.items():
             add("default (80 rounds), in process", index, statistics.median(w), info["steps"],
-                final_steps=info["final_steps"])  # fmt: skip
+                cpu_s=statistics.median(cpus[index]), final_steps=info["final_steps"])  # fmt: skip
         rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
-        process_s, peak_mb = whole_process(["progress=false"], repeats)
+        process_s, process_cpu, peak_mb = whole_process(["progress=false"], repeats)
         add("default (80 rounds), whole process", "grid", process_s, info["steps"],
-            peak_rss_mb=peak_mb)  # fmt: skip
+            cpu_s=process_cpu, peak_rss_mb=peak_mb)  # fmt: skip
 
         # 1,000 rounds with the grid, in full; brute force replayed at sampled sizes.
         long_cfg = experiment_config("grid", LONG_ROUNDS, LONG_ROUNDS)
@@ -143,7 +149,7 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
 
     # The 10-seed sweep of the default experiment, basic launcher against joblib.
     for launcher in ("basic", "joblib"):
-        seconds, _ = whole_process(["+sweep", f"hydra/launcher={launcher}", "progress=false"], 1)
+        seconds, _, _ = whole_process(["+sweep", f"hydra/launcher={launcher}", "progress=false"], 1)
         add(f"+sweep (10 seeds), {launcher} launcher", "grid", seconds)
     rows[-1]["joblib_vs_basic"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
 
