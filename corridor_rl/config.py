@@ -269,7 +269,9 @@ def register_configs() -> None:
     """Hydra's structured-config pattern: the top level as `base_config`, each group's
     dataclass as `base_<group>` in its group, each agent kind as `agent/base_<name>`."""
     cs = ConfigStore.instance()
-    cs.store(name="base_config", node=TrainConfig)
+    base = OmegaConf.structured(TrainConfig)
+    base.agent = None  # the agent group fills it with its kind's own schema (agent/base_<name>)
+    cs.store(name="base_config", node=base)
     for group, node in GROUPS.items():
         cs.store(group=group, name=f"base_{group}", node=node)
     for name, node in AGENT_CONFIGS.items():

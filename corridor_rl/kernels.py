@@ -26,7 +26,7 @@ OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)  # names: schema.R
 P = 5  # regression parameters: 4 inputs + intercept
 NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
 CHUNK = 16  # points per chunk of a grid bucket's chain
-SUBDIV = 2  # grid cells per radius D along each coordinate
+SUBDIV = 3  # grid cells per radius D along each coordinate
 
 
 # == The bundles ================================================================================

@@ -84,3 +84,34 @@ def test_final_steps_is_the_mean_over_the_last_three_evaluations_episodes():
     steps = [900, 800, 300, 100, 80, 90, 70, 75]
     assert schema.final_steps(rounds, steps) == pytest.approx(np.mean([300, 100, 80, 90, 70, 75]))
     assert schema.final_steps([0, 0], [10, 20]) == 15.0  # fewer evaluations: all of them
+
+
+def test_the_agent_group_holds_several_kinds(tmp_path, monkeypatch):
+    # A second agent kind, registered like HEDGER: `agent=<name>` composes its own schema, with
+    # its own keys checked, and HEDGER's keys are unknown there.
+    import dataclasses
+    import shutil
+
+    from corridor_rl import config as cfgmod
+    from corridor_rl.checks import ConfigError
+
+    @dataclasses.dataclass
+    class OtherConfig:
+        name: str = "other"
+        bins: int = 10
+
+    monkeypatch.setitem(cfgmod.AGENT_CONFIGS, "other", OtherConfig)
+    register_configs()
+    conf = tmp_path / "conf"
+    shutil.copytree(find_conf_dir(), conf)
+    (conf / "agent" / "other.yaml").write_text("defaults:\n  - base_other\n  - _self_\n")
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        built = cfgmod.build(
+            compose(config_name="config", overrides=["agent=other", "agent.bins=4"])
+        )
+        assert built.agent == OtherConfig(bins=4)
+        with pytest.raises(ConfigError, match="allowed keys in agent: name, bins"):
+            cfgmod.build(compose(config_name="config", overrides=["agent=other", "+agent.alpha=1"]))
+        assert cfgmod.build(compose(config_name="config")).agent == cfgmod.HedgerConfig()
+    saved = OmegaConf.create({"agent": {"name": "other", "bins": 3}})
+    assert OmegaConf.to_object(cfgmod.structured(saved)).agent == OtherConfig(bins=3)
