@@ -11,6 +11,7 @@ from gymnasium import spaces
 from corridor_rl import kernels
 from corridor_rl.checks import is_int, is_number, require
 from corridor_rl.kernels import TWO_PI, Geometry
+from corridor_rl.signals import held
 
 __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "observe"]
 
@@ -28,7 +29,8 @@ def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geomet
 
 def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
     """The observation (d, w, θ) of SPEC.md section 1, each component in [0, 1]."""
-    return np.array(kernels.observe3(x, y, heading, geometry))
+    with held():
+        return np.array(kernels.observe3(x, y, heading, geometry))
 
 
 def optimal_steps(geometry: Geometry, start_y: float) -> int:
@@ -152,7 +154,8 @@ class CorridorEnv(gym.Env):
         return observe(*self.pose, self.geometry), self._info(bumped=False)
 
     def step(self, action):
-        x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
+        with held():
+            x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
         x, y, heading = float(x), float(y), float(heading)
         self.pose = (x, y, heading)
         self.steps += 1

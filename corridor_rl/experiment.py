@@ -19,6 +19,7 @@ from corridor_rl.hedger import Hedger
 from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
 from corridor_rl.results import CsvLog
 from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
+from corridor_rl.signals import held
 
 __all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
 
@@ -126,18 +127,20 @@ def eval_episode_python(env, agent, noise, rng, record) -> Episode:
 def train_episode_compiled(env, agent: Hedger, supplied, epsilon, rng) -> Episode:
     _, info = env.reset()  # the start heading comes from the environment's own generator
     agent.reserve(env.max_steps)  # the kernel appends one point per step
-    steps, terminated, ret = kernels.train_episode(
-        agent.model, env.task, info["pose"], rng, bool(supplied), float(epsilon)
-    )
+    with held():  # a Ctrl-C waits for the episode's end (see signals.py)
+        steps, terminated, ret = kernels.train_episode(
+            agent.model, env.task, info["pose"], rng, bool(supplied), float(epsilon)
+        )
     return Episode(int(steps), bool(terminated), float(ret))
 
 
 def eval_episode_compiled(env, agent: Hedger, noise, rng, record) -> Episode:
     _, info = env.reset()
     buffer = np.empty((env.max_steps + 1 if record else 0, 3))
-    steps, terminated, ret = kernels.eval_episode(
-        agent.model, env.task, info["pose"], rng, float(noise), buffer
-    )
+    with held():
+        steps, terminated, ret = kernels.eval_episode(
+            agent.model, env.task, info["pose"], rng, float(noise), buffer
+        )
     poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
     return Episode(int(steps), bool(terminated), float(ret), poses)
 

@@ -23,6 +23,7 @@ from corridor_rl.checks import is_int, require
 from corridor_rl.config import HedgerConfig
 from corridor_rl.neighbors import NeighborIndex
 from corridor_rl.schema import REASONS
+from corridor_rl.signals import held
 
 __all__ = ["REASONS", "Hedger", "HedgerConfig", "Prediction"]
 N_INPUTS = 4  # (d, w, θ, a)
@@ -103,7 +104,8 @@ class Hedger:
 
     @property
     def q_bounds(self) -> tuple[float, float]:
-        return kernels.q_bounds(self.store, self.params)
+        with held():
+            return kernels.q_bounds(self.store, self.params)
 
     @property
     def fallbacks(self) -> dict[str, int]:
@@ -123,7 +125,8 @@ class Hedger:
         if not math.isfinite(q):
             raise ValueError(f"q={q}: must be finite")
         self.reserve(1)
-        kernels.append_point(self.model, tuple(float(v) for v in x), float(q))
+        with held():
+            kernels.append_point(self.model, tuple(float(v) for v in x), float(q))
 
     def reserve(self, new_points: int) -> None:
         """Room for `new_points` more training points, in the set and in the index."""
@@ -144,16 +147,19 @@ class Hedger:
     def predict(self, x) -> Prediction:
         """The safe Q-value at x = (d, w, θ, a), with the neighbours and weights it used."""
         x = np.asarray(x, dtype=np.float64)
-        batch = kernels.predict_actions(self.model, _state(x), x[3:4].copy())
+        with held():
+            batch = kernels.predict_actions(self.model, _state(x), x[3:4].copy())
         q, reason = float(batch.q[0]), int(batch.reasons[0])
         if reason != kernels.OK:
             return Prediction(q, np.empty(0, dtype=np.int64), np.empty(0), REASONS[reason])
-        ids, w = kernels.neighbours_and_weights(batch.cands, float(x[3]), self.params)
+        with held():
+            ids, w = kernels.neighbours_and_weights(batch.cands, float(x[3]), self.params)
         return Prediction(q, ids, w, REASONS[reason])
 
     def batch(self, obs) -> kernels.Batch:
         """Predictions of every action at one state, with what `update` needs to reuse them."""
-        return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
+        with held():
+            return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
 
     def q_values(self, obs) -> np.ndarray:
         """Predicted Q of every action at one state, as one batched query."""
@@ -175,9 +181,10 @@ class Hedger:
             raise ValueError(f"reward={reward}: must be finite")
         self.reserve(1)
         transition = (_state(obs), int(action), float(reward), _state(next_obs), bool(terminal))
-        q_t, reason, ids, w = kernels.learn(
-            self.model, transition, kernels.no_batch() if batch is None else batch
-        )
+        with held():
+            q_t, reason, ids, w = kernels.learn(
+                self.model, transition, kernels.no_batch() if batch is None else batch
+            )
         return Prediction(float(q_t), ids, w, REASONS[reason])
 
 

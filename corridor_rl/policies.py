@@ -10,26 +10,32 @@ import numpy as np
 
 from corridor_rl import kernels
 from corridor_rl.kernels import FORWARD_TOL, Geometry
+from corridor_rl.signals import held
 
 __all__ = ["FORWARD_TOL", "avoid_bump", "epsilon_greedy_action", "greedy_action", "supplied_action"]
 
 
 def supplied_action(heading: float, geometry: Geometry, rng: np.random.Generator) -> int:
     """Phase one's controller: uniform among the actions whose new heading points forward."""
-    return int(kernels.supplied_action(heading, geometry, rng))
+    with held():
+        return int(kernels.supplied_action(heading, geometry, rng))
 
 
 def greedy_action(q: np.ndarray, rng: np.random.Generator) -> int:
     """argmax of q, ties between equal best actions broken uniformly at random."""
-    return int(kernels.greedy_action(np.asarray(q, dtype=np.float64), rng))
+    with held():
+        return int(kernels.greedy_action(np.asarray(q, dtype=np.float64), rng))
 
 
 def epsilon_greedy_action(q: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
     """With probability epsilon a uniformly random action, else greedy."""
-    return int(kernels.epsilon_greedy_action(np.asarray(q, dtype=np.float64), epsilon, rng))
+    with held():
+        return int(kernels.epsilon_greedy_action(np.asarray(q, dtype=np.float64), epsilon, rng))
 
 
 def avoid_bump(action: int, pose, geometry: Geometry, rng: np.random.Generator) -> int:
     """Replace a blocked action by one drawn uniformly from the unblocked ones."""
     x, y, heading = pose
-    return int(kernels.avoid_bump(int(action), (float(x), float(y), float(heading)), geometry, rng))
+    pose = (float(x), float(y), float(heading))
+    with held():
+        return int(kernels.avoid_bump(int(action), pose, geometry, rng))
