@@ -10,10 +10,6 @@ defaults:
   - teacher: supplied
   - _self_
 
-seed: 0
-progress: true
-resume: false
-
 hydra:
   callbacks:
     # Checks every job's config and run directory before Hydra writes anything.

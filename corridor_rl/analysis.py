@@ -21,22 +21,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
+from corridor_rl import kernels
 from corridor_rl.checks import ConfigError
-from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured_schema
+from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.env import observe, optimal_steps
+from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
 
-EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
-PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 CI_SEED = 0  # the bootstrap's own seed: the same band on every call
 NEAR_OPTIMAL = 1.5  # "learned" once steps to goal falls within this factor of the optimum
-FINAL_EVALS = 3  # final steps to goal: the mean over this many last evaluations
 
 
 class PlotError(Exception):
@@ -155,8 +154,7 @@ def load_run(path: Path) -> Run:
 def read_config(path: Path) -> tuple[TrainConfig, dict]:
     try:
         loaded = OmegaConf.load(path)
-        agent = loaded.get("agent") if isinstance(loaded.get("agent"), dict | DictConfig) else {}
-        merged = OmegaConf.merge(structured_schema(agent.get("name", "hedger")), loaded)
+        merged = structured(loaded)
         config = OmegaConf.to_object(merged)
         plain = OmegaConf.to_container(merged, resolve=True)
     except ConfigError as ex:
@@ -467,7 +465,8 @@ def first_round_within(row: pd.Series, limit: float) -> float:
 def summarize(groups: list[Group]) -> pd.DataFrame:
     """summary.csv: one row per group.
 
-    final_steps is the mean over seeds of each seed's mean over its last three evaluations,
+    final_steps is the mean over seeds of each seed's `schema.final_steps` (the mean over the
+    episodes of its last FINAL_EVALS evaluations, as in its summary.json),
     with a 95% bootstrap interval; round_within_1.5x is the median over seeds of the first
     round at which steps to goal is at most 1.5x the optimum (inf when more than half the seeds
     never got there); success_rate is over every evaluation episode of every seed.
@@ -477,7 +476,7 @@ def summarize(groups: list[Group]) -> pd.DataFrame:
     rows = []
     for group in groups:
         table = steps_table(group)
-        final = final_steps(group)
+        final = group_final_steps(group)
         low, high = bootstrap_ci(final)
         iqm_low, iqm_high = iqm_ci(final)
         optimum = group.optimal_steps
@@ -506,9 +505,9 @@ def summarize(groups: list[Group]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def final_steps(group: Group) -> np.ndarray:
-    """Each seed's final steps to goal: the mean over its last FINAL_EVALS evaluations."""
-    return steps_table(group).iloc[:, -FINAL_EVALS:].mean(axis=1).to_numpy()
+def group_final_steps(group: Group) -> np.ndarray:
+    """Each seed's final steps to goal (`schema.final_steps`), in seed order."""
+    return np.array([final_steps(r.eval["round"], r.eval["steps"]) for r in group.runs])
 
 
 def seeds_reaching_goal_late(group: Group) -> int:
@@ -521,7 +520,7 @@ def seeds_reaching_goal_late(group: Group) -> int:
 def improvements(groups: list[Group]) -> pd.DataFrame:
     """improvement.csv: for every ordered pair of groups, the probability that a seed of the
     first needs fewer final steps than a seed of the second, with its bootstrap interval."""
-    finals = {g.label: final_steps(g) for g in groups}
+    finals = {g.label: group_final_steps(g) for g in groups}
     rows = []
     for a, x in finals.items():
         for b, y in finals.items():
@@ -597,7 +596,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
         for j, x in enumerate(xs):
             q, reasons = agent.q_values_with_reasons(observe(x, y, heading, geometry))
             value[i, j] = q.max()
-            refused[i, j] = bool(np.all(reasons != 0))  # every action fell back
+            refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
     return QMap(x_edges, y_edges, value, refused, heading, q_default)
 
 

@@ -41,15 +41,14 @@ class ControllerConfig:
 class FixedController:
     """An agent that always lets its controller drive; nothing is learned."""
 
-    def __init__(self, config: ControllerConfig, geometry: Geometry):
+    def __init__(self, config: ControllerConfig, n_actions: int):
         self.config = config
-        self.geometry = geometry
         self.controller = Scripted() if config.controller == "scripted" else Supplied()
         self.n = 0
         self.reason_counts = np.zeros(N_REASONS, dtype=np.int64)
         self.fallbacks: dict[str, int] = {}
         self.q_bounds = (0.0, 0.0)
 
-    def act(self, pose, rng: np.random.Generator) -> int:
+    def act(self, pose, geometry: Geometry, rng: np.random.Generator) -> int:
         """The controller's action, bump avoidance included (phase one's teachers' code)."""
-        return self.controller.action(pose, self.geometry, rng)
+        return self.controller.action(pose, geometry, rng)

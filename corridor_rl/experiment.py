@@ -11,29 +11,35 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from corridor_rl.config import TrainConfig
+from corridor_rl import kernels
+from corridor_rl.checks import ConfigError
+from corridor_rl.config import HedgerConfig, TrainConfig
 from corridor_rl.controllers import ControllerConfig, FixedController
 from corridor_rl.env import CorridorEnv, optimal_steps
-from corridor_rl.hedger import REASONS, Hedger, HedgerConfig
+from corridor_rl.hedger import Hedger
 from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action
 from corridor_rl.results import CsvLog
+from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
+from corridor_rl.signals import held
 from corridor_rl.tabular import TabularConfig, TabularQ
-from corridor_rl.teachers import Teacher, make_teacher
+from corridor_rl.teachers import Supplied, Teacher, make_teacher
 
-EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
-TRAIN_COLUMNS = (
-    "round",
-    "phase",
-    "steps",
-    "success",
-    "return",
-    "training_points",
-    "fallbacks",
-    *(f"fallback_{reason}" for reason in REASONS[1:]),
-    "predictions",
-    "wall_s",
-)
-PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
+__all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
+
+# Agent kinds by config dataclass: each is built as Agent(config, n_actions).
+AGENTS: dict[type, type] = {
+    HedgerConfig: Hedger,
+    TabularConfig: TabularQ,
+    ControllerConfig: FixedController,
+}
+
+
+def make_agent(cfg: TrainConfig):
+    """The learner that `cfg.agent` describes."""
+    for config_type, agent_type in AGENTS.items():
+        if isinstance(cfg.agent, config_type):
+            return agent_type(cfg.agent, cfg.env.n_actions)
+    raise ConfigError("agent", type(cfg.agent).__name__, "no agent is built from this config")
 
 
 @dataclass
@@ -65,45 +71,41 @@ class Streams:
         )
 
 
-Agent = Hedger | TabularQ | FixedController
-
-
-def make_agent(cfg: TrainConfig, geometry) -> Agent:
-    """The agent that `agent=` chose: HEDGER (the default), a Q table, or a fixed controller."""
-    if isinstance(cfg.agent, HedgerConfig):
-        return Hedger(cfg.agent, cfg.env.n_actions)
-    if isinstance(cfg.agent, TabularConfig):
-        return TabularQ(cfg.agent, cfg.env.n_actions)
-    if isinstance(cfg.agent, ControllerConfig):
-        return FixedController(cfg.agent, geometry)
-    raise TypeError(f"no agent for {type(cfg.agent).__name__}")
-
-
-def greedy_choice(agent: Agent, obs, pose, rng: np.random.Generator) -> int:
-    """What an evaluation does when it does not explore: the greedy action of a learner, or
-    the fixed controller's own choice."""
-    if isinstance(agent, FixedController):
-        return agent.act(pose, rng)
-    return greedy_action(agent.q_values(obs), rng)
-
-
 def train_episode(
     env: CorridorEnv,
-    agent: Agent,
+    agent,
     teacher: Teacher | None,
     epsilon: float,
     rng: np.random.Generator,
     k: int = 0,
 ) -> Episode:
     """One training round from the start pose: the learner learns from every transition.
-    `teacher` drives in phase one (its k-th round); None: the learner drives, epsilon-greedy."""
-    obs, info = env.reset() if teacher is None else teacher.start(env, k)
-    ret, steps = 0.0, 0
+    `teacher` drives in phase one (its k-th round); None: the learner drives, epsilon-greedy.
+    HEDGER runs the whole episode compiled (with the supplied teacher or none); any other agent
+    or teacher goes through the Python loop, which draws the same numbers in the same order."""
+    if isinstance(agent, Hedger) and (teacher is None or type(teacher) is Supplied):
+        return train_episode_compiled(env, agent, teacher is not None, epsilon, rng)
+    return train_episode_python(env, agent, teacher, epsilon, rng, k)
+
+
+def eval_episode(
+    env: CorridorEnv, agent, noise: float, rng: np.random.Generator, record: bool
+) -> Episode:
+    """Greedy control with action noise; nothing is learned. Compiled for HEDGER."""
+    if isinstance(agent, Hedger):
+        return eval_episode_compiled(env, agent, noise, rng, record)
+    return eval_episode_python(env, agent, noise, rng, record)
+
+
+# -- any agent: `q_values(obs)` over the discrete actions, `update(obs, action, r, obs', done)` --
+def train_episode_python(env, agent, teacher, epsilon, rng, k) -> Episode:
     learns = not isinstance(agent, FixedController)
+    obs, info = env.reset() if teacher is None or not learns else teacher.start(env, k)
+    ret, steps = 0.0, 0
     while True:
         pose = info["pose"]
         if not learns:
-            action = agent.act(pose, rng)  # a fixed controller drives every round
+            action = agent.act(pose, env.geometry, rng)  # a fixed controller drives every round
         elif teacher is not None:
             action = teacher.action(pose, env.geometry, rng)  # bump avoidance included
             if action is None:  # a demonstration that ended short of the goal
@@ -121,10 +123,7 @@ def train_episode(
             return Episode(steps, bool(terminated), ret)
 
 
-def eval_episode(
-    env: CorridorEnv, agent: Agent, noise: float, rng: np.random.Generator, record: bool
-) -> Episode:
-    """Greedy control with action noise; nothing is learned."""
+def eval_episode_python(env, agent, noise, rng, record) -> Episode:
     obs, info = env.reset()
     ret, steps = 0.0, 0
     poses = [info["pose"]] if record else None
@@ -132,8 +131,10 @@ def eval_episode(
         pose = info["pose"]
         if rng.random() < noise:
             action = int(rng.integers(env.n_actions))
+        elif isinstance(agent, FixedController):
+            action = agent.act(pose, env.geometry, rng)  # the controller's own choice
         else:
-            action = greedy_choice(agent, obs, pose, rng)
+            action = greedy_action(agent.q_values(obs), rng)
         action = avoid_bump(action, pose, env.geometry, rng)
         obs, reward, terminated, truncated, info = env.step(action)
         ret += reward
@@ -142,6 +143,28 @@ def eval_episode(
             poses.append(info["pose"])
         if terminated or truncated:
             return Episode(steps, bool(terminated), ret, poses)
+
+
+# -- HEDGER: the same loops in kernels.py, drawing the same random numbers in the same order ----
+def train_episode_compiled(env, agent: Hedger, supplied, epsilon, rng) -> Episode:
+    _, info = env.reset()  # the start heading comes from the environment's own generator
+    agent.reserve(env.max_steps)  # the kernel appends one point per step
+    with held():  # a Ctrl-C waits for the episode's end (see signals.py)
+        steps, terminated, ret = kernels.train_episode(
+            agent.model, env.task, info["pose"], rng, bool(supplied), float(epsilon)
+        )
+    return Episode(int(steps), bool(terminated), float(ret))
+
+
+def eval_episode_compiled(env, agent: Hedger, noise, rng, record) -> Episode:
+    _, info = env.reset()
+    buffer = np.empty((env.max_steps + 1 if record else 0, 3))
+    with held():
+        steps, terminated, ret = kernels.eval_episode(
+            agent.model, env.task, info["pose"], rng, float(noise), buffer
+        )
+    poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
+    return Episode(int(steps), bool(terminated), float(ret), poses)
 
 
 def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
@@ -153,7 +176,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env, eval_env = cfg.env.make(), cfg.env.make()
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
-    agent = make_agent(cfg, train_env.geometry)
+    agent = make_agent(cfg)
     teacher = make_teacher(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
@@ -163,7 +186,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     bar = tqdm(
         total=schedule.total, desc="train", unit="round", disable=not (show and sys.stderr.isatty())
     )
-    last_eval_steps = []
+    eval_rows = []  # (round, steps) of every evaluation episode, for the final steps
     with (
         CsvLog(out_dir / "eval.csv", EVAL_COLUMNS) as eval_log,
         CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
@@ -171,7 +194,6 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     ):
 
         def evaluate(round_: int) -> None:
-            last_eval_steps.clear()
             record = round_ in (0, schedule.total)  # Figure 5's early and late paths
             for episode in range(cfg.eval.episodes):
                 ep = eval_episode(eval_env, agent, cfg.eval.noise, streams.evaluation, record)
@@ -182,7 +204,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     path_log.write_many(
                         (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
                     )
-                last_eval_steps.append(ep.steps)
+                eval_rows.append((round_, ep.steps))
 
         evaluate(0)
         for round_ in range(1, schedule.total + 1):
@@ -196,6 +218,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                 streams.policy,
                 k=round_ - 1,
             )
+            reasons = agent.reason_counts - reasons_before
             train_log.write(
                 (
                     round_,
@@ -204,9 +227,9 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     int(ep.success),
                     ep.ret,
                     agent.n,
-                    int((agent.reason_counts - reasons_before)[1:].sum()),
-                    *(int(c) for c in (agent.reason_counts - reasons_before)[1:]),
-                    int((agent.reason_counts - reasons_before).sum()),
+                    int(reasons[1:].sum()),
+                    *(int(c) for c in reasons[1:]),
+                    int(reasons.sum()),
                     round(time.perf_counter() - start, 6),
                 )
             )
@@ -216,12 +239,15 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
             bar.update()
     bar.close()
 
-    save_agent(agent, out_dir)
+    if isinstance(agent, Hedger):
+        save_agent(agent, out_dir / "hedger.npz")
+    if isinstance(agent, TabularQ):
+        np.savez_compressed(out_dir / "tabular.npz", table=agent.table)
     summary = {
         "agent": cfg.agent.name,
         "rounds": schedule.total,
         "seed": cfg.seed,
-        "final_steps": float(np.mean(last_eval_steps)),
+        "final_steps": final_steps(*zip(*eval_rows, strict=True)),
         "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y),
         "training_points": agent.n,
         "fallbacks": agent.fallbacks,
@@ -232,15 +258,10 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     return summary
 
 
-def save_agent(agent: Agent, out_dir: Path) -> None:
-    """What the Q-value map needs: HEDGER's training set and the reward range seen
-    (hedger.npz), or the Q table (tabular.npz); a fixed controller has nothing to save."""
-    if isinstance(agent, TabularQ):
-        np.savez_compressed(out_dir / "tabular.npz", table=agent.table)
-    if not isinstance(agent, Hedger):
-        return
+def save_agent(agent: Hedger, path: Path) -> None:
+    """What the Q-value map needs: the training set and the reward range seen."""
     np.savez_compressed(
-        out_dir / "hedger.npz",
+        path,
         points=agent.points,
         values=agent.values,
         reward_range=np.array([agent.r_min, agent.r_max]),
@@ -249,7 +270,7 @@ def save_agent(agent: Agent, out_dir: Path) -> None:
 
 def load_agent(path: Path, cfg: TrainConfig) -> Hedger:
     data = np.load(path)
-    agent = Hedger(cfg.agent, cfg.env.n_actions)
+    agent = make_agent(cfg)
     for x, q in zip(data["points"], data["values"], strict=True):
         agent.add(x, float(q))
     agent.r_min, agent.r_max = (float(v) for v in data["reward_range"])

@@ -158,7 +158,7 @@ def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.Dat
 
 
 def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
-    x, y = an.final_steps(a), an.final_steps(b)
+    x, y = an.group_final_steps(a), an.group_final_steps(b)
     p = an.probability_of_improvement(x, y)
     low, high = an.improvement_ci(x, y)
     return (
@@ -267,9 +267,9 @@ def section_baselines(report, tuned, controllers, tabular) -> str:
         FIGURES / "baselines_curves.png",
         "Learners and the supplied controller, same evaluation",
     )
-    teacher_score = float(an.final_steps(supplied).mean())
-    beats = int((an.final_steps(tuned) < teacher_score).sum())
-    beats_report = int((an.final_steps(report) < teacher_score).sum())
+    teacher_score = float(an.group_final_steps(supplied).mean())
+    beats = int((an.group_final_steps(tuned) < teacher_score).sum())
+    beats_report = int((an.group_final_steps(report) < teacher_score).sum())
     return f"""## 3. Close to optimal, and better than its teacher?
 
 `{SWEEPS[2].command}`, `{SWEEPS[3].command}` and `{SWEEPS[4].command}` (each then plotted as
@@ -294,7 +294,7 @@ HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline 
 
 def headline(report, tuned, controllers, tabular) -> str:
     """README's headline table: each arm's final steps as a ratio to the optimum."""
-    best_tabular = min(tabular, key=lambda g: float(np.median(an.final_steps(g))))
+    best_tabular = min(tabular, key=lambda g: float(np.median(an.group_final_steps(g))))
     arms = [
         ("HEDGER, the report's settings", report),
         ("HEDGER, tuned (`+experiment=tuned`, unseen seeds 20-39)", tuned),
@@ -306,7 +306,7 @@ def headline(report, tuned, controllers, tabular) -> str:
         "|---|---:|---:|---:|",
     ]
     for name, g in arms:
-        final, opt = an.final_steps(g), g.optimal_steps
+        final, opt = an.group_final_steps(g), g.optimal_steps
         low, high = an.bootstrap_ci(final)
         lines.append(
             f"| {name} | {np.median(final) / opt:.2f} | {final.mean() / opt:.2f} "
@@ -337,7 +337,7 @@ def section_teachers(groups, controllers) -> str:
     }
     order = [t for t in names if t in by]
     table, summary = results_table([by[t] for t in order], [names[t] for t in order])
-    own = {c.config.agent.controller: float(an.final_steps(c).mean()) for c in controllers}
+    own = {c.config.agent.controller: float(an.group_final_steps(c).mean()) for c in controllers}
     demo_file = by["demos"].config.teacher.path if "demos" in by else None
     if demo_file:
         episodes = load_path(ROOT / demo_file).episodes
@@ -346,7 +346,7 @@ def section_teachers(groups, controllers) -> str:
     rows = ["| teacher | the teacher's own steps (× optimum) | its learner (× optimum, median) "
             "| learner seeds better than the teacher |", "|---|---:|---:|---:|"]  # fmt: skip
     for t in order:
-        final = an.final_steps(by[t])
+        final = an.group_final_steps(by[t])
         mine = own.get(t, math.nan)
         rows.append(
             f"| {names[t]} | {mine:.1f} ({mine / optimum:.2f}) | "

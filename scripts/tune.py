@@ -30,10 +30,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from corridor_rl.analysis import FINAL_EVALS
 from corridor_rl.config import PolicyConfig, ScheduleConfig, TrainConfig
 from corridor_rl.experiment import run_experiment
 from corridor_rl.hedger import HedgerConfig
+from corridor_rl.schema import final_steps
 
 SEARCH_SEED = 2026
 N_CANDIDATES = 40
@@ -130,8 +130,7 @@ def run_trial(job: tuple[int, dict, int, Path]) -> dict:
         return row
     finally:
         signal.alarm(0)
-    per_round = evals.groupby("round")["steps"].mean()
-    final = float(per_round.iloc[-FINAL_EVALS:].mean())
+    final = final_steps(evals["round"], evals["steps"])
     late = evals[evals["round"] > LATE_ROUND]
     row = {
         "candidate": cid,

@@ -86,7 +86,7 @@ def test_controller_is_evaluated_as_a_learner_is(seed):
     env_a.reset(seed=seed)
     env_b.reset(seed=seed)
     rng_a, rng_b = np.random.default_rng(seed), np.random.default_rng(seed)
-    controller = FixedController(ControllerConfig(controller="scripted"), env_a.geometry)
+    controller = FixedController(ControllerConfig(controller="scripted"), 12)
     learner = ScriptedLearner(env_b)
     for _ in range(3):
         a = eval_episode(env_a, controller, 0.2, rng_a, record=True)

@@ -1,3 +1,6 @@
 # Phase one's controller (SPEC.md 6.2): the report's random forward controller.
+defaults:
+  - base_teacher
+  - _self_
+
 name: supplied
-path: null
