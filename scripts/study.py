@@ -193,7 +193,9 @@ def section_ablation(groups) -> str:
     return f"""## 1. Safe approximation works
 
 `{SWEEPS[0].command}` then `{SWEEPS[0].plot_command}`: the independent variable hull
-(`agent.ivh`) and the Q bounds (`agent.q_bounds`) on and off, the report's settings otherwise.
+(`agent.ivh`) and the Q bounds (`agent.q_bounds`) on and off, the report's settings otherwise,
+except that episodes are cut off after 500 steps instead of 2,000 (a learner without the hull
+rarely reaches the goal, and its long episodes would cost minutes a run).
 
 {table}
 
@@ -273,7 +275,7 @@ def section_baselines(report, tuned, controllers, tabular) -> str:
     return f"""## 3. Close to optimal, and better than its teacher?
 
 `{SWEEPS[2].command}`, `{SWEEPS[3].command}` and `{SWEEPS[4].command}` (each then plotted as
-above); the report-settings row is the ablation's hull-on, bounds-on arm. Fixed controllers run
+above); the report-settings row is the phase-split sweep's 30/50 arm. Fixed controllers run
 through exactly the learner's evaluation (the same start headings, noise draws and bump
 avoidance; `agent=controller`), so a teacher is a row of the same table. The optimum is 71 steps;
 a controller that heads for the target needs about 77 under the evaluation noise of 5%.
@@ -498,7 +500,7 @@ def bullets(lines: list[str]) -> str:
 def write_report(walls: dict[str, float]) -> None:
     by = {s.name: groups_of(s) for s in SWEEPS}
     ablation, phases = by["ablation"], by["phases"]
-    report = next(g for g in ablation if g.config.agent.ivh and g.config.agent.q_bounds)
+    report = next(g for g in phases if g.config.schedule.phase1_rounds == 30)  # the defaults
     tuned = by["tuned"][0]
     trials_path = ROOT / "outputs" / "tune" / "trials.csv"
     trials = None

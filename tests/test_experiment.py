@@ -159,7 +159,7 @@ PRESETS = {
     ("+sweep=default",): (30, 50, 2000, {"seed": "range(0,10)"}),
     ("+experiment=smoke", "+sweep=default"): (4, 4, 300, {"seed": "range(0,10)"}),
     ("+sweep=ablation",): (
-        30, 50, 2000, {"agent.ivh": "true,false", "agent.q_bounds": "true,false",
+        30, 50, 500, {"agent.ivh": "true,false", "agent.q_bounds": "true,false",
                        "seed": "range(0,20)"},
     ),
     ("+sweep=phases",): (
