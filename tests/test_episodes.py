@@ -20,6 +20,7 @@ from corridor_rl import experiment as ex
 from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
 from corridor_rl.env import CorridorEnv, is_blocked, move
 from corridor_rl.hedger import Hedger, HedgerConfig
+from corridor_rl.teachers import Supplied
 
 N_ACTIONS = 12
 
@@ -63,7 +64,12 @@ def test_evaluation_noise_rate(loop):
     assert abs(other - n * p) < 5 * math.sqrt(n * p * (1 - p)), other
 
 
-@pytest.mark.parametrize("loop", [ex.train_episode_compiled, ex.train_episode_python])
+def python_train(env, agent, supplied, epsilon, rng):
+    """The Python loop with the compiled loop's arguments (phase one's teacher: supplied)."""
+    return ex.train_episode_python(env, agent, Supplied() if supplied else None, epsilon, rng, 0)
+
+
+@pytest.mark.parametrize("loop", [ex.train_episode_compiled, python_train])
 def test_the_learner_records_the_action_after_bump_avoidance(loop):
     # Start touching the left wall: every supplied (forward) action that turns left is blocked
     # and replaced. The point the learner adds holds the action actually taken, the one whose
@@ -105,9 +111,7 @@ def twin_runs(loop_a, loop_b, phase1: bool, seed: int):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_compiled_training_equals_the_python_loop(seed):
-    (ea, ha, na), (eb, hb, nb) = twin_runs(
-        ex.train_episode_compiled, ex.train_episode_python, False, seed
-    )
+    (ea, ha, na), (eb, hb, nb) = twin_runs(ex.train_episode_compiled, python_train, False, seed)
     assert ea == eb
     assert np.array_equal(ha.points, hb.points)
     assert np.array_equal(ha.values, hb.values)
