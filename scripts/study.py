@@ -62,6 +62,7 @@ class Sweep:
 
 
 SWEEPS = [
+    Sweep("report", "the report's settings"),
     Sweep("ablation", "safe approximation on and off"),
     Sweep("phases", "phase splits"),
     Sweep("controllers", "fixed controllers"),
@@ -69,6 +70,7 @@ SWEEPS = [
     Sweep("tuned", "the tuned preset on unseen seeds"),
     Sweep("teachers", "phase one's teachers"),
 ]
+SWEEP = {s.name: s for s in SWEEPS}
 
 
 # -- running --------------------------------------------------------------------------------
@@ -192,7 +194,7 @@ def section_ablation(groups) -> str:
     late = {n: late_success(g) for n, g in by.items()}
     return f"""## 1. Safe approximation works
 
-`{SWEEPS[0].command}` then `{SWEEPS[0].plot_command}`: the independent variable hull
+`{SWEEP["ablation"].command}` then `{SWEEP["ablation"].plot_command}`: the independent variable hull
 (`agent.ivh`) and the Q bounds (`agent.q_bounds`) on and off, the report's settings otherwise,
 except that episodes are cut off after 500 steps instead of 2,000 (a learner without the hull
 rarely reaches the goal, and its long episodes would cost minutes a run).
@@ -231,8 +233,9 @@ def section_phases(groups) -> str:
     curves_figure(groups, names, FIGURES / "phases_curves.png", "Phase splits, 80 rounds in all")
     return f"""## 2. Two-phase learning
 
-`{SWEEPS[1].command}` then `{SWEEPS[1].plot_command}`: 0, 10, 30 (the report's) or 50 of the 80
-rounds under the supplied controller, the rest under learned control.
+`{SWEEP["phases"].command}` then `{SWEEP["phases"].plot_command}`: 0, 10, 30 (the report's) or 50 of the 80
+rounds under the supplied controller, the rest under learned control; episodes are cut off
+after 500 steps instead of 2,000 (a learner from scratch wanders for most of them).
 
 {table}
 
@@ -274,8 +277,8 @@ def section_baselines(report, tuned, controllers, tabular) -> str:
     beats_report = int((an.group_final_steps(report) < teacher_score).sum())
     return f"""## 3. Close to optimal, and better than its teacher?
 
-`{SWEEPS[2].command}`, `{SWEEPS[3].command}` and `{SWEEPS[4].command}` (each then plotted as
-above); the report-settings row is the phase-split sweep's 30/50 arm. Fixed controllers run
+`{SWEEP["controllers"].command}`, `{SWEEP["tabular"].command}` and `{SWEEP["tuned"].command}` (each then plotted as
+above), and `{SWEEP["report"].command}` for the report-settings row. Fixed controllers run
 through exactly the learner's evaluation (the same start headings, noise draws and bump
 avoidance; `agent=controller`), so a teacher is a row of the same table. The optimum is 71 steps;
 a controller that heads for the target needs about 77 under the evaluation noise of 5%.
@@ -361,7 +364,9 @@ def section_teachers(groups, controllers) -> str:
                   FIGURES / "teachers_curves.png", title)  # fmt: skip
     return f"""## 6. Teachers: does a better teacher make a better learner?
 
-`{SWEEPS[5].command}` (then plotted as above): the report's settings with phase one driven by
+`{
+        SWEEP["teachers"].command
+    }` (then plotted as above): the report's settings with phase one driven by
 the supplied controller, by the scripted controller that heads for the target (SPEC.md 6.2), or
 by replaying recorded demonstrations (`teacher=demos`, `{demo_file}`: made by
 `corridor-rl demos record --teacher scripted --noise 0.2 --episodes 30 --seed 0`, so a noisy
@@ -414,7 +419,7 @@ def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
 {preset.strip()}
 ```
 
-On seeds 20-39, which the search never saw (`{SWEEPS[4].command}`): median final steps
+On seeds 20-39, which the search never saw (`{SWEEP["tuned"].command}`): median final steps
 {summary["median_ratio"]:.2f}× the optimum (target ≤ 1.20×), worst seed
 {summary["worst_ratio"]:.2f}×, {summary["seeds_goal_late"]} of {summary["seeds"]} seeds reach the
 goal in every evaluation after round 40 (target ≥ 19).
@@ -500,7 +505,7 @@ def bullets(lines: list[str]) -> str:
 def write_report(walls: dict[str, float]) -> None:
     by = {s.name: groups_of(s) for s in SWEEPS}
     ablation, phases = by["ablation"], by["phases"]
-    report = next(g for g in phases if g.config.schedule.phase1_rounds == 30)  # the defaults
+    report = by["report"][0]
     tuned = by["tuned"][0]
     trials_path = ROOT / "outputs" / "tune" / "trials.csv"
     trials = None

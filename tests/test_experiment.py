@@ -162,8 +162,9 @@ PRESETS = {
         30, 50, 500, {"agent.ivh": "true,false", "agent.q_bounds": "true,false",
                        "seed": "range(0,20)"},
     ),
+    ("+sweep=report",): (30, 50, 2000, {"seed": "range(0,20)"}),
     ("+sweep=phases",): (
-        30, 50, 2000, {"schedule": "{phase1_rounds:0,phase2_rounds:80},"
+        30, 50, 500, {"schedule": "{phase1_rounds:0,phase2_rounds:80},"
                        "{phase1_rounds:10,phase2_rounds:70},{phase1_rounds:30,phase2_rounds:50},"
                        "{phase1_rounds:50,phase2_rounds:30}", "seed": "range(0,20)"},
     ),

@@ -1,6 +1,10 @@
 # @package _global_
 # Two-phase learning: 0, 10, 30 (the report's) or 50 of the 80 rounds under supplied control,
-# the rest learned, over seeds 0 to 19 (80 jobs; the study's second claim).
+# the rest learned, over seeds 0 to 19 (80 jobs; the study's second claim). Episodes are cut off
+# after 500 steps instead of 2,000: a learner from scratch wanders for most of its 2,000 steps
+# and costs minutes a run.
+env:
+  max_steps: 500
 hydra:
   mode: MULTIRUN
   sweeper:
