@@ -233,9 +233,10 @@ def section_phases(groups) -> str:
     curves_figure(groups, names, FIGURES / "phases_curves.png", "Phase splits, 80 rounds in all")
     return f"""## 2. Two-phase learning
 
-`{SWEEP["phases"].command}` then `{SWEEP["phases"].plot_command}`: 0, 10, 30 (the report's) or 50 of the 80
-rounds under the supplied controller, the rest under learned control; episodes are cut off
-after 500 steps instead of 2,000 (a learner from scratch wanders for most of them).
+`{SWEEP["phases"].command}` then `{SWEEP["phases"].plot_command}`:
+0, 10, 30 (the report's) or 50 of the 80 rounds under the supplied controller, the rest under
+learned control; episodes are cut off after 500 steps instead of 2,000 (a learner from scratch
+wanders for most of them).
 
 {table}
 
@@ -277,8 +278,9 @@ def section_baselines(report, tuned, controllers, tabular) -> str:
     beats_report = int((an.group_final_steps(report) < teacher_score).sum())
     return f"""## 3. Close to optimal, and better than its teacher?
 
-`{SWEEP["controllers"].command}`, `{SWEEP["tabular"].command}` and `{SWEEP["tuned"].command}` (each then plotted as
-above), and `{SWEEP["report"].command}` for the report-settings row. Fixed controllers run
+`{SWEEP["controllers"].command}`, `{SWEEP["tabular"].command}` and
+`{SWEEP["tuned"].command}` (each then plotted as above), and `{SWEEP["report"].command}`
+for the report-settings row. Fixed controllers run
 through exactly the learner's evaluation (the same start headings, noise draws and bump
 avoidance; `agent=controller`), so a teacher is a row of the same table. The optimum is 71 steps;
 a controller that heads for the target needs about 77 under the evaluation noise of 5%.
