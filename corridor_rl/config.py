@@ -41,6 +41,7 @@ class EnvConfig:
     start_y: float = 40.0
     n_actions: int = 12
     max_steps: int = 2000
+    actions: str = "discrete"  # or "continuous": u in [-1, 1] (SPEC.md 6.1)
 
     def __post_init__(self):
         check_arguments(**self.__dict__, prefix="env.")

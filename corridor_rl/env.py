@@ -19,6 +19,9 @@ __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "
 turn = kernels.turn
 move = kernels.move  # (x, y, heading, action, geometry) -> (x', y', heading', bumped)
 blocked_actions = kernels.blocked_actions  # which actions would bump into a wall from a pose
+move_u = kernels.move_u  # (x, y, heading, u, geometry) -> (x', y', heading', bumped): SPEC 6.1
+lattice_u = kernels.lattice_u  # (i, n_actions) -> the real u that is discrete action i
+ACTIONS = ("discrete", "continuous")
 
 
 def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
@@ -63,8 +66,14 @@ class CorridorEnv(gym.Env):
 
     ## Action Space
 
-    `Discrete(n_actions)`: action i turns the robot by (i+1)·360/n_actions degrees
-    counterclockwise, then it moves. The last action (360°) goes straight on.
+    `actions="discrete"` (the default): `Discrete(n_actions)`; action i turns the robot by
+    (i+1)·360/n_actions degrees counterclockwise, then it moves. The last action (360°) goes
+    straight on.
+
+    `actions="continuous"` (SPEC.md 6.1): `Box(-1, 1, (1,), float32)`, the range
+    continuous-control libraries expect; u turns the robot by π·u (counterclockwise for u > 0;
+    u = 0 goes straight on), then it moves. u is clipped into [-1, 1]. Discrete action i is
+    u_i = ((i+1)·2/n_actions + 1) mod 2 − 1.
 
     ## Transition Dynamics
 
@@ -90,7 +99,8 @@ class CorridorEnv(gym.Env):
     ## Arguments
 
     `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
-    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`.
+    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`,
+    `actions="discrete"`.
     `info` holds `bumped`, `pose` (x, y, heading) and `steps`.
     """
 
@@ -108,6 +118,7 @@ class CorridorEnv(gym.Env):
         start_y: float = 40.0,
         n_actions: int = 12,
         max_steps: int = 2000,
+        actions: str = "discrete",
     ):
         check_arguments(
             width,
@@ -120,6 +131,7 @@ class CorridorEnv(gym.Env):
             start_y,
             n_actions,
             max_steps,
+            actions,
         )
         self.geometry = Geometry(
             float(width),
@@ -135,7 +147,12 @@ class CorridorEnv(gym.Env):
         self.n_actions = int(n_actions)
         self.max_steps = int(max_steps)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float64)
-        self.action_space = spaces.Discrete(self.n_actions)
+        self.actions = actions
+        self.continuous = actions == "continuous"
+        if self.continuous:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(self.n_actions)
         self.pose = (self.start_x, self.start_y, 0.0)
         self.steps = 0
 
@@ -152,7 +169,13 @@ class CorridorEnv(gym.Env):
         return observe(*self.pose, self.geometry), self._info(bumped=False)
 
     def step(self, action):
-        x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
+        if self.continuous:
+            u = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+            if math.isnan(u):
+                raise ValueError(f"action={action!r}: must be a number in [-1, 1], not NaN")
+            x, y, heading, bumped = move_u(*self.pose, min(max(u, -1.0), 1.0), self.geometry)
+        else:
+            x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
         x, y, heading = float(x), float(y), float(heading)
         self.pose = (x, y, heading)
         self.steps += 1
@@ -177,6 +200,7 @@ def check_arguments(
     start_y,
     n_actions,
     max_steps,
+    actions="discrete",
     prefix: str = "",
 ) -> None:
     """Reject impossible corridors up front, naming the argument and what is allowed."""
@@ -218,6 +242,9 @@ def check_arguments(
         prefix + "max_steps",
         max_steps,
         "must be an integer >= 1",
+    )
+    require(
+        actions in ACTIONS, prefix + "actions", actions, f"must be one of {', '.join(ACTIONS)}"
     )
     require(
         robot_radius <= start_x <= width - robot_radius,

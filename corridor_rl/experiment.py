@@ -16,13 +16,21 @@ from corridor_rl.checks import ConfigError
 from corridor_rl.config import HedgerConfig, TrainConfig
 from corridor_rl.env import CorridorEnv, optimal_steps
 from corridor_rl.hedger import Hedger
-from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
+from corridor_rl.policies import (
+    avoid_bump,
+    avoid_bump_u,
+    epsilon_greedy_action,
+    greedy_action,
+    random_u,
+    supplied_action,
+    supplied_u,
+)
 from corridor_rl.results import CsvLog
 from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
 
 __all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
 
-# Agent kinds by config dataclass: each is built as Agent(config, n_actions).
+# Agent kinds by config dataclass: each is built as Agent(config, n_actions, actions).
 AGENTS: dict[type, type] = {HedgerConfig: Hedger}
 
 
@@ -30,7 +38,7 @@ def make_agent(cfg: TrainConfig):
     """The learner that `cfg.agent` describes."""
     for config_type, agent_type in AGENTS.items():
         if isinstance(cfg.agent, config_type):
-            return agent_type(cfg.agent, cfg.env.n_actions)
+            return agent_type(cfg.agent, cfg.env.n_actions, cfg.env.actions)
     raise ConfigError("agent", type(cfg.agent).__name__, "no agent is built from this config")
 
 
@@ -70,6 +78,8 @@ def train_episode(
     HEDGER runs the whole episode compiled; any other agent goes through the Python loop."""
     if isinstance(agent, Hedger):
         return train_episode_compiled(env, agent, supplied, epsilon, rng)
+    if env.continuous:
+        return train_episode_python_u(env, agent, supplied, epsilon, rng)
     return train_episode_python(env, agent, supplied, epsilon, rng)
 
 
@@ -79,6 +89,8 @@ def eval_episode(
     """Greedy control with action noise; nothing is learned. Compiled for HEDGER."""
     if isinstance(agent, Hedger):
         return eval_episode_compiled(env, agent, noise, rng, record)
+    if env.continuous:
+        return eval_episode_python_u(env, agent, noise, rng, record)
     return eval_episode_python(env, agent, noise, rng, record)
 
 
@@ -122,11 +134,63 @@ def eval_episode_python(env, agent, noise, rng, record) -> Episode:
             return Episode(steps, bool(terminated), ret, poses)
 
 
+# -- any agent with real actions: `best_action(obs)` (u, reason, scope), `update` as above ----
+def greedy_u(agent, obs, rng):
+    """The maximiser's u, or a uniform u when no lattice point was `ok`; with its scope."""
+    best = agent.best_action(obs)
+    if best.reason == kernels.OK:
+        return float(best.u), best.scope
+    return random_u(rng), best.scope
+
+
+def train_episode_python_u(env, agent, supplied, epsilon, rng) -> Episode:
+    obs, info = env.reset()
+    ret, steps = 0.0, 0
+    while True:
+        pose = info["pose"]
+        scope = None
+        if supplied:
+            u = supplied_u(pose[2], rng)
+        elif rng.random() < epsilon:
+            u = random_u(rng)
+        else:
+            u, scope = greedy_u(agent, obs, rng)
+        u = avoid_bump_u(u, pose, env.geometry, rng)  # the action actually taken
+        next_obs, reward, terminated, truncated, info = env.step(np.array([u]))
+        agent.update(obs, u, reward, next_obs, terminated, scope)
+        ret += reward
+        steps += 1
+        obs = next_obs
+        if terminated or truncated:
+            return Episode(steps, bool(terminated), ret)
+
+
+def eval_episode_python_u(env, agent, noise, rng, record) -> Episode:
+    obs, info = env.reset()
+    ret, steps = 0.0, 0
+    poses = [info["pose"]] if record else None
+    while True:
+        pose = info["pose"]
+        if rng.random() < noise:
+            u = random_u(rng)
+        else:
+            u, _ = greedy_u(agent, obs, rng)
+        u = avoid_bump_u(u, pose, env.geometry, rng)
+        obs, reward, terminated, truncated, info = env.step(np.array([u]))
+        ret += reward
+        steps += 1
+        if record:
+            poses.append(info["pose"])
+        if terminated or truncated:
+            return Episode(steps, bool(terminated), ret, poses)
+
+
 # -- HEDGER: the same loops in kernels.py, drawing the same random numbers in the same order ----
 def train_episode_compiled(env, agent: Hedger, supplied, epsilon, rng) -> Episode:
     _, info = env.reset()  # the start heading comes from the environment's own generator
     agent.reserve(env.max_steps)  # the kernel appends one point per step
-    steps, terminated, ret = kernels.train_episode(
+    loop = kernels.train_episode_u if agent.continuous else kernels.train_episode
+    steps, terminated, ret = loop(
         agent.model, env.task, info["pose"], rng, bool(supplied), float(epsilon)
     )
     return Episode(int(steps), bool(terminated), float(ret))
@@ -135,7 +199,8 @@ def train_episode_compiled(env, agent: Hedger, supplied, epsilon, rng) -> Episod
 def eval_episode_compiled(env, agent: Hedger, noise, rng, record) -> Episode:
     _, info = env.reset()
     buffer = np.empty((env.max_steps + 1 if record else 0, 3))
-    steps, terminated, ret = kernels.eval_episode(
+    loop = kernels.eval_episode_u if agent.continuous else kernels.eval_episode
+    steps, terminated, ret = loop(
         agent.model, env.task, info["pose"], rng, float(noise), buffer
     )
     poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None

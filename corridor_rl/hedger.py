@@ -21,11 +21,13 @@ import numpy as np
 from corridor_rl import kernels
 from corridor_rl.checks import is_int, require
 from corridor_rl.config import HedgerConfig
+from corridor_rl.env import ACTIONS
 from corridor_rl.neighbors import NeighborIndex
 from corridor_rl.schema import REASONS
 
-__all__ = ["REASONS", "Hedger", "HedgerConfig", "Prediction"]
+__all__ = ["ACTIONS", "REASONS", "Hedger", "HedgerConfig", "Prediction"]
 N_INPUTS = 4  # (d, w, θ, a)
+
 
 
 class Prediction(NamedTuple):
@@ -38,16 +40,25 @@ class Prediction(NamedTuple):
 class Hedger:
     """The HEDGER Q-function over (observation, action) with its training set."""
 
-    def __init__(self, config: HedgerConfig, n_actions: int):
+    def __init__(self, config: HedgerConfig, n_actions: int, actions: str = "discrete"):
         require(
             is_int(n_actions) and n_actions >= 2, "n_actions", n_actions, "must be an integer >= 2"
         )
+        require(actions in ACTIONS, "actions", actions, f"must be one of {', '.join(ACTIONS)}")
         self.config = config
         self.n_actions = n_actions
-        self.action_inputs = (np.arange(n_actions, dtype=np.float64) + 1.0) / n_actions
+        self.continuous = actions == "continuous"
+        if self.continuous:
+            # SPEC.md 6.1: the lattice u_i, ascending, and its inputs a = (u+1)/2, evenly spaced.
+            self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
+            self.action_inputs = np.array([kernels.action_input(u) for u in self.lattice_u])
+        else:
+            self.lattice_u = np.empty(0)
+            self.action_inputs = (np.arange(n_actions, dtype=np.float64) + 1.0) / n_actions
         self.index = NeighborIndex(config.index, config.radius)
         self.params = kernels.Params(
             action_inputs=self.action_inputs,
+            lattice_u=self.lattice_u,
             inv_spacing=(n_actions - 1) / (self.action_inputs[-1] - self.action_inputs[0]),
             radius2=self.index.radius2,
             h2=config.bandwidth * config.bandwidth,
@@ -136,9 +147,11 @@ class Hedger:
             self.store = self.store._replace(points=points, values=values)
         self.index.reserve(n, new_points)
 
-    def query_input(self, obs, action: int) -> np.ndarray:
-        """HEDGER's input x = (d, w, θ, a) for discrete action `action` at observation obs."""
-        return np.array([obs[0], obs[1], obs[2], self.action_inputs[action]], dtype=np.float64)
+    def query_input(self, obs, action) -> np.ndarray:
+        """HEDGER's input x = (d, w, θ, a) at observation obs: a = (i+1)/n_actions for discrete
+        action i, a = (u+1)/2 for real action u."""
+        a = kernels.action_input(float(action)) if self.continuous else self.action_inputs[action]
+        return np.array([obs[0], obs[1], obs[2], a], dtype=np.float64)
 
     # -- Algorithm 1 --------------------------------------------------------------------------
     def predict(self, x) -> Prediction:
@@ -164,16 +177,41 @@ class Hedger:
         b = self.batch(obs)
         return b.q, b.reasons
 
+    # -- continuous actions (SPEC.md 6.1) -----------------------------------------------------
+    def best_action(self, obs) -> kernels.Best:
+        """The maximiser at obs: the lattice, then Brent's bounded method around the best `ok`
+        lattice point (`kernels.maximise`). Its `reason` is not OK when no lattice point is."""
+        self._require_continuous("best_action")
+        return kernels.maximise(self.model, _state(obs))
+
+    def greedy_value(self, obs) -> tuple[float, bool]:
+        """max over u of Q(obs, u) by the same maximiser, and whether it is an `ok` prediction."""
+        best = self.best_action(obs)
+        return float(best.q), bool(best.reason == kernels.OK)
+
+    def _require_continuous(self, what: str) -> None:
+        if not self.continuous:
+            raise ValueError(f"{what}: only for actions='continuous'")
+
     # -- Algorithm 2 --------------------------------------------------------------------------
     def update(
-        self, obs, action: int, reward: float, next_obs, terminal: bool, batch=None
+        self, obs, action, reward: float, next_obs, terminal: bool, batch=None
     ) -> Prediction:
         """Learn from one transition; returns the prediction used for q_t. `batch`, if given,
-        is `self.batch(obs)` made just before: it stands in for q_t's query when it still
-        holds (same set, same bounds), bit for bit."""
+        is `self.batch(obs)` (discrete) or `self.best_action(obs).scope` (continuous) made just
+        before: it stands in for q_t's query when it still holds (same set, same bounds), bit
+        for bit. `action` is the discrete action's index, or the real u."""
         if not math.isfinite(reward):
             raise ValueError(f"reward={reward}: must be finite")
         self.reserve(1)
+        if self.continuous:
+            u = float(action)
+            if not (math.isfinite(u) and -1.0 <= u <= 1.0):
+                raise ValueError(f"action={action}: must be a real u in [-1, 1]")
+            transition = (_state(obs), u, float(reward), _state(next_obs), bool(terminal))
+            scope = kernels.no_scope() if batch is None else batch
+            q_t, reason, ids, w = kernels.learn_u(self.model, transition, scope)
+            return Prediction(float(q_t), ids, w, REASONS[reason])
         transition = (_state(obs), int(action), float(reward), _state(next_obs), bool(terminal))
         q_t, reason, ids, w = kernels.learn(
             self.model, transition, kernels.no_batch() if batch is None else batch

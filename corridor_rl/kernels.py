@@ -88,7 +88,9 @@ class Index(NamedTuple):
 class Params(NamedTuple):
     """HEDGER's settings as the kernels use them (HedgerConfig, derived once)."""
 
-    action_inputs: np.ndarray  # a = (i+1)/n_actions for each discrete action i
+    action_inputs: np.ndarray  # a = (i+1)/n_actions for each discrete action i; continuous:
+    # the lattice's a = (u+1)/2, ascending (the binning needs them evenly spaced and sorted)
+    lattice_u: np.ndarray  # continuous: the lattice u of each action_inputs entry; else empty
     inv_spacing: float  # 1 / the spacing of action_inputs
     radius2: float  # D²
     h2: float  # h²
@@ -142,6 +144,35 @@ class Bins(NamedTuple):
     reach: int
 
 
+class Scope(NamedTuple):
+    """Continuous actions: one state's candidates and bins, to predict any action there, with
+    the set size and Q bounds they were made on (so `learn_u` can tell whether they hold)."""
+
+    cands: Candidates
+    bins: Bins
+    n: int
+    q_min: float
+    q_max: float
+    state: tuple[float, float, float]
+
+
+class Best(NamedTuple):
+    """What the maximiser of SPEC.md 6.1 found at one state: u and its Q (reason OK), or no ok
+    lattice point (reason: the best lattice point's). `brent_*`: Brent's own result, kept or
+    not, for tests against scipy; `lattice_q` and `lattice_reasons` in ascending u."""
+
+    u: float
+    q: float
+    reason: int
+    scope: Scope
+    lattice_q: np.ndarray
+    lattice_reasons: np.ndarray
+    brent_u: float
+    brent_q: float
+    brent_reason: int
+    brent_nfev: int
+
+
 # == The simulator (SPEC.md section 1) ==========================================================
 
 
@@ -154,7 +185,12 @@ def turn(heading, action, n_actions):
 @njit(cache=True, error_model="numpy")
 def move(x, y, heading, action, geometry):
     """One step of the dynamics: (x', y', heading', bumped). A blocked robot only turns."""
-    new_heading = turn(heading, action, geometry.n_actions)
+    return advance(x, y, turn(heading, action, geometry.n_actions), geometry)
+
+
+@njit(cache=True, error_model="numpy")
+def advance(x, y, new_heading, geometry):
+    """Move `speed` px along the new heading, unless the disc would cross a wall."""
     nx = x + geometry.speed * math.cos(new_heading)
     ny = y + geometry.speed * math.sin(new_heading)
     r = geometry.robot_radius
@@ -520,6 +556,333 @@ def eval_episode(model, task, pose, rng, noise, poses):
             action = greedy_action(predict_actions(model, obs, action_inputs).q, rng)
         action = avoid_bump(action, pose, geometry, rng)
         pose, reward, terminated = _step(pose, action, task)
+        ret += reward
+        steps += 1
+        _record(poses, steps, pose)
+        if terminated or steps >= task.max_steps:
+            return steps, terminated, ret
+
+
+# == Continuous actions (SPEC.md section 6.1) ===================================================
+# The action is u in [-1, 1]: turn by π·u, then move. HEDGER's input is a = (u + 1)/2. The
+# maximiser predicts the n_actions lattice points, then refines around the best `ok` one with
+# Brent's bounded method, a line-by-line port of scipy.optimize.minimize_scalar(method="bounded")
+# (scipy's `_minimize_scalar_bounded`, the same float operations in the same order, so it visits
+# the same points; tests check it against scipy on the same functions). Compiled because it runs
+# at every step inside the compiled episode loops, where a call into scipy per step would cost
+# more than the whole discrete step (see `make bench`).
+
+MAX_REDRAWS = 64  # bump avoidance: uniform redraws of u before the fine-lattice fallback
+FALLBACK_POINTS = 720  # that fallback's lattice: every half degree of turn
+BRENT_XATOL = 1e-5  # scipy's default absolute tolerance in u
+BRENT_MAXITER = 500  # scipy's default
+_SQRT_EPS = math.sqrt(2.2e-16)  # scipy's constants, written as scipy writes them
+_GOLDEN = 0.5 * (3.0 - math.sqrt(5.0))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def lattice_u(i, n_actions):
+    """Discrete action i as a real action: u_i = ((i+1)·2/n + 1) mod 2 − 1 (the 360° turn is 0)."""
+    return ((i + 1) * 2.0 / n_actions + 1.0) % 2.0 - 1.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def action_input(u):
+    """HEDGER's action input a = (u + 1)/2 in [0, 1]."""
+    return (u + 1.0) * 0.5
+
+
+@njit(cache=True, error_model="numpy")
+def move_u(x, y, heading, u, geometry):
+    """One step with real action u: turn by π·u (counterclockwise for u > 0), then move."""
+    return advance(x, y, (heading + math.pi * u) % TWO_PI, geometry)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def random_u(rng):
+    """u uniform on [-1, 1): ε-exploration and evaluation noise."""
+    return -1.0 + 2.0 * rng.random()
+
+
+@njit(cache=True, error_model="numpy")
+def supplied_u(heading, rng):
+    """Phase one's controller: the new heading uniform on (0, π), as the turn u that gets there,
+    wrapped into [-π, π) and divided by π. A draw at 0 or π (not forward) is drawn again."""
+    while True:
+        new = math.pi * rng.random()
+        if math.sin(new) > FORWARD_TOL:
+            break
+    return (((new - heading) + math.pi) % TWO_PI - math.pi) / math.pi
+
+
+@njit(cache=True, error_model="numpy")
+def avoid_bump_u(u, pose, geometry, rng):
+    """A blocked u is replaced by a uniform draw from the unblocked ones: rejection sampling,
+    at most MAX_REDRAWS uniform draws on [-1, 1); should all be blocked (the free arc is at
+    least a quarter of the circle, so this happens with odds below 1e-8), one uniformly among
+    the unblocked points of a lattice of FALLBACK_POINTS; when every move is blocked, u stays
+    (the robot turns in place)."""
+    x, y, heading = pose
+    if not move_u(x, y, heading, u, geometry)[3]:
+        return u
+    for _ in range(MAX_REDRAWS):
+        v = random_u(rng)
+        if not move_u(x, y, heading, v, geometry)[3]:
+            return v
+    free = np.empty(FALLBACK_POINTS)
+    m = 0
+    for k in range(FALLBACK_POINTS):
+        v = -1.0 + 2.0 * k / FALLBACK_POINTS
+        if not move_u(x, y, heading, v, geometry)[3]:
+            free[m] = v
+            m += 1
+    if m == 0:
+        return u
+    return free[rng.integers(0, m)]
+
+
+@njit(cache=True, error_model="numpy")
+def make_scope(model, state):
+    """The candidates of `state` and their bins, made once for every prediction there."""
+    store, index, params = model
+    q_min, q_max = q_bounds(store, params)
+    cands = state_candidates(store, index, state, params.radius2)
+    bins = _binned(cands, params)
+    return Scope(cands, bins, store.size[0], q_min, q_max, state)
+
+
+@njit(cache=True, error_model="numpy")
+def no_scope():
+    """A scope that never holds: `learn_u` then predicts q_t itself."""
+    b = no_batch()
+    bins = Bins(np.empty((0, NS)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
+                np.empty(0, dtype=np.int64), 0)  # fmt: skip
+    return Scope(b.cands, bins, -1, 0.0, 0.0, b.state)
+
+
+@njit(cache=True, error_model="numpy")
+def predict_in(model, scope, xa, work):
+    """Algorithm 1 at (scope's state, action input xa): (q, reason). The grid reuses the
+    scope's candidates and bins; brute force scans every point for this query, as
+    `predict_actions` does, so both give the same bits."""
+    store, index, params = model
+    bounds = (scope.q_min, scope.q_max)
+    a = _group(xa, params)
+    if index.use_grid:
+        return _lwr(scope.cands, scope.bins, scope.state, a, xa, params, bounds, work)
+    own = brute_candidates(store, scope.state, xa, params.radius2)
+    return _lwr(own, _binned(own, params), scope.state, a, xa, params, bounds, work)
+
+
+@njit(cache=True, error_model="numpy")
+def maximise(model, state):
+    """The greedy action of SPEC.md 6.1 and its value: the lattice, then Brent's bounded method
+    on [u* − 2/n, u* + 2/n] ∩ [−1, 1] around the best `ok` lattice point u* (ties: the lowest
+    u), kept only if `ok` and at least the lattice best. No `ok` lattice point: reason is not
+    OK and q is the best lattice prediction (q_default), for q' as the discrete learner has it;
+    the policy then draws a random action."""
+    params = model.params
+    lattice, n = params.lattice_u, params.lattice_u.shape[0]
+    scope = make_scope(model, state)
+    work = (np.empty((5, P, P)), np.empty((2, NS)))
+    lq = np.empty(n)
+    lr = np.empty(n, dtype=np.int64)
+    best = -1
+    for k in range(n):
+        lq[k], lr[k] = predict_in(model, scope, params.action_inputs[k], work)
+        if lr[k] == OK and (best < 0 or lq[k] > lq[best]):
+            best = k
+    if best < 0:
+        return Best(lattice[0], lq.max(), lr[0], scope, lq, lr, math.nan, math.nan, -1, 0)
+    u0, q0 = lattice[best], lq[best]
+    lo, hi = max(u0 - 2.0 / n, -1.0), min(u0 + 2.0 / n, 1.0)
+    bu, bq, br, nfev = _brent_max(model, scope, lo, hi, work)
+    if br == OK and bq >= q0:
+        return Best(bu, bq, OK, scope, lq, lr, bu, bq, br, nfev)
+    return Best(u0, q0, OK, scope, lq, lr, bu, bq, br, nfev)
+
+
+@njit(cache=True, error_model="numpy")
+def _brent_max(model, scope, lo, hi, work):
+    """Maximise Q(state, u) over (lo, hi) by minimising −Q with scipy's bounded Brent method
+    (xatol BRENT_XATOL, maxiter BRENT_MAXITER); refusals count as q_default, as predicted.
+    Returns (u, q, reason, evaluations) of the best point found."""
+    a, b = lo, hi
+    fulc = a + _GOLDEN * (b - a)
+    nfc, xf = fulc, fulc
+    rat = e = 0.0
+    x = xf
+    q, rx = predict_in(model, scope, action_input(x), work)
+    fx = -q
+    num = 1
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = _SQRT_EPS * abs(xf) + BRENT_XATOL / 3.0
+    tol2 = 2.0 * tol1
+    while abs(xf - xm) > (tol2 - 0.5 * (b - a)):
+        golden = True
+        if abs(e) > tol1:  # try a parabolic fit
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            r = e
+            e = rat
+            if (abs(p) < abs(0.5 * q * r)) and (p > q * (a - xf)) and (p < q * (b - xf)):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if ((x - a) < tol2) or ((b - x) < tol2):
+                    si = _sign(xm - xf) + (1.0 if (xm - xf) == 0 else 0.0)
+                    rat = tol1 * si
+            else:
+                golden = True
+        if golden:  # a golden-section step
+            e = (a - xf) if xf >= xm else (b - xf)
+            rat = _GOLDEN * e
+        si = _sign(rat) + (1.0 if rat == 0 else 0.0)
+        x = xf + si * max(abs(rat), tol1)
+        qu, ru = predict_in(model, scope, action_input(x), work)
+        fu = -qu
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx, rx = x, fu, ru
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if (fu <= fnfc) or (nfc == xf):
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif (fu <= ffulc) or (fulc == xf) or (fulc == nfc):
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = _SQRT_EPS * abs(xf) + BRENT_XATOL / 3.0
+        tol2 = 2.0 * tol1
+        if num >= BRENT_MAXITER:
+            break
+    return xf, -fx, rx, num
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sign(v):
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def learn_u(model, transition, scope):
+    """Algorithm 2 with a real action u (SPEC.md 6.1): q' from the maximiser at s'; q_t from
+    `scope` (the policy's maximiser at s) when it holds, bit for bit, else predicted afresh.
+    Counts the reasons of the lattice predictions at s' and of q_t."""
+    store, index, params = model
+    state, u, reward, next_state, terminal = transition
+    xa = action_input(u)
+    # Step 1: the reward range, before any prediction.
+    store.rewards[0] = min(store.rewards[0], reward)
+    store.rewards[1] = max(store.rewards[1], reward)
+    # Step 2: q' from the maximiser at s', or 0 at a terminal state.
+    q_next = 0.0
+    if not terminal:
+        after = maximise(model, next_state)
+        q_next = after.q
+        for r in after.lattice_reasons:
+            store.reason_counts[r] += 1
+    # Step 3: (q_t, K, w) = predict(s, a), reusing the policy's scope when it still holds.
+    q_min, q_max = q_bounds(store, params)
+    if not (scope.n == store.size[0] and scope.q_min == q_min and scope.q_max == q_max
+            and scope.state[0] == state[0] and scope.state[1] == state[1]
+            and scope.state[2] == state[2]):  # fmt: skip
+        scope = make_scope(model, state)
+    work = (np.empty((5, P, P)), np.empty((2, NS)))
+    q_t, reason = predict_in(model, scope, xa, work)
+    store.reason_counts[reason] += 1
+    ids, w = np.empty(0, dtype=np.int64), np.empty(0)
+    if reason == OK:
+        ids, w = neighbours_and_weights(scope.cands, xa, params)
+    # Steps 4 and 5, as in `learn`.
+    q_new = q_t + params.alpha * (reward + params.gamma * q_next - q_t)
+    for j in range(ids.shape[0]):
+        i = ids[j]
+        store.values[i] += params.alpha * w[j] * (q_new - store.values[i])
+    append_point(model, (state[0], state[1], state[2], xa), q_new)
+    return q_t, reason, ids, w
+
+
+@njit(cache=True, error_model="numpy")
+def _step_u(pose, u, task):
+    """The continuous environment's step: (pose', reward, terminated)."""
+    x, y, heading, bumped = move_u(pose[0], pose[1], pose[2], u, task.geometry)
+    terminated = (not bumped) and y >= task.geometry.length - task.geometry.reward_depth
+    reward = task.goal_reward if terminated else 0.0
+    return (x, y, heading), reward, terminated
+
+
+@njit(cache=True, error_model="numpy")
+def greedy_u(model, obs, rng):
+    """The maximiser's u, or a uniformly random u when no lattice point is `ok`; with the
+    scope it predicted in (for q_t)."""
+    best = maximise(model, obs)
+    if best.reason == OK:
+        return best.u, best.scope
+    return random_u(rng), best.scope
+
+
+@njit(cache=True, error_model="numpy")
+def train_episode_u(model, task, pose, rng, supplied, epsilon):
+    """`train_episode` with real actions: supplied, or ε-greedy on the maximiser; bump
+    avoidance; HEDGER learns from the u actually taken. Returns (steps, terminated, return)."""
+    geometry = task.geometry
+    obs = observe3(pose[0], pose[1], pose[2], geometry)
+    ret = 0.0
+    steps = 0
+    while True:
+        scope = no_scope()
+        if supplied:
+            u = supplied_u(pose[2], rng)
+        elif rng.random() < epsilon:
+            u = random_u(rng)
+        else:
+            u, scope = greedy_u(model, obs, rng)
+        u = avoid_bump_u(u, pose, geometry, rng)  # the action actually taken
+        pose, reward, terminated = _step_u(pose, u, task)
+        next_obs = observe3(pose[0], pose[1], pose[2], geometry)
+        learn_u(model, (obs, u, reward, next_obs, terminated), scope)
+        ret += reward
+        steps += 1
+        obs = next_obs
+        if terminated or steps >= task.max_steps:
+            return steps, terminated, ret
+
+
+@njit(cache=True, error_model="numpy")
+def eval_episode_u(model, task, pose, rng, noise, poses):
+    """`eval_episode` with real actions: the maximiser's u, or with probability `noise` a
+    uniform u; bump avoidance; nothing learned."""
+    geometry = task.geometry
+    _record(poses, 0, pose)
+    ret = 0.0
+    steps = 0
+    while True:
+        if rng.random() < noise:
+            u = random_u(rng)
+        else:
+            u, _ = greedy_u(model, observe3(pose[0], pose[1], pose[2], geometry), rng)
+        u = avoid_bump_u(u, pose, geometry, rng)
+        pose, reward, terminated = _step_u(pose, u, task)
         ret += reward
         steps += 1
         _record(poses, steps, pose)
