@@ -483,7 +483,12 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     q_default = run.config.agent.q_default
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
-            q, reasons = agent.q_values_with_reasons(observe(x, y, heading, geometry))
+            obs = observe(x, y, heading, geometry)
+            if agent.continuous:  # max over u by the learner's own maximiser (SPEC.md 6.1)
+                value[i, j], ok = agent.greedy_value(obs)
+                refused[i, j] = not ok  # no lattice point predicted ok
+                continue
+            q, reasons = agent.q_values_with_reasons(obs)
             value[i, j] = q.max()
             refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
     return QMap(x_edges, y_edges, value, refused, heading, q_default)

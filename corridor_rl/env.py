@@ -243,9 +243,7 @@ def check_arguments(
         max_steps,
         "must be an integer >= 1",
     )
-    require(
-        actions in ACTIONS, prefix + "actions", actions, f"must be one of {', '.join(ACTIONS)}"
-    )
+    require(actions in ACTIONS, prefix + "actions", actions, f"must be one of {', '.join(ACTIONS)}")
     require(
         robot_radius <= start_x <= width - robot_radius,
         prefix + "start_x",

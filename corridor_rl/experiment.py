@@ -200,9 +200,7 @@ def eval_episode_compiled(env, agent: Hedger, noise, rng, record) -> Episode:
     _, info = env.reset()
     buffer = np.empty((env.max_steps + 1 if record else 0, 3))
     loop = kernels.eval_episode_u if agent.continuous else kernels.eval_episode
-    steps, terminated, ret = loop(
-        agent.model, env.task, info["pose"], rng, float(noise), buffer
-    )
+    steps, terminated, ret = loop(agent.model, env.task, info["pose"], rng, float(noise), buffer)
     poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
     return Episode(int(steps), bool(terminated), float(ret), poses)
 

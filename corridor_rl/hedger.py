@@ -29,7 +29,6 @@ __all__ = ["ACTIONS", "REASONS", "Hedger", "HedgerConfig", "Prediction"]
 N_INPUTS = 4  # (d, w, θ, a)
 
 
-
 class Prediction(NamedTuple):
     q: float
     neighbors: np.ndarray  # indices into the training set; empty when HEDGER fell back

@@ -332,9 +332,13 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
     if norm is not None:
         colorbar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     heading_deg = math.degrees(qmap.heading)
+    if env.actions == "continuous":  # the maximiser of SPEC.md 6.1: lattice, then Brent
+        label, refused = "$\\max_u Q(s, u)$ (lattice + Brent)", "no lattice point predicted ok"
+    else:
+        label, refused = "$\\max_a Q(s, a)$", "every action falls back"
     colorbar.set_label(
-        f"greedy value $\\max_a Q(s, a)$ facing {heading_deg:g}° (the far end){scale_note}\n"
-        f"hatched: every action falls back to q_default = {qmap.q_default:g}",
+        f"greedy value {label} facing {heading_deg:g}° (the far end){scale_note}\n"
+        f"hatched: {refused}, q_default = {qmap.q_default:g}",
         fontsize=9,
     )
     share = qmap.refused.mean()

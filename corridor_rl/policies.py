@@ -60,4 +60,6 @@ def avoid_bump_u(u: float, pose, geometry: Geometry, rng: np.random.Generator) -
     """Replace a blocked u by a uniform draw from the unblocked ones (bounded rejection
     sampling, see kernels.avoid_bump_u)."""
     x, y, heading = pose
-    return float(kernels.avoid_bump_u(float(u), (float(x), float(y), float(heading)), geometry, rng))
+    return float(
+        kernels.avoid_bump_u(float(u), (float(x), float(y), float(heading)), geometry, rng)
+    )

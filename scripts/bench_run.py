@@ -18,16 +18,19 @@ import pandas as pd
 from bench_hedger import loaded_hedger
 from tqdm import tqdm
 
-from corridor_rl.config import EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.experiment import run_experiment
+from corridor_rl import kernels
+from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.experiment import load_agent, run_experiment
 from corridor_rl.hedger import HedgerConfig
 
 CLI = [sys.executable, "-m", "corridor_rl.cli", "train"]
 LONG_ROUNDS = 1000
 
 
-def experiment_config(index: str, rounds: int = 80, eval_every: int = 5) -> TrainConfig:
-    cfg = TrainConfig(progress=False)
+def experiment_config(
+    index: str, rounds: int = 80, eval_every: int = 5, actions: str = "discrete"
+) -> TrainConfig:
+    cfg = TrainConfig(progress=False, env=EnvConfig(actions=actions))
     cfg.agent = HedgerConfig(index=index)
     if rounds != 80:
         cfg.schedule = ScheduleConfig(phase1_rounds=30, phase2_rounds=rounds - 30)
@@ -95,6 +98,30 @@ def replay_learner_cost(points: np.ndarray, values: np.ndarray, r_max: float, si
     return pd.DataFrame(rows)
 
 
+def maximiser_cost(run_dir: Path, how: str, n_states: int = 300) -> tuple[float, None]:
+    """Seconds per greedy action of the continuous learner left in run_dir, at the states of
+    its own training set: the compiled maximiser, or the same lattice with scipy's bounded
+    Brent calling one compiled prediction per evaluation (the alternative the issue names)."""
+    from scipy.optimize import minimize_scalar
+
+    agent = load_agent(run_dir / "hedger.npz", experiment_config("grid", actions="continuous"))
+    states = agent.points[:: max(1, agent.n // n_states), :3][:n_states]
+    n = agent.n_actions
+    start = time.perf_counter()
+    for s in states:
+        if how == "compiled":
+            agent.best_action(s)
+            continue
+        preds = [agent.predict([*s, a]) for a in agent.action_inputs]
+        ok = [k for k, p in enumerate(preds) if p.reason == "ok"]
+        if ok:
+            u0 = agent.lattice_u[max(ok, key=lambda k: preds[k].q)]
+            minimize_scalar(lambda u, s=s: -agent.predict([*s, kernels.action_input(u)]).q,
+                            bounds=(max(u0 - 2 / n, -1.0), min(u0 + 2 / n, 1.0)),
+                            method="bounded")  # fmt: skip
+    return (time.perf_counter() - start) / len(states), None
+
+
 def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows = []
 
@@ -115,6 +142,27 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
             add("default (80 rounds), in process", index, statistics.median(w), info["steps"],
                 final_steps=info["final_steps"])  # fmt: skip
         rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+        # The same with continuous actions (SPEC.md 6.1), alternating with the discrete one.
+        walls = {"discrete": [], "continuous": []}
+        infos = {}
+        for _ in tqdm(range(repeats), desc="discrete vs continuous", leave=False):
+            for actions in walls:
+                cfg = experiment_config("grid", actions=actions)
+                wall, _, infos[actions] = timed_experiment(cfg, tmp / actions)
+                walls[actions].append(wall)
+        for actions, w in walls.items():
+            add(f"default (80 rounds), {actions} actions, in process", "grid",
+                statistics.median(w), infos[actions]["steps"],
+                final_steps=infos[actions]["final_steps"])  # fmt: skip
+        rows[-1]["continuous_vs_discrete"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+        rows[-1]["us_per_step_vs_discrete"] = (rows[-1]["wall_s"] / rows[-1]["steps"]) / (
+            rows[-2]["wall_s"] / rows[-2]["steps"]
+        )
+        add("maximiser per state (lattice + Brent), compiled", "grid",
+            *maximiser_cost(tmp / "continuous", "compiled"))  # fmt: skip
+        add("maximiser per state (lattice + Brent), scipy minimize_scalar", "grid",
+            *maximiser_cost(tmp / "continuous", "scipy"))  # fmt: skip
+        rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
         process_s, peak_mb = whole_process(["progress=false"], repeats)
         add("default (80 rounds), whole process", "grid", process_s, info["steps"],
             peak_rss_mb=peak_mb)  # fmt: skip
