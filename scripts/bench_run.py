@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from bench_hedger import loaded_hedger
+from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from corridor_rl import kernels
-from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig, structured
 from corridor_rl.experiment import load_agent, run_experiment
 from corridor_rl.hedger import HedgerConfig
 
@@ -98,13 +99,21 @@ def replay_learner_cost(points: np.ndarray, values: np.ndarray, r_max: float, si
     return pd.DataFrame(rows)
 
 
-def maximiser_cost(run_dir: Path, how: str, n_states: int = 300) -> tuple[float, None]:
+def preset(name: str) -> TrainConfig:
+    """conf/experiment/NAME.yaml over the defaults, as `+experiment=NAME` composes it."""
+    conf = Path(__file__).resolve().parent.parent / "conf" / "experiment" / f"{name}.yaml"
+    cfg = OmegaConf.merge(structured(OmegaConf.create({})), OmegaConf.load(conf))
+    cfg.progress = False
+    return OmegaConf.to_object(cfg)
+
+
+def maximiser_cost(run_dir: Path, cfg: TrainConfig, how: str, n_states: int = 300):
     """Seconds per greedy action of the continuous learner left in run_dir, at the states of
     its own training set: the compiled maximiser, or the same lattice with scipy's bounded
     Brent calling one compiled prediction per evaluation (the alternative the issue names)."""
     from scipy.optimize import minimize_scalar
 
-    agent = load_agent(run_dir / "hedger.npz", experiment_config("grid", actions="continuous"))
+    agent = load_agent(run_dir / "hedger.npz", cfg)
     states = agent.points[:: max(1, agent.n // n_states), :3][:n_states]
     n = agent.n_actions
     start = time.perf_counter()
@@ -119,7 +128,36 @@ def maximiser_cost(run_dir: Path, how: str, n_states: int = 300) -> tuple[float,
             minimize_scalar(lambda u, s=s: -agent.predict([*s, kernels.action_input(u)]).q,
                             bounds=(max(u0 - 2 / n, -1.0), min(u0 + 2 / n, 1.0)),
                             method="bounded")  # fmt: skip
-    return (time.perf_counter() - start) / len(states), None
+    return (time.perf_counter() - start) / len(states)
+
+
+def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
+    """The default experiment with continuous actions (SPEC.md 6.1) against the discrete one,
+    alternating, at the report's settings and with the tuned preset; then the maximiser,
+    compiled against scipy's minimize_scalar."""
+    settings = {"discrete": experiment_config("grid"),
+                "continuous": experiment_config("grid", actions="continuous"),
+                "tuned_continuous": preset("tuned_continuous")}  # fmt: skip
+    walls = {name: [] for name in settings}
+    infos = {}
+    for _ in tqdm(range(repeats), desc="discrete vs continuous", leave=False):
+        for name, cfg in settings.items():
+            (tmp / name).mkdir(exist_ok=True)
+            wall, _, infos[name] = timed_experiment(cfg, tmp / name)
+            walls[name].append(wall)
+    for name, w in walls.items():
+        add(f"default (80 rounds), {name}, in process", "grid", statistics.median(w),
+            infos[name]["steps"], final_steps=infos[name]["final_steps"])  # fmt: skip
+    discrete = rows[-3]
+    for row in rows[-2:]:
+        row["vs_discrete"] = row["wall_s"] / discrete["wall_s"]
+        row["per_step_vs_discrete"] = discrete["steps_per_s"] / row["steps_per_s"]
+    tuned = (tmp / "tuned_continuous", settings["tuned_continuous"])
+    add("maximiser per state (lattice + Brent), compiled", "grid",
+        maximiser_cost(*tuned, "compiled"))  # fmt: skip
+    add("maximiser per state (lattice + Brent), scipy minimize_scalar", "grid",
+        maximiser_cost(*tuned, "scipy"))  # fmt: skip
+    rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
 
 
 def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -142,27 +180,7 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
             add("default (80 rounds), in process", index, statistics.median(w), info["steps"],
                 final_steps=info["final_steps"])  # fmt: skip
         rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
-        # The same with continuous actions (SPEC.md 6.1), alternating with the discrete one.
-        walls = {"discrete": [], "continuous": []}
-        infos = {}
-        for _ in tqdm(range(repeats), desc="discrete vs continuous", leave=False):
-            for actions in walls:
-                cfg = experiment_config("grid", actions=actions)
-                wall, _, infos[actions] = timed_experiment(cfg, tmp / actions)
-                walls[actions].append(wall)
-        for actions, w in walls.items():
-            add(f"default (80 rounds), {actions} actions, in process", "grid",
-                statistics.median(w), infos[actions]["steps"],
-                final_steps=infos[actions]["final_steps"])  # fmt: skip
-        rows[-1]["continuous_vs_discrete"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
-        rows[-1]["us_per_step_vs_discrete"] = (rows[-1]["wall_s"] / rows[-1]["steps"]) / (
-            rows[-2]["wall_s"] / rows[-2]["steps"]
-        )
-        add("maximiser per state (lattice + Brent), compiled", "grid",
-            *maximiser_cost(tmp / "continuous", "compiled"))  # fmt: skip
-        add("maximiser per state (lattice + Brent), scipy minimize_scalar", "grid",
-            *maximiser_cost(tmp / "continuous", "scipy"))  # fmt: skip
-        rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+        compare_continuous(tmp, repeats, add, rows)
         process_s, peak_mb = whole_process(["progress=false"], repeats)
         add("default (80 rounds), whole process", "grid", process_s, info["steps"],
             peak_rss_mb=peak_mb)  # fmt: skip

@@ -407,3 +407,19 @@ def test_bad_actions_value_is_a_one_line_config_error():
     assert proc.returncode == 2
     assert "env.actions='real': must be one of discrete, continuous" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_continuous_presets_set_real_actions():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from corridor_rl.train_app import find_conf_dir
+
+    with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
+        plain = OmegaConf.to_object(compose(config_name="config", overrides=["+experiment=report"]))
+        for name in ("continuous", "tuned_continuous"):
+            cfg = OmegaConf.to_object(
+                compose(config_name="config", overrides=[f"+experiment={name}"])
+            )
+            assert cfg.env.actions == "continuous" and plain.env.actions == "discrete"
+            assert cfg.eval == plain.eval and cfg.schedule == plain.schedule

@@ -155,6 +155,12 @@ PRESETS = {
     ("+sweep=supplied",): (
         30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},
     ),
+    ("+experiment=continuous",): (30, 50, 2000, None),
+    ("+experiment=tuned_continuous",): (30, 50, 2000, None),
+    ("+sweep=continuous",): (
+        30, 50, 2000, {"+experiment": "report,continuous,tuned_continuous",
+                       "seed": "range(20,40)"},
+    ),
 }  # fmt: skip
 
 
