@@ -132,11 +132,11 @@ def maximiser_cost(run_dir: Path, cfg: TrainConfig, how: str, n_states: int = 30
 
 
 def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
-    """The default experiment with continuous actions (SPEC.md 6.1) against the discrete one,
-    alternating, at the report's settings and with the tuned preset; then the maximiser,
-    compiled against scipy's minimize_scalar."""
+    """The default experiment with continuous actions (SPEC.md 6.1, the tuned preset) against
+    the discrete one, alternating; then the maximiser, compiled against scipy's
+    minimize_scalar. (At the report's alpha = 0.2 the continuous learner of seed 0 gets caught
+    in reversal loops that run every episode to the cut-off: minutes, not a speed measure.)"""
     settings = {"discrete": experiment_config("grid"),
-                "continuous": experiment_config("grid", actions="continuous"),
                 "tuned_continuous": preset("tuned_continuous")}  # fmt: skip
     walls = {name: [] for name in settings}
     infos = {}
@@ -148,10 +148,9 @@ def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
     for name, w in walls.items():
         add(f"default (80 rounds), {name}, in process", "grid", statistics.median(w),
             infos[name]["steps"], final_steps=infos[name]["final_steps"])  # fmt: skip
-    discrete = rows[-3]
-    for row in rows[-2:]:
-        row["vs_discrete"] = row["wall_s"] / discrete["wall_s"]
-        row["per_step_vs_discrete"] = discrete["steps_per_s"] / row["steps_per_s"]
+    discrete, continuous = rows[-2], rows[-1]
+    continuous["vs_discrete"] = continuous["wall_s"] / discrete["wall_s"]
+    continuous["per_step_vs_discrete"] = discrete["steps_per_s"] / continuous["steps_per_s"]
     tuned = (tmp / "tuned_continuous", settings["tuned_continuous"])
     add("maximiser per state (lattice + Brent), compiled", "grid",
         maximiser_cost(*tuned, "compiled"))  # fmt: skip
