@@ -168,7 +168,8 @@ class Hedger:
         return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
 
     def q_values(self, obs) -> np.ndarray:
-        """Predicted Q of every action at one state, as one batched query."""
+        """Predicted Q of every action at one state, as one batched query (continuous: of the
+        lattice points `lattice_u`, in ascending u)."""
         return self.batch(obs).q
 
     def q_values_with_reasons(self, obs) -> tuple[np.ndarray, np.ndarray]:

@@ -3,8 +3,9 @@ and 2, the neighbour index and the episode loops, as numba kernels.
 
 Read it in this order: the bundles (what travels between Python and the kernels), the simulator
 and the action module (SPEC.md sections 1-2), HEDGER (section 3: `predict_actions` is Algorithm
-1, `learn` is Algorithm 2, each step numbered as in the spec), then the episode loops, then the
-machinery behind them (the neighbour index, the binned sums, the 5×5 linear algebra).
+1, `learn` is Algorithm 2, each step numbered as in the spec), then the episode loops, then
+continuous actions (section 6.1: the maximiser with Brent's method, `learn_u`, their loops), then
+the machinery behind them (the neighbour index, the binned sums, the 5×5 linear algebra).
 
 Every compiled function lives in this one file, on purpose: numba's on-disk cache checks only
 the file that holds a function, so a kernel that called into another module would keep running
