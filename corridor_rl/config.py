@@ -43,6 +43,7 @@ class EnvConfig:
     start_y: float = 40.0
     n_actions: int = 12
     max_steps: int = 2000
+    actions: str = "discrete"  # or "continuous": u in [-1, 1] (SPEC.md 6.1)
 
     def __post_init__(self):
         check_arguments(**self.__dict__, prefix="env.")
@@ -247,6 +248,13 @@ class TrainConfig:
             "agent",
             type(self.agent).__name__,
             f"must be one of the agent configs: {', '.join(AGENT_CONFIGS)}",
+        )
+        require(
+            self.env.actions == "discrete"
+            or (self.agent.name == "hedger" and self.teacher.name == "supplied"),
+            "env.actions",
+            self.env.actions,
+            "continuous actions work with agent=hedger and teacher=supplied only",
         )
 
 

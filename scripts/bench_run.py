@@ -16,18 +16,22 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from bench_hedger import loaded_hedger
+from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from corridor_rl.config import EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.experiment import run_experiment
+from corridor_rl import kernels
+from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig, structured
+from corridor_rl.experiment import load_agent, run_experiment
 from corridor_rl.hedger import HedgerConfig
 
 CLI = [sys.executable, "-m", "corridor_rl.cli", "train"]
 LONG_ROUNDS = 1000
 
 
-def experiment_config(index: str, rounds: int = 80, eval_every: int = 5) -> TrainConfig:
-    cfg = TrainConfig(progress=False)
+def experiment_config(
+    index: str, rounds: int = 80, eval_every: int = 5, actions: str = "discrete"
+) -> TrainConfig:
+    cfg = TrainConfig(progress=False, env=EnvConfig(actions=actions))
     cfg.agent = HedgerConfig(index=index)
     if rounds != 80:
         cfg.schedule = ScheduleConfig(phase1_rounds=30, phase2_rounds=rounds - 30)
@@ -99,6 +103,66 @@ def replay_learner_cost(points: np.ndarray, values: np.ndarray, r_max: float, si
     return pd.DataFrame(rows)
 
 
+def preset(name: str) -> TrainConfig:
+    """conf/experiment/NAME.yaml over the defaults, as `+experiment=NAME` composes it."""
+    conf = Path(__file__).resolve().parent.parent / "conf" / "experiment" / f"{name}.yaml"
+    cfg = OmegaConf.merge(structured(OmegaConf.create({})), OmegaConf.load(conf))
+    cfg.progress = False
+    return OmegaConf.to_object(cfg)
+
+
+def maximiser_cost(run_dir: Path, cfg: TrainConfig, how: str, n_states: int = 300):
+    """Seconds per greedy action of the continuous learner left in run_dir, at the states of
+    its own training set: the compiled maximiser, or the same lattice with scipy's bounded
+    Brent calling one compiled prediction per evaluation (the alternative the issue names)."""
+    from scipy.optimize import minimize_scalar
+
+    agent = load_agent(run_dir / "hedger.npz", cfg)
+    states = agent.points[:: max(1, agent.n // n_states), :3][:n_states]
+    n = agent.n_actions
+    start = time.perf_counter()
+    for s in states:
+        if how == "compiled":
+            agent.best_action(s)
+            continue
+        preds = [agent.predict([*s, a]) for a in agent.action_inputs]
+        ok = [k for k, p in enumerate(preds) if p.reason == "ok"]
+        if ok:
+            u0 = agent.lattice_u[max(ok, key=lambda k: preds[k].q)]
+            minimize_scalar(lambda u, s=s: -agent.predict([*s, kernels.action_input(u)]).q,
+                            bounds=(max(u0 - 2 / n, -1.0), min(u0 + 2 / n, 1.0)),
+                            method="bounded")  # fmt: skip
+    return (time.perf_counter() - start) / len(states)
+
+
+def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
+    """The default experiment with continuous actions (SPEC.md 6.1, the tuned preset) against
+    the discrete one, alternating; then the maximiser, compiled against scipy's
+    minimize_scalar. (At the report's alpha = 0.2 the continuous learner of seed 0 gets caught
+    in reversal loops that run every episode to the cut-off: minutes, not a speed measure.)"""
+    settings = {"discrete": experiment_config("grid"),
+                "tuned_continuous": preset("tuned_continuous")}  # fmt: skip
+    walls = {name: [] for name in settings}
+    infos = {}
+    for _ in tqdm(range(repeats), desc="discrete vs continuous", leave=False):
+        for name, cfg in settings.items():
+            (tmp / name).mkdir(exist_ok=True)
+            wall, _, infos[name] = timed_experiment(cfg, tmp / name)
+            walls[name].append(wall)
+    for name, w in walls.items():
+        add(f"default (80 rounds), {name}, in process", "grid", statistics.median(w),
+            infos[name]["steps"], final_steps=infos[name]["final_steps"])  # fmt: skip
+    discrete, continuous = rows[-2], rows[-1]
+    continuous["vs_discrete"] = continuous["wall_s"] / discrete["wall_s"]
+    continuous["per_step_vs_discrete"] = discrete["steps_per_s"] / continuous["steps_per_s"]
+    tuned = (tmp / "tuned_continuous", settings["tuned_continuous"])
+    add("maximiser per state (lattice + Brent), compiled", "grid",
+        maximiser_cost(*tuned, "compiled"))  # fmt: skip
+    add("maximiser per state (lattice + Brent), scipy minimize_scalar", "grid",
+        maximiser_cost(*tuned, "scipy"))  # fmt: skip
+    rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+
+
 def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows = []
 
@@ -121,6 +185,7 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
             add("default (80 rounds), in process", index, statistics.median(w), info["steps"],
                 cpu_s=statistics.median(cpus[index]), final_steps=info["final_steps"])  # fmt: skip
         rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
+        compare_continuous(tmp, repeats, add, rows)
         process_s, process_cpu, peak_mb = whole_process(["progress=false"], repeats)
         add("default (80 rounds), whole process", "grid", process_s, info["steps"],
             cpu_s=process_cpu, peak_rss_mb=peak_mb)  # fmt: skip
