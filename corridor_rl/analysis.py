@@ -173,7 +173,7 @@ def read_summary(path: Path, config: TrainConfig) -> dict:
         raise RunError(path, "not a JSON object")
     if "optimal_steps" not in summary:  # older runs: the same number, from the config
         geometry = config.env.make().geometry
-        summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y)
+        summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y, config.env.start_x)
     value = summary["optimal_steps"]
     if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
         raise RunError(path, f"optimal_steps={value!r}: must be a number > 0")

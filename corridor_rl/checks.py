@@ -12,7 +12,13 @@ import math
 from collections.abc import Sequence
 
 OVERRIDE_GRAMMAR = "https://hydra.cc/docs/advanced/override_grammar/basic/"
-TYPE_NAMES = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string"}
+TYPE_NAMES = {
+    "float": "a number",
+    "int": "an integer",
+    "bool": "true or false",
+    "str": "a string",
+    "list": "a list",
+}
 
 
 class ConfigError(ValueError):

@@ -34,6 +34,9 @@ class EnvConfig:
     start_y: float = 40.0
     n_actions: int = 12
     max_steps: int = 2000
+    # [x, y, radius] discs that block like a wall (SPEC.md 6.3); conf/env/pillar.yaml, slalom.yaml
+    # Typed loosely: OmegaConf refuses an int inside a nested float list; check_obstacles checks.
+    obstacles: list = field(default_factory=list)
 
     def __post_init__(self):
         check_arguments(**self.__dict__, prefix="env.")

@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from corridor_rl.checks import is_int, is_number, require
+from corridor_rl.obstacles import as_tuple, check_obstacles, hits_obstacle, optimum
 
 TWO_PI = 2.0 * math.pi
 
@@ -24,10 +25,16 @@ class Geometry:
     speed: float = 10.0
     reward_depth: float = 50.0
     n_actions: int = 12
+    obstacles: tuple[tuple[float, float, float], ...] = ()  # (x, y, radius) discs
 
     @property
     def goal_y(self) -> float:
         return self.length - self.reward_depth
+
+    @property
+    def obstacle_array(self) -> np.ndarray:
+        """The obstacles as an (n, 3) float64 array, for compiled code."""
+        return np.array(self.obstacles, dtype=np.float64).reshape(-1, 3)
 
 
 def turn(heading: float, action: int, n_actions: int) -> float:
@@ -36,18 +43,21 @@ def turn(heading: float, action: int, n_actions: int) -> float:
 
 
 def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
-    """Whether the disc, after turning by `action` at (x, y), would cross a wall on its move."""
+    """Whether the disc, after turning by `action` at (x, y), would hit a wall or an obstacle."""
     return move(x, y, heading, action, geometry)[3]
 
 
 def blocked_actions(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
-    """Boolean mask over all actions: which would bump into a wall from this pose."""
+    """Boolean mask over all actions: which would bump into a wall or obstacle from this pose."""
     return np.array([is_blocked(x, y, heading, a, geometry) for a in range(geometry.n_actions)])
 
 
-def _crosses_wall(x: float, y: float, geometry: Geometry) -> bool:
+def _collides(x: float, y: float, geometry: Geometry) -> bool:
+    """Whether the disc at (x, y) crosses a wall or overlaps an obstacle."""
     r = geometry.robot_radius
-    return x < r or x > geometry.width - r or y < r
+    if x < r or x > geometry.width - r or y < r:
+        return True
+    return bool(geometry.obstacles) and hits_obstacle(x, y, r, geometry.obstacles)
 
 
 def move(x: float, y: float, heading: float, action: int, geometry: Geometry):
@@ -55,7 +65,7 @@ def move(x: float, y: float, heading: float, action: int, geometry: Geometry):
     new_heading = turn(heading, action, geometry.n_actions)
     nx = x + geometry.speed * math.cos(new_heading)
     ny = y + geometry.speed * math.sin(new_heading)
-    if _crosses_wall(nx, ny, geometry):
+    if _collides(nx, ny, geometry):
         return x, y, new_heading, True
     return nx, ny, new_heading, False
 
@@ -70,9 +80,22 @@ def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarra
     return np.array([min(max(d, 0.0), 1.0), min(max(w, 0.0), 1.0), min(max(theta, 0.0), 1.0)])
 
 
-def optimal_steps(geometry: Geometry, start_y: float) -> int:
-    """The straight-line optimum: no policy reaches the reward area in fewer steps."""
-    return math.ceil((geometry.goal_y - start_y) / geometry.speed)
+def optimal_steps(geometry: Geometry, start_y: float, start_x: float | None = None) -> int:
+    """The optimum: no policy reaches the reward area in fewer steps. Without obstacles the
+    straight line; with them the shortest collision-free path (SPEC.md 6.3), which needs
+    start_x."""
+    if not geometry.obstacles:
+        return math.ceil((geometry.goal_y - start_y) / geometry.speed)
+    if start_x is None:
+        raise ValueError("optimal_steps: start_x is needed when there are obstacles")
+    return math.ceil(optimal_length(geometry, start_x, start_y) / geometry.speed - 1e-9)
+
+
+def optimal_length(geometry: Geometry, start_x: float, start_y: float) -> float:
+    """Length (px) of the shortest collision-free path of the centre to the reward area."""
+    g = geometry
+    path = optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, start_x, start_y)
+    return path.length
 
 
 class CorridorEnv(gym.Env):
@@ -108,8 +131,9 @@ class CorridorEnv(gym.Env):
     ## Transition Dynamics
 
     φ' = φ + (i+1)·2π/n_actions (mod 2π), then p' = p + speed·(cos φ', sin φ'). If the disc at p'
-    would cross a wall (x' < r, x' > width − r or y' < r) the move is blocked: the robot turns but
-    stays at p, and `info["bumped"]` is True.
+    would cross a wall (x' < r, x' > width − r or y' < r) or overlap an obstacle (‖p' − c‖ < r + R
+    for a disc of centre c and radius R) the move is blocked: the robot turns but stays at p, and
+    `info["bumped"]` is True.
 
     ## Reward
 
@@ -128,7 +152,8 @@ class CorridorEnv(gym.Env):
     ## Arguments
 
     `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
-    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`.
+    `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`,
+    `obstacles=()` (a list of [x, y, radius] discs, SPEC.md 6.3; checked like the rest).
     `info` holds `bumped`, `pose` (x, y, heading) and `steps`.
     """
 
@@ -146,6 +171,7 @@ class CorridorEnv(gym.Env):
         start_y: float = 40.0,
         n_actions: int = 12,
         max_steps: int = 2000,
+        obstacles=(),
     ):
         check_arguments(
             width,
@@ -158,6 +184,7 @@ class CorridorEnv(gym.Env):
             start_y,
             n_actions,
             max_steps,
+            obstacles,
         )
         self.geometry = Geometry(
             float(width),
@@ -166,6 +193,7 @@ class CorridorEnv(gym.Env):
             float(speed),
             float(reward_depth),
             int(n_actions),
+            as_tuple(obstacles),
         )
         self.goal_reward = float(goal_reward)
         self.start_x = float(start_x)
@@ -209,6 +237,7 @@ def check_arguments(
     start_y,
     n_actions,
     max_steps,
+    obstacles=(),
     prefix: str = "",
 ) -> None:
     """Reject impossible corridors up front, naming the argument and what is allowed."""
@@ -264,4 +293,7 @@ def check_arguments(
         start_y,
         f"must be in [robot_radius, length - reward_depth) = [{robot_radius}, "
         f"{length - reward_depth}), inside the corridor and short of the reward area",
+    )
+    check_obstacles(
+        obstacles, width, length, robot_radius, speed, reward_depth, start_x, start_y, prefix
     )

@@ -172,7 +172,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         "rounds": schedule.total,
         "seed": cfg.seed,
         "final_steps": float(np.mean(last_eval_steps)),
-        "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y),
+        "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x),
         "training_points": agent.n,
         "fallbacks": agent.fallbacks,
         "predictions": int(agent.reason_counts.sum()),
