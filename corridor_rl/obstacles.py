@@ -99,7 +99,8 @@ def check_obstacles(
             0 <= x <= width and 0 <= y <= length,
             name,
             disc,
-            f"the centre must lie inside the corridor, 0 <= x <= {width:g} and 0 <= y <= {length:g}",
+            f"the centre must lie inside the corridor, 0 <= x <= {width:g} and "
+            f"0 <= y <= {length:g}",
         )
         require(
             math.hypot(start_x - x, start_y - y) >= radius + robot_radius,
