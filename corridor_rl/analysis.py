@@ -25,9 +25,10 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
-from corridor_rl.checks import ConfigError
+from corridor_rl.checks import ConfigError, is_number
 from corridor_rl.config import PRESENTATION_KEYS, TrainConfig
 from corridor_rl.env import observe, optimal_steps
+from corridor_rl.obstacles import hits_obstacle
 
 EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
 PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
@@ -296,7 +297,14 @@ def format_value(value) -> str:
     """As one would type it in a Hydra override."""
     if isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, list | tuple):  # env.obstacles (grouped as tuples): [[150,400,50]]
+        return "[" + ",".join(f"{v:g}" if is_number(v) else format_value(v) for v in value) + "]"
     return str(value)
+
+
+def _hashable(value):
+    """Lists (env.obstacles) as tuples, so that a config can key a dict."""
+    return tuple(map(_hashable, value)) if isinstance(value, list | tuple) else value
 
 
 def _sort_key(values: tuple) -> tuple:
@@ -309,7 +317,7 @@ def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
     seed already in its group is left out, with a warning."""
     by_config: dict[tuple, list[Run]] = {}
     for run in sorted(runs, key=lambda r: (r.seed, str(r.path))):
-        key = tuple(sorted((k, v) for k, v in run.flat.items() if k not in NOT_GROUPED))
+        key = tuple(sorted((k, _hashable(v)) for k, v in run.flat.items() if k not in NOT_GROUPED))
         by_config.setdefault(key, []).append(run)
     configs = [dict(k) for k in by_config]
     all_keys = sorted(set().union(*configs))
@@ -458,7 +466,8 @@ def markdown_table(summary: pd.DataFrame) -> str:
 @dataclass
 class QMap:
     """max_a Q over a grid of robot positions at one heading. `refused` marks cells where every
-    action's prediction fell back to q_default."""
+    action's prediction fell back to q_default; `unreachable` cells whose centre lies inside an
+    obstacle grown by the robot's radius (no pose there; value NaN, not refused)."""
 
     x_edges: np.ndarray  # cell edges, px
     y_edges: np.ndarray
@@ -466,6 +475,7 @@ class QMap:
     refused: np.ndarray
     heading: float
     q_default: float
+    unreachable: np.ndarray | None = None
 
 
 def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -> QMap:
@@ -480,13 +490,18 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     xs, ys = (x_edges[:-1] + x_edges[1:]) / 2, (y_edges[:-1] + y_edges[1:]) / 2
     value = np.empty((ny, nx))
     refused = np.zeros((ny, nx), dtype=bool)
+    unreachable = np.zeros((ny, nx), dtype=bool)
     q_default = run.config.agent.q_default
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
+            if hits_obstacle(x, y, r, geometry.obstacles):
+                unreachable[i, j] = True
+                value[i, j] = np.nan
+                continue
             q, reasons = agent.q_values_with_reasons(observe(x, y, heading, geometry))
             value[i, j] = q.max()
             refused[i, j] = bool(np.all(reasons != 0))  # every action fell back
-    return QMap(x_edges, y_edges, value, refused, heading, q_default)
+    return QMap(x_edges, y_edges, value, refused, heading, q_default, unreachable)
 
 
 def one_line(ex: BaseException) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LogNorm
+from matplotlib.colors import ListedColormap, LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
@@ -22,9 +22,13 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from corridor_rl.analysis import QMap
 from corridor_rl.config import EnvConfig
+from corridor_rl.obstacles import optimum
 
 REWARD_COLOR = "#b8e0b0"
 WALL_COLOR = "0.15"
+OBSTACLE_COLOR = "0.6"
+UNREACHABLE_COLOR = "0.35"
+OPTIMUM_COLOR = "black"
 
 
 def new_figure(width: float, height: float) -> Figure:
@@ -98,7 +102,7 @@ def plot_steps_to_goal(
                 color="black",
                 linestyle="--",
                 linewidth=1,
-                label=f"straight-line optimum ({opt:g} steps)",
+                label=f"optimum ({opt:g} steps, the shortest path)",
             )
         )
         values.append(np.array([opt]))
@@ -176,6 +180,7 @@ def draw_corridor(env: EnvConfig, ax, start: bool = True):
             zorder=4,
         )
     )
+    draw_obstacles(env, ax)
     if start:
         ax.add_patch(
             Circle(
@@ -196,6 +201,42 @@ def draw_corridor(env: EnvConfig, ax, start: bool = True):
     return ax
 
 
+def draw_obstacles(env: EnvConfig, ax):
+    """Each obstacle to scale, clipped to the corridor (a buttress reaches into its wall), and,
+    dashed, the disc grown by the robot's radius that the robot's centre cannot enter."""
+    inside = Rectangle((0, 0), env.width, env.length, transform=ax.transData)
+    for x, y, radius in env.obstacles:
+        for patch in (
+            Circle((x, y), radius, facecolor=OBSTACLE_COLOR, edgecolor=WALL_COLOR, zorder=4),
+            Circle(
+                (x, y),
+                radius + env.robot_radius,
+                fill=False,
+                edgecolor=WALL_COLOR,
+                linestyle=(0, (2, 2)),
+                linewidth=0.7,
+                zorder=4,
+            ),
+        ):
+            ax.add_patch(patch)
+            patch.set_clip_path(inside)
+    return ax
+
+
+def optimal_path(env: EnvConfig) -> np.ndarray:
+    """The shortest collision-free path of the robot's centre, as (x, y) rows."""
+    path = optimum(
+        env.width,
+        env.length,
+        env.robot_radius,
+        env.reward_depth,
+        env.obstacles,
+        env.start_x,
+        env.start_y,
+    )
+    return np.array(path.points, dtype=np.float64).reshape(-1, 2)
+
+
 # -- Figure 5 ---------------------------------------------------------------------------------
 def plot_paths(paths: pd.DataFrame, episodes: pd.DataFrame, env: EnvConfig, ax=None):
     """The evaluation paths of one round: `paths` holds its poses (episode, step, x, y) and
@@ -203,6 +244,16 @@ def plot_paths(paths: pd.DataFrame, episodes: pd.DataFrame, env: EnvConfig, ax=N
     if ax is None:
         ax = new_figure(3.6, 8).add_subplot()
     draw_corridor(env, ax)
+    best = optimal_path(env)
+    ax.plot(
+        best[:, 0],
+        best[:, 1],
+        color=OPTIMUM_COLOR,
+        linestyle=(0, (4, 3)),
+        linewidth=0.9,
+        alpha=0.8,
+        zorder=3.5,
+    )
     outcome = episodes.set_index("episode")
     for k, (episode, poses) in enumerate(paths.groupby("episode", sort=True)):
         poses = poses.sort_values("step")
@@ -277,8 +328,28 @@ def plot_paths_early_late(
             label=f"cut off at {env.max_steps} steps",
             **marker_kw,
         ),
+        Line2D(
+            [],
+            [],
+            color=OPTIMUM_COLOR,
+            linestyle=(0, (4, 3)),
+            linewidth=0.9,
+            label="shortest path (the optimum)",
+        ),
         Patch(facecolor=REWARD_COLOR, label="reward area"),
     ]
+    if env.obstacles:
+        handles += [
+            Patch(facecolor=OBSTACLE_COLOR, edgecolor=WALL_COLOR, label="obstacle"),
+            Line2D(
+                [],
+                [],
+                color=WALL_COLOR,
+                linestyle=(0, (2, 2)),
+                linewidth=0.7,
+                label="no-go for the robot's centre",
+            ),
+        ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8)
     if title:
         fig.suptitle(title, fontsize=11)
@@ -305,7 +376,20 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
             zorder=0.5,
         )
     )
-    shown = qmap.value[~qmap.refused]
+    unreachable = qmap.unreachable
+    if unreachable is None:
+        unreachable = np.zeros_like(qmap.refused)
+    if unreachable.any():
+        ax.pcolormesh(
+            qmap.x_edges,
+            qmap.y_edges,
+            np.ma.masked_array(np.zeros(unreachable.shape), mask=~unreachable),
+            cmap=ListedColormap([UNREACHABLE_COLOR]),
+            shading="flat",
+            zorder=1,
+            rasterized=True,
+        )
+    shown = qmap.value[~qmap.refused & ~unreachable]
     norm, values, scale_note = None, qmap.value, ""
     if len(shown) and shown.min() >= 0 and shown.max() > 0:
         vmax = float(shown.max())
@@ -314,7 +398,7 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
             norm = LogNorm(vmin=vmin, vmax=vmax)
             values = np.maximum(values, vmin)
             scale_note = ", log scale"
-    masked = np.ma.masked_array(values, mask=qmap.refused)
+    masked = np.ma.masked_array(values, mask=qmap.refused | unreachable)
     mesh = ax.pcolormesh(
         qmap.x_edges,
         qmap.y_edges,
@@ -337,10 +421,14 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
         f"hatched: every action falls back to q_default = {qmap.q_default:g}",
         fontsize=9,
     )
-    share = qmap.refused.mean()
+    share = qmap.refused[~unreachable].mean() if (~unreachable).any() else 0.0
+    where = "of the reachable cells" if unreachable.any() else "of the cells"
+    note = (
+        "\ndark grey: inside an obstacle grown by the robot's radius" if unreachable.any() else ""
+    )
     ax.set_title(
         (title + "\n" if title else "")
-        + f"hatched: HEDGER refuses to extrapolate, {share:.0%} of the cells",
+        + f"hatched: HEDGER refuses to extrapolate, {share:.0%} {where}{note}",
         fontsize=9,
     )
     return ax
