@@ -323,7 +323,10 @@ def test_the_drawn_optimum_is_collision_free_and_as_long_as_reported(obstacles):
     points = np.array(path.points)
     assert tuple(points[0]) == (150.0, 40.0) and points[-1, 1] == pytest.approx(750.0)
     fine = np.concatenate(
-        [np.linspace(a, b, 50, endpoint=False) for a, b in zip(points[:-1], points[1:])]
+        [
+            np.linspace(a, b, 50, endpoint=False)
+            for a, b in zip(points[:-1], points[1:], strict=True)
+        ]
     )
     for cx, cy, radius in obstacles:  # a 2° chord dips rho·(1 - cos 1°) into its disc
         sag = (radius + 10) * (1 - math.cos(math.radians(1)))
