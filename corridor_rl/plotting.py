@@ -102,7 +102,7 @@ def plot_steps_to_goal(
                 color="black",
                 linestyle="--",
                 linewidth=1,
-                label=f"optimum ({opt:g} steps, the shortest path)",
+                label=f"optimum ({opt:g} steps), the shortest path",
             )
         )
         values.append(np.array([opt]))
