@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 from conftest import run_cli
 from hydra import compose, initialize_config_dir
 
@@ -149,3 +150,21 @@ def test_same_seed_same_bytes_with_obstacles(tmp_path):
     for csv in ("eval.csv", "paths.csv"):
         assert (tmp_path / "a" / csv).read_bytes() == (tmp_path / "b" / csv).read_bytes()
     assert math.isfinite(pd.read_csv(tmp_path / "a" / "eval.csv")["steps"].mean())
+
+
+def test_the_obstacle_study_presets_compose():
+    sweep = yaml.safe_load((find_conf_dir() / "sweep" / "obstacles.yaml").read_text())
+    params = sweep["hydra"]["sweeper"]["params"]
+    assert params["env"] == "pillar,slalom" and params["seed"] == "range(20,40)"
+    schedules = {}
+    for experiment in params["+experiment"].split(","):
+        cfg = compose_config("env=slalom", f"+experiment={experiment}")
+        schedules[experiment] = (cfg.schedule.phase1_rounds, cfg.schedule.phase2_rounds)
+        assert cfg.env.obstacles == PRESETS["slalom"]
+        assert cfg.agent.alpha == (0.5 if experiment.startswith("tuned") else 0.2)
+    assert schedules == {
+        "report": (30, 50),
+        "no_supplied": (0, 80),
+        "tuned_obstacles": (30, 50),
+        "tuned_obstacles_scratch": (0, 80),
+    }
