@@ -153,6 +153,12 @@ PRESETS = {
     ("+sweep=supplied",): (
         30, 50, 2000, {"+experiment": "report,no_supplied", "seed": "range(0,10)"},
     ),
+    ("+experiment=tuned_obstacles",): (30, 50, 2000, None),
+    ("+experiment=tuned_obstacles_scratch",): (0, 80, 2000, None),
+    ("+sweep=obstacles",): (
+        30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
+                       "+experiment": "report,no_supplied,tuned_obstacles,tuned_obstacles_scratch"},
+    ),
 }  # fmt: skip
 
 
