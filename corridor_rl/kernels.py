@@ -34,8 +34,20 @@ SUBDIV = 3  # grid cells per radius D along each coordinate
 # dozens of loose arrays. Arrays inside are shared with Python, so a kernel can write to them.
 
 
+def frozen_discs(discs) -> np.ndarray:
+    """Obstacle discs as the read-only (n, 3) float64 array (x, y, radius) a Geometry holds: one
+    array type for every geometry (so one compiled version of each kernel), and never written."""
+    out = np.array(discs, dtype=np.float64).reshape(-1, 3)
+    out.flags.writeable = False
+    return out
+
+
+NO_OBSTACLES = frozen_discs(())
+
+
 class Geometry(NamedTuple):
-    """The corridor and the robot (SPEC.md section 1): everything a move needs."""
+    """The corridor and the robot (SPEC.md section 1, and 6.3's obstacle discs): everything a
+    move needs. Build `obstacles` with `frozen_discs` (or `obstacles.as_array`)."""
 
     width: float = 300.0
     length: float = 800.0
@@ -43,6 +55,7 @@ class Geometry(NamedTuple):
     speed: float = 10.0
     reward_depth: float = 50.0
     n_actions: int = 12
+    obstacles: np.ndarray = NO_OBSTACLES  # (n, 3): x, y, radius
 
     @property
     def goal_y(self) -> float:
@@ -152,6 +165,19 @@ def turn(heading, action, n_actions):
 
 
 @njit(cache=True, error_model="numpy")
+def hits_obstacle(x, y, robot_radius, obstacles):
+    """Whether the robot's disc at (x, y) overlaps an obstacle: ‖p − c‖ < r + R (touching, at
+    exactly r + R, is allowed). The compiled twin of obstacles.hits_obstacle (tested equal)."""
+    for i in range(obstacles.shape[0]):
+        dx = x - obstacles[i, 0]
+        dy = y - obstacles[i, 1]
+        reach = robot_radius + obstacles[i, 2]
+        if dx * dx + dy * dy < reach * reach:  # squared: no sqrt on the hot path
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
 def move(x, y, heading, action, geometry):
     """One step of the dynamics: (x', y', heading', bumped). A blocked robot only turns."""
     new_heading = turn(heading, action, geometry.n_actions)
@@ -159,6 +185,8 @@ def move(x, y, heading, action, geometry):
     ny = y + geometry.speed * math.sin(new_heading)
     r = geometry.robot_radius
     if nx < r or nx > geometry.width - r or ny < r:  # the disc would cross a wall
+        return x, y, new_heading, True
+    if hits_obstacle(nx, ny, r, geometry.obstacles):  # no discs: the loop runs zero times
         return x, y, new_heading, True
     return nx, ny, new_heading, False
 
@@ -175,7 +203,7 @@ def observe3(x, y, heading, geometry):
 
 @njit(cache=True, error_model="numpy")
 def blocked_actions(x, y, heading, geometry):
-    """Boolean mask over all actions: which would bump into a wall from this pose."""
+    """Boolean mask over all actions: which would bump into a wall or obstacle from this pose."""
     out = np.empty(geometry.n_actions, dtype=np.bool_)
     for a in range(geometry.n_actions):
         out[a] = move(x, y, heading, a, geometry)[3]

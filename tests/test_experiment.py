@@ -181,6 +181,16 @@ PRESETS = {
     ("+sweep=teachers",): (
         30, 50, 2000, {"teacher": "supplied,scripted,demos", "seed": "range(0,20)"},
     ),
+    ("+experiment=tuned_obstacles",): (30, 50, 2000, None),
+    ("+experiment=tuned_obstacles_scratch",): (0, 80, 2000, None),
+    ("+sweep=obstacles",): (
+        30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
+                       "+experiment": "report,tuned_obstacles"},
+    ),
+    ("+sweep=obstacles_scratch",): (
+        30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
+                       "+experiment": "no_supplied,tuned_obstacles_scratch"},
+    ),
 }  # fmt: skip
 
 

@@ -4,7 +4,6 @@ frames against hand-computed positions (600 px for the 800 px corridor, a 12 px 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -12,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from corridor_rl import render
 from corridor_rl.env import CorridorEnv, Geometry
+from corridor_rl.kernels import frozen_discs
 from corridor_rl.render import CorridorRenderer
 
 SCALE = 0.75  # 600 / 800, by hand
@@ -96,13 +96,9 @@ def test_walls_reward_area_and_background():
     assert tuple(frame[MARGIN + 600 + 1, c]) == render.WALL  # the start wall
 
 
-@dataclass(frozen=True)
-class WithObstacles(Geometry):
-    obstacles: tuple = ((100.0, 300.0, 20.0), (0.0, 500.0, 30.0))
-
-
 def test_obstacles_are_drawn_when_the_geometry_has_them():
-    frame = CorridorRenderer(WithObstacles(), (150, 40)).draw((150, 40, 0))
+    discs = frozen_discs([(100.0, 300.0, 20.0), (0.0, 500.0, 30.0)])
+    frame = CorridorRenderer(Geometry(obstacles=discs), (150, 40)).draw((150, 40, 0))
     r, c = (round(v) for v in pixel(100, 300))
     assert tuple(frame[r, c]) == render.OBSTACLE
     r, c = (round(v) for v in pixel(100 + 25, 300))  # outside its 20 px radius
@@ -111,6 +107,16 @@ def test_obstacles_are_drawn_when_the_geometry_has_them():
     assert tuple(frame[r, c]) == render.OBSTACLE
     plain = CorridorRenderer(Geometry(), (150, 40)).draw((150, 40, 0))
     assert not colour_mask(plain, render.OBSTACLE).any()
+
+
+def test_the_environment_renders_its_obstacles():
+    env = CorridorEnv(render_mode="rgb_array", obstacles=[[150, 400, 50]])
+    env.reset(seed=0)
+    frame = env.render()
+    r, c = (round(v) for v in pixel(150, 400))
+    assert tuple(frame[r, c]) == render.OBSTACLE
+    r, c = (round(v) for v in pixel(150, 400 + 55))  # just outside the pillar
+    assert tuple(frame[r, c]) == render.BACKGROUND
 
 
 def test_check_env_passes_with_rendering():
