@@ -15,17 +15,36 @@ import numpy as np
 
 from corridor_rl.checks import ConfigError
 from corridor_rl.env import TWO_PI, CorridorEnv, Geometry, turn
+from corridor_rl.obstacles import optimum
 from corridor_rl.policies import avoid_bump, supplied_action
 
 TIE_TOL = 1e-9  # rad: headings this close to the bearing count as equally good
+WAYPOINT_TOL = 1e-6  # px: a path point this close to the robot is where it stands
+
+
+def waypoint(x: float, y: float, geometry: Geometry) -> tuple[float, float] | None:
+    """The first point, beyond (x, y), of the exact shortest path from (x, y) to the reward area
+    around the obstacles (obstacles.optimum); None if there is none (no way through)."""
+    g = geometry
+    path = optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, x, y)
+    for px, py in path.points[1:]:
+        if math.hypot(px - x, py - y) > WAYPOINT_TOL:
+            return px, py
+    return None
 
 
 def scripted_action(pose, geometry: Geometry, target_x: float | None = None) -> int:
     """The action whose new heading is closest to the bearing of the middle of the far end;
-    ties go to the smaller turn (then the lower action)."""
+    ties go to the smaller turn (then the lower action). With obstacles, heading for the far
+    end would drive into them: it aims instead at the next waypoint of the shortest path from
+    where it stands (recomputed every step, a fraction of a millisecond)."""
     x, y, heading = pose
     tx = geometry.width / 2.0 if target_x is None else target_x
     bearing = math.atan2(geometry.length - y, tx - x)
+    if len(geometry.obstacles) > 0:
+        point = waypoint(x, y, geometry)
+        if point is not None:
+            bearing = math.atan2(point[1] - y, point[0] - x)
     offs, sizes = [], []
     for a in range(geometry.n_actions):
         offs.append(

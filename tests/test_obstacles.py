@@ -21,6 +21,7 @@ from corridor_rl.env import CorridorEnv, Geometry, blocked_actions, move, optima
 from corridor_rl.kernels import hits_obstacle as hits_obstacle_jit
 from corridor_rl.obstacles import as_array, hits_obstacle, optimum
 from corridor_rl.policies import avoid_bump, supplied_action
+from corridor_rl.teachers import Scripted, scripted_action, waypoint
 
 PILLAR = [[150.0, 400.0, 50.0]]
 SLALOM = [[60.0, 300.0, 100.0], [240.0, 550.0, 100.0]]
@@ -376,3 +377,50 @@ def test_random_walks_never_enter_an_obstacle(obstacles, seed, actions):
             assert math.hypot(px - cx, py - cy) >= 10 + r
         if terminated:
             break
+
+
+# -- the scripted teacher steers round obstacles ------------------------------------------------
+
+
+def test_the_scripted_waypoint_is_the_tangent_point_of_the_pillar():
+    g = Geometry(obstacles=as_array(PILLAR))
+    # From (150, 40) the tangents to the pillar grown to 60 touch it at 390, 10·sqrt(35) aside.
+    x, y = waypoint(150.0, 40.0, g)
+    assert abs(x - 150.0) == pytest.approx(10 * math.sqrt(35), abs=1e-9)
+    assert y == pytest.approx(390.0, abs=1e-9)
+    # beside the pillar, the way is straight up the free side
+    assert waypoint(230.0, 500.0, g) == pytest.approx((230.0, 750.0))
+
+
+@pytest.mark.parametrize("obstacles", [PILLAR, SLALOM], ids=["pillar", "slalom"])
+def test_the_scripted_controller_reaches_the_goal_round_obstacles(obstacles):
+    env = CorridorEnv(obstacles=obstacles)
+    optimum_steps = optimal_steps(env.geometry, env.start_y, env.start_x)
+    teacher = Scripted()
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        env.reset(seed=seed)
+        while True:
+            _, _, terminated, truncated, info = env.step(
+                teacher.action(env.pose, env.geometry, rng)
+            )
+            x, y, _ = info["pose"]
+            assert not hits_obstacle(x, y, 10.0, obstacles)
+            if terminated or truncated:
+                break
+        assert terminated, seed
+        assert info["steps"] <= 1.25 * optimum_steps, (
+            seed,
+            info["steps"],
+        )  # measured 73-87 against 72
+
+
+def test_heading_for_the_far_end_would_hit_the_pillar():
+    """Why the waypoint: the goal-bearing controller of an empty corridor walks into it."""
+    g = Geometry(obstacles=as_array(PILLAR))
+    x, y, heading = 150.0, 40.0, math.pi / 2
+    for _ in range(40):
+        x, y, heading, bumped = move(x, y, heading, scripted_action((x, y, heading), Geometry()), g)
+        if bumped:
+            break
+    assert bumped and y == pytest.approx(340.0)
