@@ -171,7 +171,8 @@ PRESETS = {
         30, 50, 2000, {"agent": "controller", "agent.controller": "supplied,scripted",
                        "seed": "range(0,20)"},
     ),
-    ("+sweep=tuned",): (20, 60, 2000, {"+experiment": "tuned", "seed": "range(20,40)"}),
+    # the schedule of +experiment=tuned comes per job, from the sweeper's params
+    ("+sweep=tuned",): (30, 50, 2000, {"+experiment": "tuned", "seed": "range(20,40)"}),
     ("+sweep=tabular",): (
         30, 50, 2000, {"agent": "tabular", "agent.bins_d": "4,8,16", "seed": "range(0,20)"},
     ),

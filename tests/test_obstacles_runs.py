@@ -106,6 +106,22 @@ def test_no_recorded_path_ever_overlaps_an_obstacle(sweep):
     assert seen == {json.dumps(v) for v in PRESETS.values()}
 
 
+def test_no_training_state_of_the_compiled_loop_lies_in_an_obstacle(sweep):
+    """HEDGER's training episodes run compiled (kernels.train_episode); every stored state
+    (d, w) is a pose they visited, mapped back to (x, y) = (w·W, (1 − d)·L)."""
+    for npz in sorted(sweep.glob("*/hedger.npz")):
+        config = an.read_config(npz.parent / ".hydra" / "config.yaml")[0]
+        env = config.env
+        points = np.load(npz)["points"]
+        x, y = points[:, 1] * env.width, (1.0 - points[:, 0]) * env.length
+        assert len(points) > 500  # both phases trained
+        for cx, cy, radius in env.obstacles:
+            assert np.hypot(x - cx, y - cy).min() >= env.robot_radius + radius - 1e-9
+        # and the robot did get near them: it drove round, not just past far away
+        near = min(np.hypot(x - cx, y - cy).min() - radius for cx, cy, radius in env.obstacles)
+        assert near < 2 * env.robot_radius
+
+
 def test_summaries_report_the_shortest_path_optimum(sweep):
     for summary in sweep.glob("*/summary.json"):
         assert json.loads(summary.read_text())["optimal_steps"] == 72  # 715.0 and 714.1 px

@@ -203,8 +203,8 @@ FIGURES = ("steps_to_goal", "paths", "q_map")
 def test_default_png_run_writes_only_inside_out(plotted):
     grid, out, _, before = plotted
     assert files_under(grid) == before  # --out was elsewhere: nothing written under DIR
-    assert sorted(p.name for p in out.iterdir()) == sorted(
-        [f"{name}.png" for name in FIGURES] + ["summary.csv"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(  # several groups: improvement.csv
+        [f"{name}.png" for name in FIGURES] + ["summary.csv", "improvement.csv"]
     )
     for name in FIGURES:
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

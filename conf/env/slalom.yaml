@@ -2,7 +2,7 @@
 # past the centre line, so neither the straight line nor a robot hugging a wall gets through: it
 # must weave right, then left (SPEC.md 6.3).
 defaults:
-  - default
+  - base_env
   - _self_
 
 obstacles:
