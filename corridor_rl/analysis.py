@@ -26,9 +26,10 @@ from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
 from corridor_rl import kernels
-from corridor_rl.checks import ConfigError
+from corridor_rl.checks import ConfigError, is_number
 from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.env import observe, optimal_steps
+from corridor_rl.obstacles import hits_obstacle
 from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
 
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
@@ -173,7 +174,7 @@ def read_summary(path: Path, config: TrainConfig) -> dict:
         raise RunError(path, "not a JSON object")
     if "optimal_steps" not in summary:  # older runs: the same number, from the config
         geometry = config.env.make().geometry
-        summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y)
+        summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y, config.env.start_x)
     value = summary["optimal_steps"]
     if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
         raise RunError(path, f"optimal_steps={value!r}: must be a number > 0")
@@ -296,7 +297,14 @@ def format_value(value) -> str:
     """As one would type it in a Hydra override."""
     if isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, list | tuple):  # env.obstacles (grouped as tuples): [[150,400,50]]
+        return "[" + ",".join(f"{v:g}" if is_number(v) else format_value(v) for v in value) + "]"
     return str(value)
+
+
+def _hashable(value):
+    """Lists (env.obstacles) as tuples, so that a config can key a dict."""
+    return tuple(map(_hashable, value)) if isinstance(value, list | tuple) else value
 
 
 def _sort_key(values: tuple) -> tuple:
@@ -309,7 +317,7 @@ def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
     seed already in its group is left out, with a warning."""
     by_config: dict[tuple, list[Run]] = {}
     for run in sorted(runs, key=lambda r: (r.seed, str(r.path))):
-        key = tuple(sorted((k, v) for k, v in run.flat.items() if k not in NOT_GROUPED))
+        key = tuple(sorted((k, _hashable(v)) for k, v in run.flat.items() if k not in NOT_GROUPED))
         by_config.setdefault(key, []).append(run)
     configs = [dict(k) for k in by_config]
     all_keys = sorted(set().union(*configs))
@@ -569,7 +577,8 @@ def markdown_table(summary: pd.DataFrame) -> str:
 @dataclass
 class QMap:
     """max_a Q over a grid of robot positions at one heading. `refused` marks cells where every
-    action's prediction fell back to q_default."""
+    action's prediction fell back to q_default; `unreachable` cells whose centre lies inside an
+    obstacle grown by the robot's radius (no pose there; value NaN, not refused)."""
 
     x_edges: np.ndarray  # cell edges, px
     y_edges: np.ndarray
@@ -577,6 +586,7 @@ class QMap:
     refused: np.ndarray
     heading: float
     q_default: float
+    unreachable: np.ndarray | None = None
 
 
 def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -> QMap:
@@ -591,9 +601,14 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     xs, ys = (x_edges[:-1] + x_edges[1:]) / 2, (y_edges[:-1] + y_edges[1:]) / 2
     value = np.empty((ny, nx))
     refused = np.zeros((ny, nx), dtype=bool)
+    unreachable = np.zeros((ny, nx), dtype=bool)
     q_default = run.config.agent.q_default
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
+            if hits_obstacle(x, y, r, geometry.obstacles):
+                unreachable[i, j] = True
+                value[i, j] = np.nan
+                continue
             obs = observe(x, y, heading, geometry)
             if agent.continuous:  # max over u by the learner's own maximiser (SPEC.md 6.1)
                 value[i, j], ok = agent.greedy_value(obs)
@@ -602,7 +617,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
             q, reasons = agent.q_values_with_reasons(obs)
             value[i, j] = q.max()
             refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
-    return QMap(x_edges, y_edges, value, refused, heading, q_default)
+    return QMap(x_edges, y_edges, value, refused, heading, q_default, unreachable)
 
 
 def one_line(ex: BaseException) -> str:

@@ -114,9 +114,7 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     n = len(poses)
     fig = pl.new_figure(2.9, 6.4)
     ax = fig.add_subplot()
-    pl.draw_corridor(env, ax)
-    for cx, cy, radius in getattr(env, "obstacles", None) or ():
-        ax.add_patch(Circle((cx, cy), radius, facecolor="0.55", edgecolor="0.3", zorder=2))
+    pl.draw_corridor(env, ax)  # walls, reward area, start and the obstacles (draw_obstacles)
     (path_line,) = ax.plot([], [], color="C0", linewidth=1.0, alpha=0.85, zorder=3)
     robot = Circle((0, 0), env.robot_radius, facecolor="C0", edgecolor="black", zorder=6)
     ax.add_patch(robot)

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from corridor_rl import kernels
 from corridor_rl.checks import is_int, is_number, require
 from corridor_rl.kernels import TWO_PI, Geometry
+from corridor_rl.obstacles import as_array, check_obstacles, optimum
 from corridor_rl.signals import held
 
 __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "observe"]
@@ -19,14 +20,15 @@ __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "
 # this environment step by the very same code.
 turn = kernels.turn
 move = kernels.move  # (x, y, heading, action, geometry) -> (x', y', heading', bumped)
-blocked_actions = kernels.blocked_actions  # which actions would bump into a wall from a pose
+blocked_actions = kernels.blocked_actions  # which actions would bump into a wall or obstacle
 move_u = kernels.move_u  # (x, y, heading, u, geometry) -> (x', y', heading', bumped): SPEC 6.1
 lattice_u = kernels.lattice_u  # (i, n_actions) -> the real u that is discrete action i
 ACTIONS = ("discrete", "continuous")
 
 
 def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
-    """Whether the disc, after turning by `action` at (x, y), would cross a wall on its move."""
+    """Whether the disc, after turning by `action` at (x, y), would cross a wall or overlap an
+    obstacle on its move."""
     return move(x, y, heading, action, geometry)[3]
 
 
@@ -36,9 +38,22 @@ def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarra
         return np.array(kernels.observe3(x, y, heading, geometry))
 
 
-def optimal_steps(geometry: Geometry, start_y: float) -> int:
-    """The straight-line optimum: no policy reaches the reward area in fewer steps."""
-    return math.ceil((geometry.goal_y - start_y) / geometry.speed)
+def optimal_steps(geometry: Geometry, start_y: float, start_x: float | None = None) -> int:
+    """The optimum: no policy reaches the reward area in fewer steps. Without obstacles the
+    straight line; with them the shortest collision-free path (SPEC.md 6.3), which needs
+    start_x."""
+    if len(geometry.obstacles) == 0:
+        return math.ceil((geometry.goal_y - start_y) / geometry.speed)
+    if start_x is None:
+        raise ValueError("optimal_steps: start_x is needed when there are obstacles")
+    return math.ceil(optimal_length(geometry, start_x, start_y) / geometry.speed - 1e-9)
+
+
+def optimal_length(geometry: Geometry, start_x: float, start_y: float) -> float:
+    """Length (px) of the shortest collision-free path of the centre to the reward area."""
+    g = geometry
+    path = optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, start_x, start_y)
+    return path.length
 
 
 class CorridorEnv(gym.Env):
@@ -80,8 +95,8 @@ class CorridorEnv(gym.Env):
     ## Transition Dynamics
 
     φ' = φ + (i+1)·2π/n_actions (mod 2π), then p' = p + speed·(cos φ', sin φ'). If the disc at p'
-    would cross a wall (x' < r, x' > width − r or y' < r) the move is blocked: the robot turns but
-    stays at p, and `info["bumped"]` is True.
+    would cross a wall (x' < r, x' > width − r or y' < r) or overlap an obstacle (‖p' − c‖ < r + R)
+    the move is blocked: the robot turns but stays at p, and `info["bumped"]` is True.
 
     ## Reward
 
@@ -102,8 +117,9 @@ class CorridorEnv(gym.Env):
 
     `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
     `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`,
-    `actions="discrete"` (or `"continuous"`, SPEC.md 6.1), `render_mode=None` (`"rgb_array"` or
-    `"human"`, drawn by `corridor_rl.render`).
+    `actions="discrete"` (or `"continuous"`, SPEC.md 6.1),
+    `obstacles=()` (a list of [x, y, radius] discs, SPEC.md 6.3), `render_mode=None`
+    (`"rgb_array"` or `"human"`, drawn by `corridor_rl.render`).
     `info` holds `bumped`, `pose` (x, y, heading) and `steps`. `reset(options={"heading": h})`
     starts facing h (radians) instead of a random heading, for replaying a demonstration; the
     random heading is drawn all the same, so later episodes start as they would have.
@@ -125,6 +141,7 @@ class CorridorEnv(gym.Env):
         max_steps: int = 2000,
         render_mode: str | None = None,
         actions: str = "discrete",
+        obstacles=(),
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -143,6 +160,7 @@ class CorridorEnv(gym.Env):
             n_actions,
             max_steps,
             actions,
+            obstacles,
         )
         self.geometry = Geometry(
             float(width),
@@ -151,6 +169,7 @@ class CorridorEnv(gym.Env):
             float(speed),
             float(reward_depth),
             int(n_actions),
+            as_array(obstacles),
         )
         self.goal_reward = float(goal_reward)
         self.start_x = float(start_x)
@@ -245,6 +264,7 @@ def check_arguments(
     n_actions,
     max_steps,
     actions="discrete",
+    obstacles=(),
     prefix: str = "",
 ) -> None:
     """Reject impossible corridors up front, naming the argument and what is allowed."""
@@ -301,4 +321,7 @@ def check_arguments(
         start_y,
         f"must be in [robot_radius, length - reward_depth) = [{robot_radius}, "
         f"{length - reward_depth}), inside the corridor and short of the reward area",
+    )
+    check_obstacles(
+        obstacles, width, length, robot_radius, speed, reward_depth, start_x, start_y, prefix
     )

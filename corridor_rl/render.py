@@ -32,7 +32,8 @@ HEADING = (200, 30, 30)
 
 def obstacles_of(geometry) -> list[tuple[float, float, float]]:
     """(x, y, radius) of every obstacle disc; none when the geometry has no obstacles."""
-    return [tuple(float(v) for v in o) for o in (getattr(geometry, "obstacles", None) or ())]
+    discs = getattr(geometry, "obstacles", None)  # an (n, 3) array in kernels.Geometry
+    return [] if discs is None else [tuple(float(v) for v in o) for o in discs]
 
 
 class CorridorRenderer:

@@ -189,6 +189,16 @@ PRESETS = {
         30, 50, 2000, {"+experiment": "report,continuous,tuned_continuous",
                        "seed": "range(20,40)"},
     ),
+    ("+experiment=tuned_obstacles",): (30, 50, 2000, None),
+    ("+experiment=tuned_obstacles_scratch",): (0, 80, 2000, None),
+    ("+sweep=obstacles",): (
+        30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
+                       "+experiment": "report,tuned_obstacles"},
+    ),
+    ("+sweep=obstacles_scratch",): (
+        30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
+                       "+experiment": "no_supplied,tuned_obstacles_scratch"},
+    ),
 }  # fmt: skip
 
 
