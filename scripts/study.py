@@ -69,6 +69,8 @@ SWEEPS = [
     Sweep("tabular", "tabular Q-learning"),
     Sweep("tuned", "the tuned preset on unseen seeds"),
     Sweep("teachers", "phase one's teachers"),
+    Sweep("obstacles", "the obstacle tasks"),
+    Sweep("continuous_study", "continuous actions against discrete"),
 ]
 SWEEP = {s.name: s for s in SWEEPS}
 
@@ -396,6 +398,78 @@ learner of the three; none of the learners comes close to the scripted controlle
 """
 
 
+def task_name(group: an.Group) -> str:
+    return {0: "no obstacles", 1: "pillar", 2: "slalom"}.get(
+        len(group.config.env.obstacles), f"{len(group.config.env.obstacles)} discs"
+    )
+
+
+def section_obstacles(groups) -> str:
+    names = [
+        f"{task_name(g)}, {'tuned (α 0.5)' if g.config.agent.alpha == 0.5 else 'report settings'}"
+        for g in groups
+    ]
+    table, summary = results_table(groups, names)
+    by = dict(zip(names, groups, strict=True))
+    lines = [
+        improvement_line(
+            by[f"{t}, tuned (α 0.5)"], by[f"{t}, report settings"], f"{t} tuned", f"{t} report"
+        )  # fmt: skip
+        for t in ("pillar", "slalom")
+        if f"{t}, tuned (α 0.5)" in by and f"{t}, report settings" in by
+    ]
+    return f"""## 7. Harder tasks: obstacles
+
+`{SWEEP["obstacles"].command}` (then plotted as above): `env=pillar` (one disc of radius 50 on
+the straight line) and `env=slalom` (two buttresses of radius 100 from opposite walls), the
+report's settings and `+experiment=tuned_obstacles` (α = 0.5, searched on seeds 0-19 by
+`scripts/obstacles_search.py`), two-phase, on seeds 20-39. Ratios are to each task's exact
+shortest collision-free path (72 steps on both). Learning from scratch on these tasks
+(`+sweep=obstacles_scratch`) is left out of `make study`: a run takes minutes, and on seeds
+20-22 only 1 of 12 such runs learned (README, Harder tasks).
+
+{table}
+
+{bullets(lines)}
+
+![Figure 5 on the pillar](study/obstacles/paths.png)
+
+The obstacles cost the learner about what the empty corridor does: it ends at the same
+distance from the optimum, not further, and α = 0.5 helps here as it does without obstacles.
+"""
+
+
+def section_continuous(groups) -> str:
+    names = [
+        "continuous, tuned (α 1.0)" if g.config.env.actions == "continuous" else
+        "discrete, report settings"
+        for g in groups
+    ]  # fmt: skip
+    table, summary = results_table(groups, names)
+    by = dict(zip(names, groups, strict=True))
+    line = improvement_line(
+        by["continuous, tuned (α 1.0)"], by["discrete, report settings"], "continuous tuned",
+        "discrete report",
+    )  # fmt: skip
+    curves_figure(groups, names, FIGURES / "continuous_curves.png",
+                  "Continuous actions (Brent's method) against discrete")  # fmt: skip
+    return f"""## 8. Continuous actions
+
+`{SWEEP["continuous_study"].command}` (then plotted as above): the report's settings with the
+12 discrete actions against `+experiment=tuned_continuous` (real actions u in [-1, 1], the
+greedy action by the lattice and Brent's bounded method, α = 1.0), seeds 20-39. The report's
+settings with continuous actions (`+sweep=continuous`) are not in `make study`: at α = 0.2 most
+seeds get stuck turning on the spot (the best prediction where Q is near 0 falls at an end of
+the action range, an about-turn) and run for minutes.
+
+{table}
+
+- {line}
+
+![Continuous against discrete](study/continuous_curves.png)
+"""
+
+
 def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
     summary = an.summarize([tuned]).iloc[0]
     preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
@@ -525,6 +599,8 @@ def write_report(walls: dict[str, float]) -> None:
         section_tuned(tuned, trials),
         section_diagnosis(report, tuned),
         section_teachers(by["teachers"], by["controllers"]),
+        section_obstacles(by["obstacles"]),
+        section_continuous(by["continuous_study"]),
     ]
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
     timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())

@@ -183,6 +183,9 @@ PRESETS = {
     ("+sweep=teachers",): (
         30, 50, 2000, {"teacher": "supplied,scripted,demos", "seed": "range(0,20)"},
     ),
+    ("+sweep=continuous_study",): (
+        30, 50, 2000, {"+experiment": "report,tuned_continuous", "seed": "range(20,40)"},
+    ),
     ("+experiment=continuous",): (30, 50, 2000, None),
     ("+experiment=tuned_continuous",): (30, 50, 2000, None),
     ("+sweep=continuous",): (
