@@ -213,9 +213,8 @@ Share of evaluation episodes after round 40 that reach the goal: {
 
 The hull is what makes the approximation safe: without it the learner follows its own
 extrapolated Q-values as soon as it drives, and from round 40 on it rarely reaches the goal at
-all. The Q bounds matter little once the hull is on (the hull already refuses the queries whose
-predictions would leave the bounds), which the probability of improvement between the two
-hull-on arms shows: it stays near one half.
+all. With the hull on, the Q bounds make no measurable difference: the probability of
+improvement between the two hull-on arms is the last line above.
 """
 
 
@@ -247,9 +246,10 @@ wanders for most of them).
 ![Phase splits](study/phases_curves.png)
 
 Watching the supplied controller is what gets the learner to the goal at all within 80 rounds:
-from scratch (0/80) most seeds are still cut off at the step limit late in training. Any amount
-of supplied control helps; beyond that the split mostly decides how long the learner has to
-improve on its teacher in phase two.
+from scratch (0/80) the seeds are still cut off at the step limit late in training. Ten rounds
+of supplied control are not enough for every seed; 30 (the report's) and 50 end alike: {
+        improvement_line(by["HEDGER 30/50"], by["HEDGER 50/30"], "30/50", "50/30")
+    }.
 """
 
 
@@ -293,6 +293,9 @@ a controller that heads for the target needs about 77 under the evaluation noise
 
 The supplied controller's own score is {teacher_score:.1f} steps: {beats_report} of
 {len(report.runs)} report-settings seeds and {beats} of {len(tuned.runs)} tuned seeds end better.
+So the report's learner does end a little better than the random controller that taught it, but
+nowhere near the optimum, and a plain table over a coarse grid of the same observation, taught
+the same way, does as well (the tabular lines above); a finer table never learns in 80 rounds.
 
 ![Learners against the supplied controller](study/baselines_curves.png)
 """
@@ -544,7 +547,7 @@ def section_diagnosis(report, tuned) -> str:
         )
     early = {n: t.iloc[:5].sum(axis=1).mean() for n, t in rates.items()}
     late = {n: t.iloc[-10:].sum(axis=1).mean() for n, t in rates.items()}
-    d = diag["report settings"]
+    d, t = diag["report settings"], diag["tuned"]
     return f"""## 5. Why the report's settings plateau
 
 Measured on the final Q-function of every seed (hedger.npz) along its last evaluation's paths
@@ -565,11 +568,18 @@ regression's error: the gap between the best two actions is a large share of the
 ({d["relative_gap"]:.0%} in the median) and larger than twice the prediction's standard error in
 {1 - d["gap_below_2se"]:.0%} of the states. It is that the values themselves have not
 converged: after 80 rounds the learned value along the path is {d["q_over_q_star"]:.2g} of the
-optimal value in the median, so the ranking of actions reflects how often each region was
-backed up (α = 0.2 moves a value a fifth of the way per visit, and a new point starts from the
-prediction it replaces), not how far each action takes the robot. The greedy action's forward
-component, {d["greedy_forward"]:.2f} against {d["best_forward"]:.2f} available, is that of a
-random forward controller, which is why the learner ends where its teacher is.
+optimal value in the median (tuned: {t["q_over_q_star"]:.2g}). Values that small are set by how
+often each region was backed up (α = 0.2 moves a value a fifth of the way per visit, and a new
+point starts from the prediction it replaces), not by how far each action takes the robot:
+across the actions at a state, Q follows the number of training points behind each prediction
+(rank correlation {d["rank_support"]:.2f}) more than the progress each would make
+({d["rank_forward"]:.2f}). The greedy action's forward component, {d["greedy_forward"]:.2f}
+against {d["best_forward"]:.2f} available, is close to a random forward controller's, which is
+why the learner ends near its teacher. The tuned settings (α near 1) let the values converge
+much further and gain about a tenth of the optimum, not more: where HEDGER refuses (it predicts
+only {t["ok_actions"]:.1f} of 12 actions along the tuned paths) the learner can only choose
+among the actions its data covers, and the 30° lattice with the evaluation noise sets a floor
+of about 1.08× (the scripted controller).
 """
 
 
@@ -628,6 +638,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fresh", action="store_true", help="delete outputs/study first")
     parser.add_argument("--only", nargs="*", help="run only these sweeps (no report)")
+    parser.add_argument(
+        "--report-only", action="store_true", help="write docs/study.md from the runs there are"
+    )
     parser.add_argument("--runs", type=Path, default=RUNS, help="where the runs go")
     parser.add_argument("--docs", type=Path, default=DOCS, help="where study.md goes")
     parser.add_argument(
@@ -641,6 +654,8 @@ def main() -> None:
     walls_path = RUNS / "walls.json"
     walls = json.loads(walls_path.read_text()) if walls_path.is_file() else {}
     chosen = [s for s in SWEEPS if not args.only or s.name in args.only]
+    if args.report_only:
+        chosen = []
     start = time.perf_counter()
     for sweep in tqdm(chosen, desc="study", unit="sweep"):
         fresh = not any(sweep.runs.rglob("summary.json"))
