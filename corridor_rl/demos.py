@@ -199,6 +199,9 @@ def load_path(path: Path) -> DemoSet:
 
 
 # -- checking ---------------------------------------------------------------------------------
+FORMER_DEFAULTS = {"actions": "discrete", "obstacles": []}
+
+
 def check_corridor(demos: DemoSet, env_cfg: EnvConfig) -> None:
     """Refuse demonstrations recorded in another corridor, naming the first key that differs."""
     here = env_record(env_cfg)
@@ -206,7 +209,9 @@ def check_corridor(demos: DemoSet, env_cfg: EnvConfig) -> None:
         for key in sorted(set(env) | set(here)):
             if key in POSE_NEUTRAL_KEYS:
                 continue
-            theirs, ours = env.get(key), here.get(key)
+            # A key the file predates means its default then: files written before continuous
+            # actions and obstacles existed are discrete, empty corridors.
+            theirs, ours = env.get(key, FORMER_DEFAULTS.get(key)), here.get(key)
             if key == "obstacles" and not theirs and not ours:
                 continue
             if not _same(theirs, ours):
