@@ -421,6 +421,7 @@ def section_obstacles(groups) -> str:
         for t in ("pillar", "slalom")
         if f"{t}, tuned (α 0.5)" in by and f"{t}, report settings" in by
     ]
+    late = dict(zip(names, summary["seeds_goal_late"], strict=True))
     return f"""## 7. Harder tasks: obstacles
 
 `{SWEEP["obstacles"].command}` (then plotted as above): `env=pillar` (one disc of radius 50 on
@@ -437,8 +438,12 @@ shortest collision-free path (72 steps on both). Learning from scratch on these 
 
 ![Figure 5 on the pillar](study/obstacles/paths.png)
 
-The obstacles cost the learner about what the empty corridor does: it ends at the same
-distance from the optimum, not further, and α = 0.5 helps here as it does without obstacles.
+On the pillar the learner ends about as far from the optimum as in the empty corridor (section
+3); the slalom is harder at the report's settings, where {late["slalom, report settings"]} of 20
+seeds reach the goal in every evaluation of the second half, against
+{late["slalom, tuned (α 0.5)"]} with α = 0.5. Neither task gets near the 1.3× target: the
+mechanism of section 5 (values that have not converged, a choice limited to what the data
+covers) does not depend on the obstacles.
 """
 
 

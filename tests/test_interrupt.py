@@ -49,6 +49,9 @@ def interrupt(run_dir: Path, sig: signal.Signals, min_rows: int = 3):
             stderr=subprocess.PIPE,
             text=True,
             env={**os.environ, "PYTHONHASHSEED": "0"},
+            # A shell's background job (`make test &`) ignores SIGINT, and an ignored signal
+            # stays ignored across exec: give the run SIGINT as a terminal would.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         deadline = time.monotonic() + 240  # a first run after a kernel change compiles first
         while proc.poll() is None and data_rows(run_dir / "train.csv") < min_rows:
