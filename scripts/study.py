@@ -29,6 +29,7 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import plateau  # noqa: E402
+import tune  # noqa: E402
 
 from corridor_rl import analysis as an  # noqa: E402
 from corridor_rl import plotting as pl  # noqa: E402
@@ -490,8 +491,10 @@ def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
             f"[tuning/finalists.csv](study/tuning/finalists.csv)) drew {n_candidates} candidate "
             f"settings from a seeded generator (the report's settings among them) and ran "
             f"{len(trials)} experiments on seeds 0-19 only, by successive halving: every "
-            "candidate on 4 seeds, the best 16 on 10, the best 5 on all 20; the score is the "
-            "median final ratio plus 0.1 per seed that misses the goal after round 40."
+            f"candidate on {len(tune.STAGES[0][1])} seeds, the best {tune.STAGES[1][0]} on "
+            f"{len(tune.STAGES[1][1])}, the best {tune.STAGES[2][0]} on all "
+            f"{len(tune.STAGES[2][1])}; the score is the median final ratio plus 0.1 per seed "
+            "that misses the goal after round 40."
         )
     return f"""## 4. The tuned preset
 
