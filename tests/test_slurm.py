@@ -90,10 +90,18 @@ def array_id(sweep: Path) -> str:
     return ids.pop()
 
 
-def accounting(array: str) -> dict[str, str]:
-    """job id -> state, as SLURM's accounting recorded it."""
-    out = slurm("sacct", "-n", "-X", "-P", "-o", "JobID,State", "-j", array)
-    return dict(line.split("|") for line in out.splitlines())
+def accounting(array: str, seconds: float = 60) -> dict[str, str]:
+    """job id -> state, as SLURM's accounting recorded it once every job has ended: a job's
+    result file can reach the submitter a moment before sacct stops calling it RUNNING."""
+    deadline = time.monotonic() + seconds
+    while True:
+        out = slurm("sacct", "-n", "-X", "-P", "-o", "JobID,State", "-j", array)
+        states = dict(line.split("|") for line in out.splitlines())
+        if not {"RUNNING", "COMPLETING", "PENDING"} & set(states.values()):
+            return states
+        if time.monotonic() > deadline:
+            return states
+        time.sleep(0.5)
 
 
 def wait_until_ended(array: str, seconds: float = 120) -> None:
