@@ -9,7 +9,6 @@ exit code 2; nothing is written but `--out`.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from dataclasses import dataclass
@@ -17,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-USER_ERROR = 2
+from corridor_rl.cli_args import Parser, fail, parse
+
 FORMATS = (".gif", ".mp4")
 
 
@@ -151,18 +151,10 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     return n
 
 
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(f"animate: {message} (see corridor-rl animate --help)")
-
-
 def build_parser():
     p = Parser(
         prog="corridor-rl animate",
+        label="animate",
         description="Animate an evaluation episode of a run (from its paths.csv) or an episode "
         "of a demonstration file, one frame per pose.",
     )
@@ -178,12 +170,9 @@ def build_parser():
 
 
 def animate_command(argv: list[str]) -> int:
-    try:
-        args = build_parser().parse_args(argv)
-    except UsageError as ex:
-        return fail(str(ex))
-    except SystemExit as ex:  # --help
-        return int(ex.code or 0)
+    args = parse(build_parser(), argv)
+    if isinstance(args, int):
+        return args
     source = args.source
     try:
         if not source.exists():
@@ -211,8 +200,3 @@ def check_out(out: Path, force: bool, fps: int) -> None:
         raise AnimateError(f"{out}: exists; choose another --out, or pass --force")
     if not out.parent.is_dir():
         raise AnimateError(f"--out {out}: no such folder {out.parent}")
-
-
-def fail(message: str) -> int:
-    print(f"corridor-rl: {message}", file=sys.stderr)
-    return USER_ERROR

@@ -9,20 +9,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
-USER_ERROR = 2
+from corridor_rl.cli_args import Parser, UsageError, fail
+
 CONTROLLERS = ("scripted", "supplied")
-
-
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, not argparse's usage block
-        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
 def env_config(overrides: list[str]):
@@ -171,8 +162,3 @@ def show(path: Path) -> int:
     except (TypeError, ValueError):
         pass  # a corridor this version cannot build: the table says enough
     return 0
-
-
-def fail(message: str) -> int:
-    print(f"corridor-rl: {message}", file=sys.stderr)
-    return USER_ERROR

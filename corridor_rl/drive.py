@@ -10,19 +10,18 @@ crash or a closed window keeps every finished episode.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
+from corridor_rl.cli_args import Parser, UsageError, fail
 from corridor_rl.demos import Demo, DemoSet, demo_from, env_record, save
 from corridor_rl.env import CorridorEnv
 from corridor_rl.policies import avoid_bump
 from corridor_rl.render import pygame
 
-USER_ERROR = 2
 HEADER_PIXELS = 62  # above the corridor: the run, the step and the keys
 HELP_TEXT = (
     "left/right: turn 30 deg (shift: 60)",
@@ -178,18 +177,10 @@ def drive(
     return recorder.episodes
 
 
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(f"drive: {message} (see corridor-rl drive --help)")
-
-
 def build_parser():
     p = Parser(
         prog="corridor-rl drive",
+        label="drive",
         description="Drive the robot down the corridor with the keyboard; every finished run "
         "is written to --out (left/right arrows or a/d: turn 30 degrees, with shift 60; up, w "
         "or no key: straight; Enter or space: end the run; Esc, q or closing the window: quit).",
@@ -206,7 +197,7 @@ def build_parser():
 
 def drive_command(argv: list[str]) -> int:
     from corridor_rl.checks import ConfigError
-    from corridor_rl.demos_cli import env_config, fail, refuse_existing
+    from corridor_rl.demos_cli import env_config, refuse_existing
 
     try:
         args = build_parser().parse_args(argv)

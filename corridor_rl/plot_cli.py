@@ -11,22 +11,15 @@ import os
 import sys
 from pathlib import Path
 
-USER_ERROR = 2
+from corridor_rl.cli_args import Parser, fail, parse
+
 FORMATS = ("png", "pdf", "svg")
-
-
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, not argparse's usage block
-        raise UsageError(f"plot: {message} (see corridor-rl plot --help)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="corridor-rl plot",
+        label="plot",
         description="Plot every completed run (a directory with summary.json) under DIR: runs "
         "whose configs differ only in seed are one group.",
     )
@@ -39,12 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def plot_command(argv: list[str]) -> int:
-    try:
-        args = build_parser().parse_args(argv)
-    except UsageError as ex:
-        return fail(str(ex))
-    except SystemExit as ex:  # --help
-        return int(ex.code or 0)
+    args = parse(build_parser(), argv)
+    if isinstance(args, int):
+        return args
 
     from corridor_rl.analysis import PlotError
 
@@ -132,8 +122,3 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
 
 def warn(message: str) -> None:
     print(f"corridor-rl: warning: {message}", file=sys.stderr)
-
-
-def fail(message: str) -> int:
-    print(f"corridor-rl: {message}", file=sys.stderr)
-    return USER_ERROR
