@@ -15,10 +15,10 @@ import numpy as np
 
 from corridor_rl.checks import require
 from corridor_rl.env import Geometry
+from corridor_rl.schema import REASONS
 from corridor_rl.teachers import Scripted, Supplied
 
 CONTROLLERS = ("supplied", "scripted")
-N_REASONS = 5
 
 
 @dataclass
@@ -45,7 +45,7 @@ class FixedController:
         self.config = config
         self.controller = Scripted() if config.controller == "scripted" else Supplied()
         self.n = 0
-        self.reason_counts = np.zeros(N_REASONS, dtype=np.int64)
+        self.reason_counts = np.zeros(len(REASONS), dtype=np.int64)
         self.fallbacks: dict[str, int] = {}
         self.q_bounds = (0.0, 0.0)
 

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from corridor_rl.checks import is_int, is_number, require
-
-N_REASONS = 5  # the learner interface counts HEDGER's refusals; a table never refuses
+from corridor_rl.schema import REASONS
 
 
 @dataclass
@@ -54,7 +53,7 @@ class TabularQ:
         self.shape = (config.bins_d, config.bins_w, config.bins_theta)
         self.table = np.full((*self.shape, n_actions), float(config.q_init))
         self.n = 0  # transitions learned from, reported as training points
-        self.reason_counts = np.zeros(N_REASONS, dtype=np.int64)
+        self.reason_counts = np.zeros(len(REASONS), dtype=np.int64)  # a table never refuses
         self.r_min = self.r_max = 0.0
 
     def cell(self, obs) -> tuple[int, int, int]:
