@@ -1,5 +1,5 @@
-# corridor-rl: the default experiment, the report's setup (SPEC.md). Every key is checked against
-# corridor_rl/config.py's TrainConfig when Hydra composes it.
+# corridor-rl: the default experiment, the report's setup (docs/design.md). Every key is checked against
+# corridor_rl/run/config.py's TrainConfig when Hydra composes it.
 defaults:
   - base_config
   - env: default
@@ -14,7 +14,7 @@ hydra:
   callbacks:
     # Checks every job's config and run directory before Hydra writes anything.
     preflight:
-      _target_: corridor_rl.train_app.Preflight
+      _target_: corridor_rl.run.app.Preflight
   job:
     name: train
     chdir: false

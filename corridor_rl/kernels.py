@@ -2,7 +2,7 @@
 and 2, the neighbour index and the episode loops, as numba kernels.
 
 Read it in this order: the bundles (what travels between Python and the kernels), the simulator
-and the action module (SPEC.md sections 1-2), HEDGER (section 3: `predict_actions` is Algorithm
+and the action module (docs/design.md §1-2), HEDGER (section 3: `predict_actions` is Algorithm
 1, `learn` is Algorithm 2, each step numbered as in the spec), then the episode loops, then
 continuous actions (section 6.1: the maximiser with Brent's method, `learn_u`, their loops), then
 the machinery behind them (the neighbour index, the binned sums, the 5×5 linear algebra).
@@ -47,7 +47,7 @@ NO_OBSTACLES = frozen_discs(())
 
 
 class Geometry(NamedTuple):
-    """The corridor and the robot (SPEC.md section 1, and 6.3's obstacle discs): everything a
+    """The corridor and the robot (docs/design.md §1, and 6.3's obstacle discs): everything a
     move needs. Build `obstacles` with `frozen_discs` (or `obstacles.as_array`)."""
 
     width: float = 300.0
@@ -171,7 +171,7 @@ class Scope(NamedTuple):
 
 
 class Best(NamedTuple):
-    """What the maximiser of SPEC.md 6.1 found at one state: u and its Q (reason OK), or no ok
+    """What the maximiser (docs/design.md §6.1) found at a state: u and its Q (reason OK), or no ok
     lattice point (reason: the best lattice point's). `brent_*`: Brent's own result, kept or
     not, for tests against scipy; `lattice_q` and `lattice_reasons` in ascending u."""
 
@@ -187,7 +187,7 @@ class Best(NamedTuple):
     brent_nfev: int
 
 
-# == The simulator (SPEC.md section 1) ==========================================================
+# == The simulator (docs/design.md §1) ======================================================
 
 
 @njit(cache=True, error_model="numpy")
@@ -247,7 +247,7 @@ def blocked_actions(x, y, heading, geometry):
     return out
 
 
-# == The action module (SPEC.md section 2) ======================================================
+# == The action module (docs/design.md §2) ==================================================
 
 
 @njit(cache=True, error_model="numpy")
@@ -297,14 +297,20 @@ def avoid_bump(action, pose, geometry, rng):
     return free[rng.integers(0, free.shape[0])]
 
 
-# == HEDGER (SPEC.md section 3) =================================================================
+# == HEDGER (docs/design.md §3) =============================================================
 
 
 @njit(cache=True, error_model="numpy")
 def q_bounds(store, params):
-    """[q_min, q_max] = [r_min, r_max] / (1 - γ)."""
-    scale = 1.0 / (1.0 - params.gamma)
-    return store.rewards[0] * scale, store.rewards[1] * scale
+    """HEDGER's [q_min, q_max], from the rewards its store has seen."""
+    return reward_bounds(store.rewards[0], store.rewards[1], params.gamma)
+
+
+@njit(cache=True, error_model="numpy")
+def reward_bounds(r_min, r_max, gamma):
+    """[q_min, q_max] = [r_min, r_max] / (1 - γ): no discounted sum of rewards lies outside."""
+    scale = 1.0 / (1.0 - gamma)
+    return r_min * scale, r_max * scale
 
 
 @njit(cache=True, error_model="numpy")
@@ -518,7 +524,7 @@ def weight(part, da, h2):
 
 
 # == The episode loops ==========================================================================
-# One training or evaluation episode of the experiment (SPEC.md sections 2 and 4) for HEDGER, as
+# One training or evaluation episode of the experiment (docs/design.md §2 and 4) for HEDGER, as
 # experiment.py's Python loops do it for any agent, drawing the same random numbers in the same
 # order, so both give the same bytes. The caller resets the environment (which draws the start
 # heading) and, for training, reserves room for task.max_steps new points.
@@ -592,7 +598,7 @@ def eval_episode(model, task, pose, rng, noise, poses):
             return steps, terminated, ret
 
 
-# == Continuous actions (SPEC.md section 6.1) ===================================================
+# == Continuous actions (docs/design.md §6.1) ===============================================
 # The action is u in [-1, 1]: turn by π·u, then move. HEDGER's input is a = (u + 1)/2. The
 # maximiser predicts the n_actions lattice points, then refines around the best `ok` one with
 # Brent's bounded method, a line-by-line port of scipy.optimize.minimize_scalar(method="bounded")
@@ -705,7 +711,7 @@ def predict_in(model, scope, xa, work):
 
 @njit(cache=True, error_model="numpy")
 def maximise(model, state):
-    """The greedy action of SPEC.md 6.1 and its value: the lattice, then Brent's bounded method
+    """The greedy action (docs/design.md §6.1), its value: the lattice, then Brent's bounded method
     on [u* − 2/n, u* + 2/n] ∩ [−1, 1] around the best `ok` lattice point u* (ties: the lowest
     u), kept only if `ok` and at least the lattice best. No `ok` lattice point: reason is not
     OK and q is the best lattice prediction (q_default), for q' as the discrete learner has it;
@@ -814,7 +820,7 @@ def _sign(v):
 
 @njit(cache=True, error_model="numpy")
 def learn_u(model, transition, scope):
-    """Algorithm 2 with a real action u (SPEC.md 6.1): q' from the maximiser at s'; q_t from
+    """Algorithm 2 with a real action u (docs/design.md §6.1): q' from the maximiser at s'; q_t from
     `scope` (the policy's maximiser at s) when it holds, bit for bit, else predicted afresh.
     Counts the reasons of the lattice predictions at s' and of q_t."""
     store, index, params = model

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from corridor_rl.env import CorridorEnv
-from corridor_rl.hedger import Hedger, HedgerConfig
-from corridor_rl.policies import avoid_bump, supplied_action
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.sim.actions import avoid_bump, supplied_action
+from corridor_rl.sim.env import CorridorEnv
 
 SIZES = (1_000, 10_000, 100_000)
 

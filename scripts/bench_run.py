@@ -20,11 +20,13 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from corridor_rl import kernels
-from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig, structured
-from corridor_rl.experiment import load_agent, run_experiment
-from corridor_rl.hedger import HedgerConfig
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig, structured
+from corridor_rl.run.experiment import run_experiment
+from corridor_rl.run.files import load_agent
+from corridor_rl.sim.config import EnvConfig
 
-CLI = [sys.executable, "-m", "corridor_rl.cli", "train"]
+CLI = [sys.executable, "-m", "corridor_rl.cli.main", "train"]
 LONG_ROUNDS = 1000
 
 
@@ -117,7 +119,7 @@ def maximiser_cost(run_dir: Path, cfg: TrainConfig, how: str, n_states: int = 30
     Brent calling one compiled prediction per evaluation (the alternative the issue names)."""
     from scipy.optimize import minimize_scalar
 
-    agent = load_agent(run_dir / "hedger.npz", cfg)
+    agent = load_agent(run_dir, cfg)
     states = agent.points[:: max(1, agent.n // n_states), :3][:n_states]
     n = agent.n_actions
     start = time.perf_counter()
@@ -136,7 +138,7 @@ def maximiser_cost(run_dir: Path, cfg: TrainConfig, how: str, n_states: int = 30
 
 
 def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
-    """The default experiment with continuous actions (SPEC.md 6.1, the tuned preset) against
+    """The default experiment with continuous actions (docs/design.md §6.1, tuned preset) against
     the discrete one, alternating; then the maximiser, compiled against scipy's
     minimize_scalar. (At the report's alpha = 0.2 the continuous learner of seed 0 gets caught
     in reversal loops that run every episode to the cut-off: minutes, not a speed measure.)"""

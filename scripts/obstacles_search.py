@@ -71,7 +71,7 @@ def main() -> int:
             cmd = [
                 sys.executable,
                 "-m",
-                "corridor_rl.cli",
+                "corridor_rl.cli.main",
                 "train",
                 f"env={task}",
                 f"seed={seed}",

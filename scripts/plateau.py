@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from corridor_rl.analysis import Group, Run, load_paths, load_run_agent
-from corridor_rl.env import observe, turn
-from corridor_rl.hedger import REASONS
+from corridor_rl.common.schema import REASONS
+from corridor_rl.report.analysis import Group, Run, load_paths, load_run_agent
+from corridor_rl.sim.env import observe, turn
 
 FALLBACKS = [f"fallback_{r}" for r in REASONS[1:]]
 

@@ -30,10 +30,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from corridor_rl.config import PolicyConfig, ScheduleConfig, TrainConfig
-from corridor_rl.experiment import run_experiment
-from corridor_rl.hedger import HedgerConfig
-from corridor_rl.schema import final_steps
+from corridor_rl.common.schema import final_steps
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.run.config import PolicyConfig, ScheduleConfig, TrainConfig
+from corridor_rl.run.experiment import run_experiment
 
 SEARCH_SEED = 2026
 N_CANDIDATES = 40

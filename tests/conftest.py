@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-CLI = [sys.executable, "-m", "corridor_rl.cli"]
+CLI = [sys.executable, "-m", "corridor_rl.cli.main"]
 
 
 def run_cli(

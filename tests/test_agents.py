@@ -1,4 +1,4 @@
-"""The study's other agents: tabular Q-learning and fixed controllers (SPEC.md 6.2 `scripted`).
+"""The study's other agents: tabular Q-learning and fixed controllers (docs/design.md §6.2).
 
 A fixed controller is a row of the same table as the learners only if it is evaluated exactly as
 they are; `test_controller_is_evaluated_as_a_learner_is` checks that against a learner whose
@@ -15,11 +15,12 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from corridor_rl.controllers import ControllerConfig, FixedController
-from corridor_rl.env import CorridorEnv, Geometry, turn
-from corridor_rl.experiment import eval_episode
-from corridor_rl.tabular import TabularConfig, TabularQ
-from corridor_rl.teachers import scripted_action
+from corridor_rl.learn.agent import ValueAgent
+from corridor_rl.learn.config import ControllerConfig, TabularConfig
+from corridor_rl.learn.controllers import FixedController
+from corridor_rl.learn.tabular import TabularQ
+from corridor_rl.learn.teachers import scripted_action
+from corridor_rl.sim.env import CorridorEnv, Geometry, turn
 
 DEG = math.pi / 180.0
 
@@ -66,11 +67,12 @@ def test_scripted_action_is_closest_to_the_bearing_everywhere():
 
 
 # -- the controller agent is evaluated as a learner is ----------------------------------------
-class ScriptedLearner:
+class ScriptedLearner(ValueAgent):
     """A stand-in learner whose Q is 1 for the scripted action and 0 elsewhere: its greedy
     action is the controller's, through the learner's own evaluation code."""
 
     def __init__(self, env: CorridorEnv):
+        super().__init__()
         self.env = env
 
     def q_values(self, obs):
@@ -89,8 +91,8 @@ def test_controller_is_evaluated_as_a_learner_is(seed):
     controller = FixedController(ControllerConfig(controller="scripted"), 12)
     learner = ScriptedLearner(env_b)
     for _ in range(3):
-        a = eval_episode(env_a, controller, 0.2, rng_a, record=True)
-        b = eval_episode(env_b, learner, 0.2, rng_b, record=True)
+        a = controller.eval_episode(env_a, 0.2, rng_a, record=True)
+        b = learner.eval_episode(env_b, 0.2, rng_b, record=True)
         assert (a.steps, a.success, a.poses) == (b.steps, b.success, b.poses)
 
 

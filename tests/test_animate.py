@@ -8,8 +8,8 @@ import pytest
 from conftest import run_cli
 from PIL import Image
 
-from corridor_rl import demos as dm
-from corridor_rl.animate import animate_command
+from corridor_rl.cli.animate import animate_command
+from corridor_rl.learn import demos as dm
 
 SHORT = ["env.length=200", "env.reward_depth=50", "env.start_y=40"]  # about 11 steps to go
 

@@ -1,4 +1,4 @@
-"""Continuous actions (SPEC.md 6.1): the environment, the action module, the maximiser (the
+"""Continuous actions (docs/design.md §6.1): the environment, the action module, the maximiser (the
 lattice, then Brent's bounded method, checked against scipy's and against a dense lattice) and
 the experiment with real actions (grid = brute force, compiled = Python, same seed = same bytes).
 """
@@ -11,18 +11,22 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import reference_loops as ref
 from gymnasium.utils.env_checker import check_env
 from scipy import stats
 from scipy.optimize import minimize_scalar
 
-from corridor_rl import experiment as ex
 from corridor_rl import kernels
-from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.env import CorridorEnv, lattice_u, move_u, observe
-from corridor_rl.hedger import Hedger, HedgerConfig
+from corridor_rl.common.schema import REASONS
 from corridor_rl.kernels import Geometry
-from corridor_rl.policies import avoid_bump_u, random_u, supplied_u
-from corridor_rl.schema import REASONS
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.run import experiment as ex
+from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.run.files import load_agent
+from corridor_rl.sim.actions import avoid_bump_u, random_u, supplied_u
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv, lattice_u, move_u, observe
 
 N = 12
 GEOMETRY = Geometry()
@@ -199,7 +203,7 @@ def trained(tmp_path_factory) -> Hedger:
     out = tmp_path_factory.mktemp("continuous")
     cfg = continuous_config()
     ex.run_experiment(cfg, out)
-    return ex.load_agent(out / "hedger.npz", cfg)
+    return load_agent(out, cfg)
 
 
 def random_states(rng, n):
@@ -212,7 +216,7 @@ def predict_u(agent: Hedger, obs, u: float):
 
 def test_maximiser_against_a_dense_lattice_of_1001_actions(trained):
     # The issue's target: the maximiser's value is at least the best `ok` prediction of a dense
-    # lattice of 1,001 actions, minus 1e-6. SPEC 6.1's maximiser searches only between the best
+    # lattice of 1,001 actions, minus 1e-6. The maximiser (§6.1) searches only between the best
     # lattice point's neighbours, so a higher peak elsewhere (or a kink that Brent steps over)
     # escapes it: measured on this learner, 4 of 124 states miss by more than 1e-6. Checked
     # here: never below the lattice best, and within 1e-6 of the dense best on at least 90%.
@@ -285,7 +289,7 @@ def test_no_ok_lattice_point_gives_a_random_action():
     best = h.best_action([0.5, 0.5, 0.5])
     assert best.reason == kernels.TOO_FEW and best.q == 0.0
     rng = np.random.default_rng(16)
-    us = [ex.greedy_u(h, [0.5, 0.5, 0.5], rng)[0] for _ in range(2000)]
+    us = [ref.greedy_u(h, [0.5, 0.5, 0.5], rng)[0] for _ in range(2000)]
     assert stats.kstest((np.array(us) + 1) / 2, "uniform").pvalue > 1e-3
 
 
@@ -337,15 +341,15 @@ def test_compiled_loops_equal_the_python_loops(supplied):
     # loop over the public pieces (env.step, policies, Hedger.best_action, Hedger.update) make
     # the same moves from the same draws and learn the same set.
     twins = []
-    for loop in (ex.train_episode_compiled, ex.train_episode_python_u):
+    for loop in (ref.compiled_train, ref.train_episode_python_u):
         env = CorridorEnv(actions="continuous", max_steps=300)
         env.reset(seed=5)
         h = Hedger(HedgerConfig(), N, "continuous")
         rng = np.random.default_rng(6)
         for _ in range(3):  # supplied rounds first, so that learned control has a set to use
-            ex.train_episode_compiled(env, h, True, 0.1, rng)
+            ref.compiled_train(env, h, True, 0.1, rng)
         steps = [loop(env, h, supplied, 0.1, rng).steps for _ in range(3)]
-        poses = ex.eval_episode_compiled(env, h, 0.05, rng, True).poses
+        poses = ref.compiled_eval(env, h, 0.05, rng, True).poses
         twins.append((steps, h.points.copy(), h.values.copy(), poses))
     (s1, p1, v1, e1), (s2, p2, v2, e2) = twins
     assert s1 == s2 and np.array_equal(p1, p2) and np.array_equal(v1, v2) and e1 == e2
@@ -353,13 +357,13 @@ def test_compiled_loops_equal_the_python_loops(supplied):
     trainer = CorridorEnv(actions="continuous", max_steps=300)
     trainer.reset(seed=9)
     for _ in range(3):
-        ex.train_episode_compiled(trainer, h, True, 0.1, np.random.default_rng(1))
+        ref.compiled_train(trainer, h, True, 0.1, np.random.default_rng(1))
     env, env2 = (CorridorEnv(actions="continuous", max_steps=300) for _ in range(2))
     env.reset(seed=7)
     env2.reset(seed=7)
     rng1, rng2 = np.random.default_rng(8), np.random.default_rng(8)
-    a = ex.eval_episode_compiled(env, h, 0.2, rng1, True)
-    b = ex.eval_episode_python_u(env2, h, 0.2, rng2, True)
+    a = ref.compiled_eval(env, h, 0.2, rng1, True)
+    b = ref.eval_episode_python_u(env2, h, 0.2, rng2, True)
     assert a.poses == b.poses
 
 
@@ -375,7 +379,7 @@ def test_the_learner_records_the_u_actually_taken():
         state = env.np_random.bit_generator.state  # peek at the heading reset will draw
         heading = env.np_random.uniform(0.0, 2 * math.pi)
         env.np_random.bit_generator.state = state
-        ex.train_episode_compiled(env, h, True, 0.0, rng)
+        ref.compiled_train(env, h, True, 0.0, rng)
         u = 2 * h.points[0, 3] - 1
         x, y, new_heading, bumped = move_u(10.0, 40.0, heading, u, env.geometry)
         assert not bumped and (x, y) != (10.0, 40.0)
@@ -413,7 +417,7 @@ def test_continuous_presets_set_real_actions():
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from corridor_rl.train_app import find_conf_dir
+    from corridor_rl.run.app import find_conf_dir
 
     with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
         plain = OmegaConf.to_object(compose(config_name="config", overrides=["+experiment=report"]))

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from corridor_rl import demos as dm
-from corridor_rl.config import EnvConfig
-from corridor_rl.teachers import Noisy, Scripted
+from corridor_rl.learn import demos as dm
+from corridor_rl.learn.teachers import Noisy, Scripted
+from corridor_rl.sim.config import EnvConfig
 
 
 def good_arrays() -> dict:

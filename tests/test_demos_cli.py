@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from corridor_rl import demos as dm
-from corridor_rl.config import EnvConfig
-from corridor_rl.demos_cli import demos_command
+from corridor_rl.cli.demos import demos_command
+from corridor_rl.learn import demos as dm
+from corridor_rl.sim.config import EnvConfig
 
 
 def test_record_then_show_then_replay(tmp_path):

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from corridor_rl import demos as dm
-from corridor_rl import drive as dr
-from corridor_rl.config import EnvConfig
-from corridor_rl.render import pygame
+from corridor_rl.cli import drive as dr
+from corridor_rl.learn import demos as dm
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.render import pygame
 
 K = pygame
 

@@ -1,4 +1,4 @@
-"""The corridor simulator (SPEC.md section 1) against geometry worked out by hand."""
+"""The corridor simulator (docs/design.md §1) against geometry worked out by hand."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import corridor_rl  # noqa: F401  (registers corridor_rl/Corridor-v0)
-from corridor_rl.env import (
+from corridor_rl.sim.env import (
     CorridorEnv,
     Geometry,
     blocked_actions,

@@ -1,10 +1,10 @@
-"""The episode loops and seed streams (SPEC.md sections 2 and 4), checked directly.
+"""The episode loops and seed streams (docs/design.md §2 and 4), checked directly.
 
 HEDGER's episodes run compiled (kernels.train_episode / eval_episode); any other agent runs
-through experiment.py's Python loops. Both must make the same moves from the same draws, so the
-compiled loops are checked against the Python ones on twin learners, and both against what the
-spec says: the evaluation noise rate, and that the learner records the action taken after bump
-avoidance.
+through the agents' one Python loop (learn/agent.py). Both must make the same moves from the
+same draws, so the compiled loops are checked against the Python ones on twin learners, and
+both against what the spec says: the evaluation noise rate, and that the learner records the
+action taken after bump avoidance.
 """
 
 from __future__ import annotations
@@ -15,12 +15,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import reference_loops as ref
 
-from corridor_rl import experiment as ex
-from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.env import CorridorEnv, is_blocked, move
-from corridor_rl.hedger import Hedger, HedgerConfig
-from corridor_rl.teachers import Supplied
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.teachers import Supplied
+from corridor_rl.run import experiment as ex
+from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv, is_blocked, move
 
 N_ACTIONS = 12
 
@@ -44,7 +47,7 @@ def turn_taken(before, after) -> int:
     return action % N_ACTIONS
 
 
-@pytest.mark.parametrize("loop", [ex.eval_episode_compiled, ex.eval_episode_python])
+@pytest.mark.parametrize("loop", [ref.compiled_eval, ref.python_eval])
 def test_evaluation_noise_rate(loop):
     # One-step episodes from the start pose, where no move is blocked: the greedy action is 11,
     # and with probability noise a uniform action is taken instead (11 with chance 1/12).
@@ -66,10 +69,10 @@ def test_evaluation_noise_rate(loop):
 
 def python_train(env, agent, supplied, epsilon, rng):
     """The Python loop with the compiled loop's arguments (phase one's teacher: supplied)."""
-    return ex.train_episode_python(env, agent, Supplied() if supplied else None, epsilon, rng, 0)
+    return ref.python_train(env, agent, Supplied() if supplied else None, epsilon, rng, 0)
 
 
-@pytest.mark.parametrize("loop", [ex.train_episode_compiled, python_train])
+@pytest.mark.parametrize("loop", [ref.compiled_train, python_train])
 def test_the_learner_records_the_action_after_bump_avoidance(loop):
     # Start touching the left wall: every supplied (forward) action that turns left is blocked
     # and replaced. The point the learner adds holds the action actually taken, the one whose
@@ -111,7 +114,7 @@ def twin_runs(loop_a, loop_b, phase1: bool, seed: int):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_compiled_training_equals_the_python_loop(seed):
-    (ea, ha, na), (eb, hb, nb) = twin_runs(ex.train_episode_compiled, python_train, False, seed)
+    (ea, ha, na), (eb, hb, nb) = twin_runs(ref.compiled_train, python_train, False, seed)
     assert ea == eb
     assert np.array_equal(ha.points, hb.points)
     assert np.array_equal(ha.values, hb.values)
@@ -121,9 +124,9 @@ def test_compiled_training_equals_the_python_loop(seed):
 
 
 def test_compiled_evaluation_equals_the_python_loop():
-    (_, h, _), _ = twin_runs(ex.train_episode_compiled, ex.train_episode_compiled, False, 5)
+    (_, h, _), _ = twin_runs(ref.compiled_train, ref.compiled_train, False, 5)
     runs = []
-    for loop in (ex.eval_episode_compiled, ex.eval_episode_python):
+    for loop in (ref.compiled_eval, ref.python_eval):
         env = CorridorEnv(max_steps=400)
         env.reset(seed=7)
         rng = np.random.default_rng(8)

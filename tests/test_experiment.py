@@ -14,9 +14,10 @@ from conftest import run_cli
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from corridor_rl.config import EnvConfig, EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, run_experiment
-from corridor_rl.train_app import find_conf_dir
+from corridor_rl.run.app import find_conf_dir
+from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
+from corridor_rl.run.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, run_experiment
+from corridor_rl.sim.config import EnvConfig
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = {"phase1_rounds": 4, "phase2_rounds": 4, "max_steps": 300, "every": 2, "episodes": 2}

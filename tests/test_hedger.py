@@ -1,4 +1,4 @@
-"""HEDGER (SPEC.md section 3) against a second computation of every step.
+"""HEDGER (docs/design.md §3) against a second computation of every step.
 
 The independent truths: the hat matrix X (X'X)^-1 X' formed with numpy's inverse, weighted least
 squares solved by `numpy.linalg.lstsq` on the sqrt-weighted system, the brute-force neighbour set
@@ -15,7 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from corridor_rl.hedger import REASONS, Hedger, HedgerConfig
+from corridor_rl.common.schema import REASONS
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
 
 N_ACTIONS = 12
 

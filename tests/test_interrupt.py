@@ -21,9 +21,9 @@ import pandas as pd
 import pytest
 from conftest import CLI, run_cli
 
-from corridor_rl.config import TrainConfig
-from corridor_rl.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS
-from corridor_rl.results import complete_text
+from corridor_rl.run.config import TrainConfig
+from corridor_rl.run.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS
+from corridor_rl.run.files import complete_text
 
 DEFAULT = TrainConfig()
 EVAL_ROUNDS = sorted(
@@ -134,8 +134,8 @@ def test_killed_run_keeps_complete_rows_and_no_summary(killed, sig):
 
 
 def test_plot_skips_killed_runs_with_a_warning(killed, smoke_run, tmp_path):
-    if importlib.util.find_spec("corridor_rl.plot_cli") is None:
-        pytest.skip("corridor_rl.plot_cli is not there yet")
+    if importlib.util.find_spec("corridor_rl.cli.plot") is None:
+        pytest.skip("corridor_rl.cli.plot is not there yet")
     root = tmp_path / "runs"
     shutil.copytree(smoke_run, root / "complete")
     for sig, (run_dir, *_) in killed.items():

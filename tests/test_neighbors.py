@@ -15,8 +15,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from corridor_rl.hedger import Hedger, HedgerConfig
-from corridor_rl.neighbors import NeighborIndex
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.neighbors import NeighborIndex
 
 N_ACTIONS = 12
 SETTINGS = settings(

@@ -1,5 +1,5 @@
-"""Obstacles (SPEC.md 6.3): blocking, validation and the optimum, against hand geometry, a fine
-grid search and random walks."""
+"""Obstacles (docs/design.md §6.3): blocking, validation and the optimum, against hand geometry,
+a fine grid search and random walks."""
 
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 import corridor_rl  # noqa: F401  (registers corridor_rl/Corridor-v0)
-from corridor_rl.checks import ConfigError
-from corridor_rl.config import EnvConfig
-from corridor_rl.env import CorridorEnv, Geometry, blocked_actions, move, optimal_steps
+from corridor_rl.common.checks import ConfigError
 from corridor_rl.kernels import hits_obstacle as hits_obstacle_jit
-from corridor_rl.obstacles import as_array, hits_obstacle, optimum
-from corridor_rl.policies import avoid_bump, supplied_action
-from corridor_rl.teachers import Scripted, scripted_action, waypoint
+from corridor_rl.learn.teachers import Scripted, scripted_action, waypoint
+from corridor_rl.sim.actions import avoid_bump, supplied_action
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv, Geometry, blocked_actions, move, optimal_steps
+from corridor_rl.sim.obstacles import as_array, hits_obstacle, optimum
 
 PILLAR = [[150.0, 400.0, 50.0]]
 SLALOM = [[60.0, 300.0, 100.0], [240.0, 550.0, 100.0]]

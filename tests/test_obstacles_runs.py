@@ -15,11 +15,11 @@ import yaml
 from conftest import run_cli
 from hydra import compose, initialize_config_dir
 
-from corridor_rl import analysis as an
-from corridor_rl.config import build, register_configs
-from corridor_rl.experiment import run_experiment
-from corridor_rl.plot_cli import make_plots
-from corridor_rl.train_app import find_conf_dir
+from corridor_rl.cli.plot import make_plots
+from corridor_rl.report import analysis as an
+from corridor_rl.run.app import find_conf_dir
+from corridor_rl.run.config import build, register_configs
+from corridor_rl.run.experiment import run_experiment
 
 PRESETS = {
     "pillar": [[150.0, 400.0, 50.0]],

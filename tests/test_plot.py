@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from corridor_rl import analysis as an
-from corridor_rl.plot_cli import plot_command
+from corridor_rl.cli.plot import plot_command
+from corridor_rl.report import analysis as an
 
 # Long enough to learn something (the goal is reached within 12 rounds), short enough for CI.
 LEARN = (
@@ -231,7 +231,7 @@ def test_default_out_is_dir_plots(grid, tmp_path, capsys):
 
 
 def test_steps_to_goal_axes(grid):
-    from corridor_rl import plotting
+    from corridor_rl.report import figures as plotting
 
     runs, _ = an.load_runs(grid)
     groups, _ = an.group_runs(runs)

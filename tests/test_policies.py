@@ -1,4 +1,4 @@
-"""The action module (SPEC.md section 2): supplied control, greedy choice and bump avoidance."""
+"""The action module (docs/design.md §2): supplied control, greedy choice and bump avoidance."""
 
 from __future__ import annotations
 
@@ -8,8 +8,13 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from corridor_rl.env import Geometry, blocked_actions, is_blocked
-from corridor_rl.policies import avoid_bump, epsilon_greedy_action, greedy_action, supplied_action
+from corridor_rl.sim.actions import (
+    avoid_bump,
+    epsilon_greedy_action,
+    greedy_action,
+    supplied_action,
+)
+from corridor_rl.sim.env import Geometry, blocked_actions, is_blocked
 
 DEG = math.pi / 180.0
 N_DRAWS = 6000

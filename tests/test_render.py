@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from corridor_rl import render
-from corridor_rl.env import CorridorEnv, Geometry
 from corridor_rl.kernels import frozen_discs
-from corridor_rl.render import CorridorRenderer
+from corridor_rl.sim import render
+from corridor_rl.sim.env import CorridorEnv, Geometry
+from corridor_rl.sim.render import CorridorRenderer
 
 SCALE = 0.75  # 600 / 800, by hand
 MARGIN = 12

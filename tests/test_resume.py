@@ -17,7 +17,7 @@ import pytest
 from conftest import run_cli
 from omegaconf import OmegaConf
 
-from corridor_rl.train_app import RunDirError, comparable_config, guard_completed_run
+from corridor_rl.run.app import RunDirError, comparable_config, guard_completed_run
 
 SWEEP = ("-m", "+experiment=smoke", "seed=0,1,2")
 RESULTS = ("eval.csv", "train.csv", "paths.csv", "hedger.npz", "summary.json")

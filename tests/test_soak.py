@@ -17,9 +17,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from corridor_rl.config import TrainConfig
-from corridor_rl.experiment import run_experiment, write_summary
-from corridor_rl.hedger import REASONS
+from corridor_rl.common.schema import REASONS
+from corridor_rl.run.config import TrainConfig
+from corridor_rl.run.experiment import run_experiment
+from corridor_rl.run.files import write_summary
 
 SEEDS = range(20)
 WARM_UP = 3  # runs before the memory baseline

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from corridor_rl import analysis as an
+from corridor_rl.report import analysis as an
 
 
 def test_iqm_is_the_mean_of_the_middle_half():

@@ -15,7 +15,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from corridor_rl.hedger import REASONS, Hedger, HedgerConfig
+from corridor_rl.common.schema import REASONS
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
 
 N_ACTIONS = 12
 SETTINGS = settings(

@@ -16,9 +16,11 @@ from numba.core.registry import CPUDispatcher
 from omegaconf import OmegaConf
 
 import corridor_rl
-from corridor_rl import kernels, schema
-from corridor_rl.config import AGENT_CONFIGS, GROUPS, TrainConfig, register_configs
-from corridor_rl.train_app import find_conf_dir
+from corridor_rl import kernels
+from corridor_rl.common import schema
+from corridor_rl.learn.registry import AGENT_CONFIGS
+from corridor_rl.run.app import find_conf_dir
+from corridor_rl.run.config import GROUPS, TrainConfig, register_configs
 
 MAX_KERNEL_ARGS = 8
 
@@ -26,8 +28,10 @@ MAX_KERNEL_ARGS = 8
 def dispatchers():
     """Every numba-compiled function reachable from a corridor_rl module, by (module, name)."""
     found = {}
-    for info in pkgutil.iter_modules(corridor_rl.__path__):
-        module = importlib.import_module(f"corridor_rl.{info.name}")
+    for info in pkgutil.walk_packages(corridor_rl.__path__, "corridor_rl."):
+        if info.name.startswith("corridor_rl.conf"):
+            continue
+        module = importlib.import_module(info.name)
         for value in vars(module).values():
             if isinstance(value, CPUDispatcher):
                 found[(value.py_func.__module__, value.py_func.__qualname__)] = value
@@ -76,7 +80,6 @@ def test_reason_names_follow_the_kernels_codes():
     assert schema.REASONS[kernels.SINGULAR] == "singular"
     assert schema.REASONS[kernels.OUTSIDE_HULL] == "outside_hull"
     assert schema.REASONS[kernels.OUT_OF_BOUNDS] == "out_of_bounds"
-    assert schema.FALLBACK_REASONS == schema.REASONS[1:]
 
 
 def test_final_steps_is_the_mean_over_the_last_three_evaluations_episodes():
@@ -92,8 +95,8 @@ def test_the_agent_group_holds_several_kinds(tmp_path, monkeypatch):
     import dataclasses
     import shutil
 
-    from corridor_rl import config as cfgmod
-    from corridor_rl.checks import ConfigError
+    from corridor_rl.common.checks import ConfigError
+    from corridor_rl.run import config as cfgmod
 
     @dataclasses.dataclass
     class OtherConfig:

@@ -1,4 +1,4 @@
-"""Phase one's teachers (SPEC.md 6.2): the scripted controller against hand-computed choices,
+"""Phase one's teachers (docs/design.md §6.2): the scripted controller against hand choices,
 and demonstrations: record -> file -> replay gives identical poses, and training replays them."""
 
 from __future__ import annotations
@@ -9,11 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from corridor_rl import demos as dm
-from corridor_rl.config import EnvConfig, ScheduleConfig, TeacherConfig, TrainConfig
-from corridor_rl.env import Geometry, optimal_steps
-from corridor_rl.experiment import run_experiment
-from corridor_rl.teachers import Noisy, Replay, Scripted, Supplied, scripted_action
+from corridor_rl.learn import demos as dm
+from corridor_rl.learn.config import TeacherConfig
+from corridor_rl.learn.teachers import Noisy, Replay, Scripted, Supplied, scripted_action
+from corridor_rl.run.config import ScheduleConfig, TrainConfig
+from corridor_rl.run.experiment import run_experiment
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import Geometry, optimal_steps
 
 DEG = math.pi / 180
 G = Geometry()
@@ -58,7 +60,7 @@ def test_scripted_controller_is_near_the_optimum():
     steps = np.array([d.steps for d in demos.episodes])
     assert all(d.success for d in demos.episodes)
     assert steps.min() >= optimal_steps(G, 40.0)
-    assert steps.mean() / 71 < 1.08  # SPEC: about 1.03x
+    assert steps.mean() / 71 < 1.08  # docs/design.md: about 1.03x
 
 
 def test_noise_makes_the_scripted_controller_worse_but_still_forward():

@@ -1,4 +1,4 @@
-# The corridor and the robot (SPEC.md section 1), in pixels.
+# The corridor and the robot (docs/design.md §1), in pixels.
 # Every key and its default: corridor_rl/config.py (env); set only what differs here.
 defaults:
   - base_env

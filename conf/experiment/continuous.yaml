@@ -1,7 +1,7 @@
 # @package _global_
 # The report's setup (30 + 50 rounds, its learning and evaluation settings) with continuous
 # actions: u in [-1, 1], turn by pi*u, HEDGER's greedy action from the lattice then Brent's
-# bounded method (SPEC.md 6.1). Compare with +experiment=report (discrete, 12 actions).
+# bounded method (docs/design.md §6.1). Compare with +experiment=report (discrete, 12 actions).
 env:
   actions: continuous
 schedule:

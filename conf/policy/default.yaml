@@ -1,4 +1,4 @@
-# Learned control in phase two: epsilon-greedy (SPEC.md section 2).
+# Learned control in phase two: epsilon-greedy (docs/design.md §2).
 # Every key and its default: corridor_rl/config.py (policy); set only what differs here.
 defaults:
   - base_policy

@@ -1,4 +1,4 @@
-# Supplied control for phase1_rounds rounds, then learned control (SPEC.md section 4).
+# Supplied control for phase1_rounds rounds, then learned control (docs/design.md §4).
 # Every key and its default: corridor_rl/config.py (schedule); set only what differs here.
 defaults:
   - base_schedule

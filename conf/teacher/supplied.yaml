@@ -1,4 +1,4 @@
-# Phase one's controller (SPEC.md 6.2): the report's random forward controller.
+# Phase one's controller (docs/design.md §6.2): the report's random forward controller.
 defaults:
   - base_teacher
   - _self_

@@ -1,4 +1,8 @@
-"""The structured configs behind `conf/`: one dataclass per group, the only place defaults live.
+"""The structured config behind `conf/`: `TrainConfig`, the run's own groups, and Hydra's store.
+
+The dataclasses of the simulator (`sim.config`) and of the agents and teachers (`learn.config`)
+live beside what they configure; this module puts them together, with the groups that belong to
+the experiment itself (policy, schedule, eval), and is the only place defaults live besides them.
 
 Each dataclass is registered in Hydra's ConfigStore as `base_<group>` in its group (the agent
 group holds one dataclass per agent kind, `base_<name>`); every YAML file in `conf/<group>/`
@@ -11,7 +15,6 @@ one `ConfigError` before any work starts: each value is checked there, once.
 from __future__ import annotations
 
 import dataclasses
-import math
 import typing
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,118 +23,15 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from corridor_rl.checks import config_error_from, is_int, is_number, require, unknown_key
-from corridor_rl.controllers import ControllerConfig
-from corridor_rl.env import CorridorEnv, check_arguments
-from corridor_rl.neighbors import INDEX_KINDS
-from corridor_rl.tabular import TabularConfig
-
-N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
-
-
-@dataclass
-class EnvConfig:
-    """The corridor (SPEC.md section 1)."""
-
-    width: float = 300.0
-    length: float = 800.0
-    robot_radius: float = 10.0
-    speed: float = 10.0
-    reward_depth: float = 50.0
-    goal_reward: float = 10.0
-    start_x: float = 150.0
-    start_y: float = 40.0
-    n_actions: int = 12
-    max_steps: int = 2000
-    actions: str = "discrete"  # or "continuous": u in [-1, 1] (SPEC.md 6.1)
-    # [x, y, radius] discs that block like a wall (SPEC.md 6.3); conf/env/pillar.yaml, slalom.yaml
-    # Typed loosely: OmegaConf refuses an int inside a nested float list; check_obstacles checks.
-    obstacles: list = field(default_factory=list)
-
-    def __post_init__(self):
-        check_arguments(**self.__dict__, prefix="env.")
-
-    def make(self) -> CorridorEnv:
-        return CorridorEnv(**self.__dict__)
-
-
-@dataclass
-class HedgerConfig:
-    """`agent=hedger`: HEDGER's settings (SPEC.md section 3)."""
-
-    name: str = "hedger"
-    alpha: float = 0.2
-    gamma: float = 0.99
-    bandwidth: float = 0.06
-    kappa: float = 0.01
-    min_points: int = 5
-    q_default: float = 0.0
-    rcond: float = 1e-10
-    ivh: bool = True
-    q_bounds: bool = True
-    index: str = "grid"
-
-    def __post_init__(self):
-        require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
-        require(
-            is_number(self.alpha) and 0 < self.alpha <= 1,
-            "agent.alpha",
-            self.alpha,
-            "must be in (0, 1]",
-        )
-        require(
-            is_number(self.gamma) and 0 <= self.gamma < 1,
-            "agent.gamma",
-            self.gamma,
-            "must be in [0, 1)",
-        )
-        require(
-            is_number(self.bandwidth) and self.bandwidth > 0,
-            "agent.bandwidth",
-            self.bandwidth,
-            "must be > 0",
-        )
-        require(
-            is_number(self.kappa) and 0 < self.kappa < 1,
-            "agent.kappa",
-            self.kappa,
-            "must be in (0, 1)",
-        )
-        require(
-            is_int(self.min_points) and self.min_points >= N_INPUTS + 1,
-            "agent.min_points",
-            self.min_points,
-            f"must be an integer >= {N_INPUTS + 1} (4 inputs + intercept)",
-        )
-        require(
-            is_number(self.q_default), "agent.q_default", self.q_default, "must be a finite number"
-        )
-        require(is_number(self.rcond) and self.rcond > 0, "agent.rcond", self.rcond, "must be > 0")
-        require(
-            self.index in INDEX_KINDS,
-            "agent.index",
-            self.index,
-            f"must be one of {', '.join(INDEX_KINDS)}",
-        )
-
-    @property
-    def radius(self) -> float:
-        """D = h·sqrt(ln(1/κ)): beyond it a neighbour's weight would fall below κ."""
-        return self.bandwidth * math.sqrt(math.log(1.0 / self.kappa))
-
-
-# Every agent kind, by `agent.name`: its config dataclass (registered as agent/base_<name>).
-# tabular Q-learning and the fixed controllers are the study's baselines (docs/study.md).
-AGENT_CONFIGS: dict[str, type] = {
-    "hedger": HedgerConfig,
-    "tabular": TabularConfig,
-    "controller": ControllerConfig,
-}
+from corridor_rl.common.checks import config_error_from, is_int, is_number, require, unknown_key
+from corridor_rl.learn.config import HedgerConfig, TeacherConfig
+from corridor_rl.learn.registry import AGENT_CONFIGS
+from corridor_rl.sim.config import EnvConfig
 
 
 @dataclass
 class PolicyConfig:
-    """Learned control in phase two (SPEC.md section 2)."""
+    """Learned control in phase two (docs/design.md §2)."""
 
     epsilon: float = 0.1
 
@@ -146,7 +46,7 @@ class PolicyConfig:
 
 @dataclass
 class ScheduleConfig:
-    """The two phases (SPEC.md section 4)."""
+    """The two phases (docs/design.md §4)."""
 
     phase1_rounds: int = 30
     phase2_rounds: int = 50
@@ -176,7 +76,7 @@ class ScheduleConfig:
 
 @dataclass
 class EvalConfig:
-    """How the learner is measured (SPEC.md sections 2 and 4)."""
+    """How the learner is measured (docs/design.md §2 and 4)."""
 
     every: int = 5
     episodes: int = 5
@@ -200,33 +100,6 @@ class EvalConfig:
             "eval.noise",
             self.noise,
             "must be in [0, 1]",
-        )
-
-
-TEACHERS = ("supplied", "scripted", "demos")
-
-
-@dataclass
-class TeacherConfig:
-    """Who drives in phase one (SPEC.md section 6.2). `path` (a demonstration file or a folder
-    of them) is read only by `demos`; `corridor_rl.teachers.check_teacher` checks the files."""
-
-    name: str = "supplied"
-    path: str | None = None
-
-    def __post_init__(self):
-        require(
-            self.name in TEACHERS,
-            "teacher.name",
-            self.name,
-            f"must be one of {', '.join(TEACHERS)}",
-        )
-        require(
-            self.name != "demos" or bool(self.path),
-            "teacher.path",
-            self.path,
-            "required with teacher=demos: a demonstration file or folder of them "
-            "(corridor-rl drive or corridor-rl demos record writes one)",
         )
 
 

@@ -1,4 +1,4 @@
-"""The exact shortest collision-free path of SPEC.md 6.3, the floor of every obstacle task.
+"""The exact shortest collision-free path of docs/design.md §6.3, the floor of every obstacle task.
 
 The robot's centre moves in the corridor shrunk by r (r <= x <= W - r, y >= r) minus the
 obstacle discs grown by r. In a convex container with disc obstacles a taut path is made of

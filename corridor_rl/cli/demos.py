@@ -11,7 +11,7 @@ import argparse
 import math
 from pathlib import Path
 
-from corridor_rl.cli_args import Parser, UsageError, fail
+from corridor_rl.cli.args import Parser, UsageError, fail
 
 CONTROLLERS = ("scripted", "supplied")
 
@@ -21,8 +21,8 @@ def env_config(overrides: list[str]):
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    from corridor_rl.checks import ConfigError, config_error_from
-    from corridor_rl.config import EnvConfig
+    from corridor_rl.common.checks import ConfigError, config_error_from
+    from corridor_rl.sim.config import EnvConfig
 
     bad = [o for o in overrides if not o.startswith("env.") or "=" not in o]
     if bad:
@@ -39,7 +39,7 @@ def env_config(overrides: list[str]):
 
 
 def refuse_existing(path: Path, force: bool) -> None:
-    from corridor_rl.checks import ConfigError
+    from corridor_rl.common.checks import ConfigError
 
     if path.exists() and not force:
         raise ConfigError(None, None, f"{path}: exists; choose another --out, or pass --force")
@@ -71,8 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def demos_command(argv: list[str]) -> int:
-    from corridor_rl.checks import ConfigError
-    from corridor_rl.demos import DemoError
+    from corridor_rl.common.checks import ConfigError
+    from corridor_rl.learn.demos import DemoError
 
     try:
         args = build_parser().parse_args(argv)
@@ -90,9 +90,9 @@ def demos_command(argv: list[str]) -> int:
 def record(args) -> int:
     import numpy as np
 
-    from corridor_rl.checks import ConfigError
-    from corridor_rl.demos import DemoSet, env_record, record_episode, save
-    from corridor_rl.teachers import Noisy, Scripted, Supplied
+    from corridor_rl.common.checks import ConfigError
+    from corridor_rl.learn.demos import DemoSet, env_record, record_episode, save
+    from corridor_rl.learn.teachers import Noisy, Scripted, Supplied
 
     if args.episodes < 1:
         raise ConfigError("--episodes", args.episodes, "must be an integer >= 1")
@@ -122,7 +122,7 @@ def record(args) -> int:
 
 def episode_summary(episodes, env_cfg) -> str:
     """How many reached the goal, and how long those took against the optimum."""
-    from corridor_rl.env import optimal_steps
+    from corridor_rl.sim.env import optimal_steps
 
     won = [d.steps for d in episodes if d.success]
     head = f"{len(won)} of {len(episodes)} reached the goal"
@@ -137,8 +137,8 @@ def episode_summary(episodes, env_cfg) -> str:
 
 
 def show(path: Path) -> int:
-    from corridor_rl.config import EnvConfig
-    from corridor_rl.demos import load_path
+    from corridor_rl.learn.demos import load_path
+    from corridor_rl.sim.config import EnvConfig
 
     demos = load_path(path)
     print(f"{path}: {len(demos.episodes)} episodes; source: {demos.source}")

@@ -1,4 +1,4 @@
-"""Obstacles in the corridor (SPEC.md 6.3): discs that block a move like a wall.
+"""Obstacles in the corridor (docs/design.md §6.3): discs that block a move like a wall.
 
 The simulator's blocking test is compiled, in kernels.py (`kernels.hits_obstacle`, called by
 `kernels.move`: every compiled function lives there, see its docstring). `hits_obstacle` here is
@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from corridor_rl.checks import is_number, require
+from corridor_rl.common.checks import is_number, require
 from corridor_rl.kernels import frozen_discs
-from corridor_rl.shortest_path import Domain, Path, shortest_path
+from corridor_rl.sim.shortest_path import Domain, Path, shortest_path
 
 
 def hits_obstacle(x: float, y: float, robot_radius: float, obstacles) -> bool:

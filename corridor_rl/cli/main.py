@@ -34,19 +34,19 @@ def main(argv: list[str] | None = None) -> int:
     if command == "train":
         return train_command(rest)
     if command == "plot":
-        from corridor_rl.plot_cli import plot_command
+        from corridor_rl.cli.plot import plot_command
 
         return plot_command(rest)
     if command == "drive":
-        from corridor_rl.drive import drive_command
+        from corridor_rl.cli.drive import drive_command
 
         return drive_command(rest)
     if command == "demos":
-        from corridor_rl.demos_cli import demos_command
+        from corridor_rl.cli.demos import demos_command
 
         return demos_command(rest)
     if command == "animate":
-        from corridor_rl.animate import animate_command
+        from corridor_rl.cli.animate import animate_command
 
         return animate_command(rest)
     print(
@@ -77,10 +77,10 @@ def train_command(overrides: list[str]) -> int:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from corridor_rl import train_app
-    from corridor_rl.checks import ConfigError, config_error_from
-    from corridor_rl.job_failure import failed_job
-    from corridor_rl.train_app import Refusal, RunDirError, hydra_main
+    from corridor_rl.common.checks import ConfigError, config_error_from
+    from corridor_rl.run import app as train_app
+    from corridor_rl.run.app import Refusal, RunDirError, hydra_main
+    from corridor_rl.run.job_failure import failed_job
 
     overrides = expand_sweep_shorthand(overrides)
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let errors reach us, to be told in one line
@@ -119,7 +119,7 @@ def train_command(overrides: list[str]) -> int:
 
 
 def interrupted(name: str, where) -> int:
-    from corridor_rl.train_app import EXIT_CODES
+    from corridor_rl.run.app import EXIT_CODES
 
     if where is None:
         fail(f"interrupted by {name} before the run started; nothing was written")

@@ -79,7 +79,7 @@ def from_job_return(job_return, owners: list, ex: BaseException) -> FailedJob | 
     on_slurm = getattr(submitit[0], "_EXECUTOR", "") == "slurm"
     from submitit.core.utils import JobPaths
 
-    from corridor_rl.checks import ConfigError
+    from corridor_rl.common.checks import ConfigError
 
     job_id = str(job_return.hydra_cfg.hydra.job.id)
     config_error = isinstance(ex, ConfigError)
@@ -94,7 +94,7 @@ def log_in_job(ex: Exception) -> None:
     A config error is one line; anything else is a bug and gets its traceback."""
     if not os.environ.get("SUBMITIT_FOLDER"):
         return
-    from corridor_rl.checks import ConfigError
+    from corridor_rl.common.checks import ConfigError
 
     if isinstance(ex, ConfigError):
         print(f"corridor-rl: config error: {ex}", file=sys.stderr)

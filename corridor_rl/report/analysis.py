@@ -1,7 +1,7 @@
 """Reading finished runs and aggregating them over seeds, for `corridor-rl plot`.
 
 A run is a directory with `summary.json` (written last, so its presence means the run
-completed), `.hydra/config.yaml`, `eval.csv`, `paths.csv` and `hedger.npz` (SPEC.md section 5).
+completed), `.hydra/config.yaml`, `eval.csv`, `paths.csv` and `hedger.npz` (docs/design.md §5).
 Runs whose configs differ only in `seed` form a group; a group's statistics are over seeds, with
 95% percentile-bootstrap intervals from an explicitly seeded generator, so the same runs give the
 same bands on every call.
@@ -26,11 +26,12 @@ from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
 from corridor_rl import kernels
-from corridor_rl.checks import ConfigError, is_number
-from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, structured
-from corridor_rl.env import observe, optimal_steps
-from corridor_rl.obstacles import hits_obstacle
-from corridor_rl.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
+from corridor_rl.common.checks import ConfigError, is_number
+from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
+from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
+from corridor_rl.run.files import load_agent
+from corridor_rl.sim.env import observe, optimal_steps
+from corridor_rl.sim.obstacles import hits_obstacle
 
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
 CONFIDENCE = 0.95
@@ -244,7 +245,7 @@ def read_paths(path: Path, eval_df: pd.DataFrame) -> pd.DataFrame:
 
 
 def read_agent_data(path: Path) -> dict[str, np.ndarray]:
-    """hedger.npz, checked: what `experiment.load_agent` needs, and nothing it would reject."""
+    """hedger.npz, checked: what `run.files.load_agent` needs, and nothing it would reject."""
     if not path.is_file():
         raise RunError(path, "missing")
     if not zipfile.is_zipfile(path):
@@ -277,9 +278,7 @@ def load_paths(run: Run) -> pd.DataFrame:
 
 def load_run_agent(run: Run):
     """The run's learned Hedger, rebuilt from hedger.npz."""
-    from corridor_rl.experiment import load_agent
-
-    return load_agent(run.path / "hedger.npz", run.config)
+    return load_agent(run.path, run.config)
 
 
 # -- grouping ---------------------------------------------------------------------------------
@@ -610,7 +609,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
                 value[i, j] = np.nan
                 continue
             obs = observe(x, y, heading, geometry)
-            if agent.continuous:  # max over u by the learner's own maximiser (SPEC.md 6.1)
+            if agent.continuous:  # max over u by the learner's own maximiser (docs/design.md §6.1)
                 value[i, j], ok = agent.greedy_value(obs)
                 refused[i, j] = not ok  # no lattice point predicted ok
                 continue

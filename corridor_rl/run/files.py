@@ -1,8 +1,17 @@
-"""Writing results so that a killed run keeps every complete row it made."""
+"""Every file a run leaves, written and read here: the CSVs (flushed row by row, so a killed run
+keeps every complete row it made), summary.json (written last: its presence means the run
+completed) and the agent's own file (`Agent.saved_as`)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+
+import numpy as np
+
+from corridor_rl.learn.registry import make_agent
+
+SUMMARY = "summary.json"
 
 
 def format_value(value) -> str:
@@ -51,3 +60,24 @@ def complete_text(path: Path) -> str:
     of a large write) can leave a partial last line; a reader should ignore it."""
     data = Path(path).read_bytes()
     return data[: data.rfind(b"\n") + 1].decode("utf-8")
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    """Written last and atomically: its presence means the run completed."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def save_agent(agent, run_dir: Path) -> None:
+    """The agent's own file in the run directory, if it keeps one."""
+    if agent.saved_as is not None:
+        agent.save(Path(run_dir) / agent.saved_as)
+
+
+def load_agent(run_dir: Path, cfg):
+    """The run's agent rebuilt from its file (HEDGER: the training set and reward range)."""
+    agent = make_agent(cfg.agent, cfg.env)
+    with np.load(Path(run_dir) / agent.saved_as) as data:
+        agent.restore(data)
+    return agent

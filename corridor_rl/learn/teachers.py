@@ -1,4 +1,4 @@
-"""Who drives in phase one (SPEC.md section 6.2): `supplied`, `scripted` or `demos`.
+"""Who drives in phase one (docs/design.md §6.2): `supplied`, `scripted` or `demos`.
 
 A teacher starts each phase-one round (`start`) and picks every action (`action`), bump
 avoidance included, so the learner records the action actually taken. The demonstrations of
@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 
-from corridor_rl.checks import ConfigError
-from corridor_rl.env import TWO_PI, CorridorEnv, Geometry, turn
-from corridor_rl.obstacles import optimum
-from corridor_rl.policies import avoid_bump, supplied_action
+from corridor_rl.common.checks import ConfigError
+from corridor_rl.sim.actions import avoid_bump, supplied_action
+from corridor_rl.sim.env import TWO_PI, CorridorEnv, Geometry, turn
+from corridor_rl.sim.obstacles import optimum
 
 TIE_TOL = 1e-9  # rad: headings this close to the bearing count as equally good
 WAYPOINT_TOL = 1e-6  # px: a path point this close to the robot is where it stands
@@ -71,7 +71,7 @@ class Teacher:
 
 
 class Supplied(Teacher):
-    """The report's random forward controller (SPEC.md section 2)."""
+    """The report's random forward controller (docs/design.md §2)."""
 
     name = "supplied"
 
@@ -124,7 +124,7 @@ class Replay(Teacher):
 
 def load_demos(cfg):
     """The checked demonstrations of `cfg.teacher.path`; ConfigError (one line) if unusable."""
-    from corridor_rl.demos import DemoError, load_path, verify
+    from corridor_rl.learn.demos import DemoError, load_path, verify
 
     try:
         demos = load_path(cfg.teacher.path)

@@ -3,7 +3,7 @@
 Built on `gymnasium.utils.play`: it runs the keyboard loop over the environment's `rgb_array`
 frames at `--fps` steps a second, the robot moving on (straight) while no key is held. `DriveEnv`
 adds the keys that are not turns (end the episode, quit) as extra actions, and bump avoidance as
-in training (SPEC.md section 2), so the file records the actions actually taken. A `Recorder`,
+in training (docs/design.md §2), so the file records the actions actually taken. A `Recorder`,
 play's callback, sees every transition and rewrites the file after every finished episode, so a
 crash or a closed window keeps every finished episode.
 """
@@ -16,11 +16,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from corridor_rl.cli_args import Parser, UsageError, fail
-from corridor_rl.demos import Demo, DemoSet, demo_from, env_record, save
-from corridor_rl.env import CorridorEnv
-from corridor_rl.policies import avoid_bump
-from corridor_rl.render import pygame
+from corridor_rl.cli.args import Parser, UsageError, fail
+from corridor_rl.learn.demos import Demo, DemoSet, demo_from, env_record, save
+from corridor_rl.sim.actions import avoid_bump
+from corridor_rl.sim.env import CorridorEnv
+from corridor_rl.sim.render import pygame
 
 HEADER_PIXELS = 62  # above the corridor: the run, the step and the keys
 HELP_TEXT = (
@@ -196,8 +196,8 @@ def build_parser():
 
 
 def drive_command(argv: list[str]) -> int:
-    from corridor_rl.checks import ConfigError
-    from corridor_rl.demos_cli import env_config, refuse_existing
+    from corridor_rl.cli.demos import env_config, refuse_existing
+    from corridor_rl.common.checks import ConfigError
 
     try:
         args = build_parser().parse_args(argv)

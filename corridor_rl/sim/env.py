@@ -1,4 +1,4 @@
-"""The corridor-following robot of SPEC.md section 1, as a Gymnasium environment."""
+"""The corridor-following robot of docs/design.md §1, as a Gymnasium environment."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 from gymnasium import spaces
 
 from corridor_rl import kernels
-from corridor_rl.checks import is_int, is_number, require
+from corridor_rl.common.checks import is_int, is_number, require
+from corridor_rl.common.signals import held
 from corridor_rl.kernels import TWO_PI, Geometry
-from corridor_rl.obstacles import as_array, check_obstacles, optimum
-from corridor_rl.signals import held
+from corridor_rl.sim.obstacles import as_array, check_obstacles, optimum
 
 __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "observe"]
 
@@ -21,7 +21,7 @@ __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "
 turn = kernels.turn
 move = kernels.move  # (x, y, heading, action, geometry) -> (x', y', heading', bumped)
 blocked_actions = kernels.blocked_actions  # which actions would bump into a wall or obstacle
-move_u = kernels.move_u  # (x, y, heading, u, geometry) -> (x', y', heading', bumped): SPEC 6.1
+move_u = kernels.move_u  # (x, y, heading, u, geometry) -> (x', y', heading', bumped): §6.1
 lattice_u = kernels.lattice_u  # (i, n_actions) -> the real u that is discrete action i
 ACTIONS = ("discrete", "continuous")
 
@@ -33,14 +33,14 @@ def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geomet
 
 
 def observe(x: float, y: float, heading: float, geometry: Geometry) -> np.ndarray:
-    """The observation (d, w, θ) of SPEC.md section 1, each component in [0, 1]."""
+    """The observation (d, w, θ) of docs/design.md §1, each component in [0, 1]."""
     with held():
         return np.array(kernels.observe3(x, y, heading, geometry))
 
 
 def optimal_steps(geometry: Geometry, start_y: float, start_x: float | None = None) -> int:
     """The optimum: no policy reaches the reward area in fewer steps. Without obstacles the
-    straight line; with them the shortest collision-free path (SPEC.md 6.3), which needs
+    straight line; with them the shortest collision-free path (docs/design.md §6.3), which needs
     start_x."""
     if len(geometry.obstacles) == 0:
         return math.ceil((geometry.goal_y - start_y) / geometry.speed)
@@ -62,7 +62,7 @@ class CorridorEnv(gym.Env):
 
     A disc-shaped robot drives at constant speed down a corridor and must reach the reward area at
     the far end, the task of Cai's re-implementation of Smart and Kaelbling's two-phase HEDGER
-    learning (see `SPEC.md` section 1). Every move covers `speed` pixels; the robot only chooses
+    learning (see docs/design.md §1). Every move covers `speed` pixels; the robot only chooses
     how far to turn first. The reward is sparse: nothing until the reward area.
 
     Frame: x runs across the corridor (left wall at x = 0, right wall at x = width), y along it
@@ -87,7 +87,7 @@ class CorridorEnv(gym.Env):
     (i+1)·360/n_actions degrees counterclockwise, then it moves. The last action (360°) goes
     straight on.
 
-    `actions="continuous"` (SPEC.md 6.1): `Box(-1, 1, (1,), float32)`, the range
+    `actions="continuous"` (docs/design.md §6.1): `Box(-1, 1, (1,), float32)`, the range
     continuous-control libraries expect; u turns the robot by π·u (counterclockwise for u > 0;
     u = 0 goes straight on), then it moves. u is clipped into [-1, 1]. Discrete action i is
     u_i = ((i+1)·2/n_actions + 1) mod 2 − 1.
@@ -117,9 +117,9 @@ class CorridorEnv(gym.Env):
 
     `width=300`, `length=800`, `robot_radius=10`, `speed=10`, `reward_depth=50`,
     `goal_reward=10`, `start_x=150`, `start_y=40`, `n_actions=12`, `max_steps=2000`,
-    `actions="discrete"` (or `"continuous"`, SPEC.md 6.1),
-    `obstacles=()` (a list of [x, y, radius] discs, SPEC.md 6.3), `render_mode=None`
-    (`"rgb_array"` or `"human"`, drawn by `corridor_rl.render`).
+    `actions="discrete"` (or `"continuous"`, docs/design.md §6.1),
+    `obstacles=()` (a list of [x, y, radius] discs, docs/design.md §6.3), `render_mode=None`
+    (`"rgb_array"` or `"human"`, drawn by `corridor_rl.sim.render`).
     `info` holds `bumped`, `pose` (x, y, heading) and `steps`. `reset(options={"heading": h})`
     starts facing h (radians) instead of a random heading, for replaying a demonstration; the
     random heading is drawn all the same, so later episodes start as they would have.
@@ -237,7 +237,7 @@ class CorridorEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
         if self._renderer is None:
-            from corridor_rl.render import CorridorRenderer  # pygame only when rendering
+            from corridor_rl.sim.render import CorridorRenderer
 
             self._renderer = CorridorRenderer(self.geometry, (self.start_x, self.start_y))
         frame = self._renderer.draw(self.pose, self.trail)

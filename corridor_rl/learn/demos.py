@@ -1,4 +1,4 @@
-"""Demonstration files (SPEC.md section 6.2): what a teacher did, episode by episode.
+"""Demonstration files (docs/design.md §6.2): what a teacher did, episode by episode.
 
 A file is a NumPy `.npz` archive (read without pickle) holding, per episode, the start pose and
 every step's action and pose, with the corridor's config and a format version:
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from corridor_rl.config import EnvConfig
-from corridor_rl.env import CorridorEnv
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv
 
 FORMAT_VERSION = 1
 ARRAYS = ("format_version", "source", "env", "lengths", "success", "actions", "poses")

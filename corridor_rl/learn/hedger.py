@@ -3,7 +3,7 @@
 Smart and Kaelbling, "Practical reinforcement learning in continuous spaces" (ICML 2000) and
 "Effective reinforcement learning for mobile robots" (ICRA 2002); the independent variable hull
 is Boyan and Moore's "Generalization in reinforcement learning: safely approximating the value
-function" (NIPS 1994). SPEC.md section 3 states the rules.
+function" (NIPS 1994). docs/design.md §3 states the rules.
 
 Algorithm 1 is `kernels.predict_actions` and Algorithm 2 is `kernels.learn`, each written step
 by step with the spec's numbers; they run compiled because they run 13 times per training step.
@@ -19,15 +19,15 @@ from typing import NamedTuple
 import numpy as np
 
 from corridor_rl import kernels
-from corridor_rl.checks import is_int, require
-from corridor_rl.config import HedgerConfig
-from corridor_rl.env import ACTIONS
-from corridor_rl.neighbors import NeighborIndex
-from corridor_rl.schema import REASONS
-from corridor_rl.signals import held
+from corridor_rl.common.checks import is_int, require
+from corridor_rl.common.schema import REASONS
+from corridor_rl.common.signals import held
+from corridor_rl.learn.agent import Episode, ValueAgent
+from corridor_rl.learn.config import N_INPUTS, HedgerConfig
+from corridor_rl.learn.neighbors import NeighborIndex
+from corridor_rl.sim.env import ACTIONS
 
-__all__ = ["ACTIONS", "REASONS", "Hedger", "HedgerConfig", "Prediction"]
-N_INPUTS = 4  # (d, w, θ, a)
+__all__ = ["Hedger", "Prediction"]
 
 
 class Prediction(NamedTuple):
@@ -37,8 +37,12 @@ class Prediction(NamedTuple):
     reason: str
 
 
-class Hedger:
-    """The HEDGER Q-function over (observation, action) with its training set."""
+class Hedger(ValueAgent):
+    """The HEDGER Q-function over (observation, action) with its training set. Its counters
+    (`n`, `reason_counts`, the reward range) live in the compiled store, so it does not call
+    `Agent.__init__`."""
+
+    saved_as = "hedger.npz"
 
     def __init__(self, config: HedgerConfig, n_actions: int, actions: str = "discrete"):
         require(
@@ -49,7 +53,7 @@ class Hedger:
         self.n_actions = n_actions
         self.continuous = actions == "continuous"
         if self.continuous:
-            # SPEC.md 6.1: the lattice u_i, ascending, and its inputs a = (u+1)/2, evenly spaced.
+            # docs/design.md §6.1: the lattice u_i, ascending; inputs a = (u+1)/2, evenly spaced.
             self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
             self.action_inputs = np.array([kernels.action_input(u) for u in self.lattice_u])
         else:
@@ -118,11 +122,6 @@ class Hedger:
             return kernels.q_bounds(self.store, self.params)
 
     @property
-    def fallbacks(self) -> dict[str, int]:
-        """How often each refusal happened among the predictions that training made."""
-        return {name: int(c) for name, c in zip(REASONS[1:], self.reason_counts[1:], strict=True)}
-
-    @property
     def model(self) -> kernels.Model:
         """Everything the kernels need, as one bundle (rebuilt when an array grows)."""
         return kernels.Model(self.store, self.index.bundle, self.params)
@@ -183,7 +182,7 @@ class Hedger:
         b = self.batch(obs)
         return b.q, b.reasons
 
-    # -- continuous actions (SPEC.md 6.1) -----------------------------------------------------
+    # -- continuous actions (docs/design.md §6.1) --------------------------------------------------
     def best_action(self, obs) -> kernels.Best:
         """The maximiser at obs: the lattice, then Brent's bounded method around the best `ok`
         lattice point (`kernels.maximise`). Its `reason` is not OK when no lattice point is."""
@@ -224,6 +223,48 @@ class Hedger:
                 self.model, transition, kernels.no_batch() if batch is None else batch
             )
         return Prediction(float(q_t), ids, w, REASONS[reason])
+
+    # -- the agent interface: compiled episodes where they apply -------------------------------
+    def train_episode(self, env, teacher, epsilon, rng, k=0) -> Episode:
+        """The whole episode runs compiled with the supplied teacher or none (continuous actions
+        take only these); the scripted and demonstration teachers go through the Python loop,
+        which draws the same numbers in the same order."""
+        if teacher is not None and teacher.name != "supplied":
+            return super().train_episode(env, teacher, epsilon, rng, k)
+        _, info = env.reset()  # the start heading comes from the environment's own generator
+        self.reserve(env.max_steps)  # the kernel appends one point per step
+        loop = kernels.train_episode_u if self.continuous else kernels.train_episode
+        with held():  # a Ctrl-C waits for the episode's end (see signals.py)
+            steps, terminated, ret = loop(
+                self.model, env.task, info["pose"], rng, teacher is not None, float(epsilon)
+            )
+        return Episode(int(steps), bool(terminated), float(ret))
+
+    def eval_episode(self, env, noise, rng, record) -> Episode:
+        _, info = env.reset()
+        buffer = np.empty((env.max_steps + 1 if record else 0, 3))
+        loop = kernels.eval_episode_u if self.continuous else kernels.eval_episode
+        with held():
+            steps, terminated, ret = loop(
+                self.model, env.task, info["pose"], rng, float(noise), buffer
+            )
+        poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
+        return Episode(int(steps), bool(terminated), float(ret), poses)
+
+    def save(self, path) -> None:
+        """What the Q-value map and the ladder need: the training set and the reward range."""
+        np.savez_compressed(
+            path,
+            points=self.points,
+            values=self.values,
+            reward_range=np.array([self.r_min, self.r_max]),
+        )
+
+    def restore(self, data) -> None:
+        """The training set and reward range that `save` wrote (arrays by name)."""
+        for x, q in zip(data["points"], data["values"], strict=True):
+            self.add(x, float(q))
+        self.r_min, self.r_max = (float(v) for v in data["reward_range"])
 
 
 def _state(obs) -> tuple[float, float, float]:

@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from corridor_rl.cli_args import Parser, fail, parse
+from corridor_rl.cli.args import Parser, fail, parse
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -36,7 +36,7 @@ def plot_command(argv: list[str]) -> int:
     if isinstance(args, int):
         return args
 
-    from corridor_rl.analysis import PlotError
+    from corridor_rl.report.analysis import PlotError
 
     try:
         written, table = make_plots(args.dir, args.out, args.format)
@@ -53,7 +53,7 @@ def plot_command(argv: list[str]) -> int:
 
 def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]:
     """Everything `corridor-rl plot` draws; returns the files written and the Markdown table."""
-    from corridor_rl import analysis as an
+    from corridor_rl.report import analysis as an
 
     runs, warnings = an.load_runs(root)
     groups, duplicate_warnings = an.group_runs(runs)
@@ -71,7 +71,7 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
     summary = an.summarize(groups)
     curves = {g.label: an.learning_curve(g) for g in groups}
 
-    from corridor_rl import plotting as pl
+    from corridor_rl.report import figures as pl
 
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
-"""The action module of SPEC.md section 2: who picks the action, and how bumps are avoided.
+"""The action module of docs/design.md §2: who picks the action, and how bumps are avoided.
 
-Real actions (SPEC.md 6.1) have their own three: `supplied_u`, `random_u`, `avoid_bump_u`.
+Real actions (docs/design.md §6.1) have their own three: `supplied_u`, `random_u`, `avoid_bump_u`.
 The rules are compiled (kernels.py), so that the compiled episode loops and any Python loop
 draw the same random numbers in the same order; these wrappers return plain ints.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from corridor_rl import kernels
+from corridor_rl.common.signals import held
 from corridor_rl.kernels import FORWARD_TOL, Geometry
-from corridor_rl.signals import held
 
 __all__ = [
     "FORWARD_TOL",
@@ -51,7 +51,7 @@ def avoid_bump(action: int, pose, geometry: Geometry, rng: np.random.Generator) 
         return int(kernels.avoid_bump(int(action), pose, geometry, rng))
 
 
-# -- real actions u in [-1, 1] (SPEC.md 6.1) ------------------------------------------------------
+# -- real actions u in [-1, 1] (docs/design.md §6.1) -----------------------------------------------
 def supplied_u(heading: float, rng: np.random.Generator) -> float:
     """Phase one's controller: the new heading uniform on (0, π); returns the turn u to it."""
     return float(kernels.supplied_u(float(heading), rng))

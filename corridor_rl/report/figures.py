@@ -20,9 +20,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from corridor_rl.analysis import QMap
-from corridor_rl.config import EnvConfig
-from corridor_rl.obstacles import optimum
+from corridor_rl.report.analysis import QMap
+from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.obstacles import optimum
 
 REWARD_COLOR = "#b8e0b0"
 WALL_COLOR = "0.15"
@@ -416,7 +416,7 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
     if norm is not None:
         colorbar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     heading_deg = math.degrees(qmap.heading)
-    if env.actions == "continuous":  # the maximiser of SPEC.md 6.1: lattice, then Brent
+    if env.actions == "continuous":  # the maximiser of docs/design.md §6.1: lattice, then Brent
         label, refused = "$\\max_u Q(s, u)$ (lattice + Brent)", "no lattice point predicted ok"
     else:
         label, refused = "$\\max_a Q(s, a)$", "every action falls back"

@@ -34,7 +34,6 @@ _REASON_NAMES = {
     kernels.OUT_OF_BOUNDS: "out_of_bounds",
 }
 REASONS = tuple(_REASON_NAMES[code] for code in range(len(_REASON_NAMES)))
-FALLBACK_REASONS = REASONS[1:]
 
 FINAL_EVALS = 3  # final steps to goal: over the episodes of this many last evaluations
 

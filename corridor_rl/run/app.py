@@ -22,11 +22,12 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
-from corridor_rl.checks import ConfigError, config_error_from
-from corridor_rl.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
-from corridor_rl.experiment import run_experiment, write_summary
-from corridor_rl.job_failure import log_in_job
-from corridor_rl.teachers import check_teacher
+from corridor_rl.common.checks import ConfigError, config_error_from
+from corridor_rl.learn.teachers import check_teacher
+from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
+from corridor_rl.run.experiment import run_experiment
+from corridor_rl.run.files import write_summary
+from corridor_rl.run.job_failure import log_in_job
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
@@ -37,7 +38,7 @@ output_location: Path | None = None
 
 def find_conf_dir() -> Path:
     """`conf/` ships inside the installed package; in a source checkout it sits beside it."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parent.parent  # the package, corridor_rl/
     for candidate in (here / "conf", here.parent / "conf"):
         if (candidate / "config.yaml").is_file():
             return candidate

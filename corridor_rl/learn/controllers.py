@@ -9,46 +9,35 @@ the same table as the learners it is compared with.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from corridor_rl.checks import require
-from corridor_rl.env import Geometry
-from corridor_rl.schema import REASONS
-from corridor_rl.teachers import Scripted, Supplied
-
-CONTROLLERS = ("supplied", "scripted")
+from corridor_rl.learn.agent import Agent
+from corridor_rl.learn.config import ControllerConfig
+from corridor_rl.learn.teachers import Scripted, Supplied
+from corridor_rl.sim.env import Geometry
 
 
-@dataclass
-class ControllerConfig:
-    """The `agent=controller` config group: which fixed controller drives."""
-
-    name: str = "controller"
-    controller: str = "supplied"
-
-    def __post_init__(self):
-        require(self.name == "controller", "agent.name", self.name, "must be controller here")
-        require(
-            self.controller in CONTROLLERS,
-            "agent.controller",
-            self.controller,
-            f"must be one of {', '.join(CONTROLLERS)}",
-        )
-
-
-class FixedController:
+class FixedController(Agent):
     """An agent that always lets its controller drive; nothing is learned."""
 
     def __init__(self, config: ControllerConfig, n_actions: int):
+        super().__init__()
         self.config = config
         self.controller = Scripted() if config.controller == "scripted" else Supplied()
-        self.n = 0
-        self.reason_counts = np.zeros(len(REASONS), dtype=np.int64)
-        self.fallbacks: dict[str, int] = {}
-        self.q_bounds = (0.0, 0.0)
 
     def act(self, pose, geometry: Geometry, rng: np.random.Generator) -> int:
         """The controller's action, bump avoidance included (phase one's teachers' code)."""
         return self.controller.action(pose, geometry, rng)
+
+    def explore(self, obs, pose, geometry, epsilon, rng):
+        return self.act(pose, geometry, rng)
+
+    def greedy(self, obs, pose, geometry, rng):
+        return self.act(pose, geometry, rng)
+
+    def learn(self, obs, action, reward, next_obs, terminal):
+        pass  # nothing is learned
+
+    def train_episode(self, env, teacher, epsilon, rng, k=0):
+        """The controller drives every round: it never hands the wheel to a teacher."""
+        return super().train_episode(env, None, epsilon, rng, k)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from corridor_rl.cli_args import Parser, fail, parse
+from corridor_rl.cli.args import Parser, fail, parse
 
 FORMATS = (".gif", ".mp4")
 
@@ -37,7 +37,7 @@ class Clip:
 
 
 def run_clip(run_dir: Path, round_: int | None, episode: int | None) -> Clip:
-    from corridor_rl.analysis import PlotError, load_paths, load_run
+    from corridor_rl.report.analysis import PlotError, load_paths, load_run
 
     try:
         run = load_run(run_dir)
@@ -72,8 +72,8 @@ def run_clip(run_dir: Path, round_: int | None, episode: int | None) -> Clip:
 
 
 def demo_clip(path: Path, round_: int | None, episode: int | None) -> Clip:
-    from corridor_rl.config import EnvConfig
-    from corridor_rl.demos import DemoError, load
+    from corridor_rl.learn.demos import DemoError, load
+    from corridor_rl.sim.config import EnvConfig
 
     if round_ is not None:
         raise AnimateError(f"--round {round_}: only for a run directory, not a demonstration file")
@@ -108,7 +108,7 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     from matplotlib.patches import Circle
     from tqdm import tqdm
 
-    from corridor_rl import plotting as pl
+    from corridor_rl.report import figures as pl
 
     env, poses = clip.env, clip.poses
     n = len(poses)

@@ -1,0 +1,157 @@
+"""The config groups of the learners and teachers (`agent/`, `teacher/`): one dataclass each.
+
+Each agent kind's dataclass is registered as `agent/base_<name>` (see `run.config`); its
+`__post_init__` checks every value once, with one line naming the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from corridor_rl.common.checks import is_int, is_number, require
+from corridor_rl.learn.neighbors import INDEX_KINDS
+
+N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
+
+
+@dataclass
+class HedgerConfig:
+    """`agent=hedger`: HEDGER's settings (SPEC.md section 3)."""
+
+    name: str = "hedger"
+    alpha: float = 0.2
+    gamma: float = 0.99
+    bandwidth: float = 0.06
+    kappa: float = 0.01
+    min_points: int = 5
+    q_default: float = 0.0
+    rcond: float = 1e-10
+    ivh: bool = True
+    q_bounds: bool = True
+    index: str = "grid"
+
+    def __post_init__(self):
+        require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
+        require(
+            is_number(self.alpha) and 0 < self.alpha <= 1,
+            "agent.alpha",
+            self.alpha,
+            "must be in (0, 1]",
+        )
+        require(
+            is_number(self.gamma) and 0 <= self.gamma < 1,
+            "agent.gamma",
+            self.gamma,
+            "must be in [0, 1)",
+        )
+        require(
+            is_number(self.bandwidth) and self.bandwidth > 0,
+            "agent.bandwidth",
+            self.bandwidth,
+            "must be > 0",
+        )
+        require(
+            is_number(self.kappa) and 0 < self.kappa < 1,
+            "agent.kappa",
+            self.kappa,
+            "must be in (0, 1)",
+        )
+        require(
+            is_int(self.min_points) and self.min_points >= N_INPUTS + 1,
+            "agent.min_points",
+            self.min_points,
+            f"must be an integer >= {N_INPUTS + 1} (4 inputs + intercept)",
+        )
+        require(
+            is_number(self.q_default), "agent.q_default", self.q_default, "must be a finite number"
+        )
+        require(is_number(self.rcond) and self.rcond > 0, "agent.rcond", self.rcond, "must be > 0")
+        require(
+            self.index in INDEX_KINDS,
+            "agent.index",
+            self.index,
+            f"must be one of {', '.join(INDEX_KINDS)}",
+        )
+
+    @property
+    def radius(self) -> float:
+        """D = h·sqrt(ln(1/κ)): beyond it a neighbour's weight would fall below κ."""
+        return self.bandwidth * math.sqrt(math.log(1.0 / self.kappa))
+
+
+@dataclass
+class TabularConfig:
+    """The `agent=tabular` config group: Q-learning on a bins_d × bins_w × bins_theta grid."""
+
+    # Coarse bins and a large step: the best of a small search (3 seeds, report schedule) over
+    # α in {0.5, 1} and 8×3, 16×6, 32×6 bins of (d, w); finer grids never reach the goal.
+    name: str = "tabular"
+    alpha: float = 0.5
+    gamma: float = 0.99
+    bins_d: int = 8
+    bins_w: int = 3
+    bins_theta: int = 12
+    q_init: float = 0.0
+
+    def __post_init__(self):
+        require(self.name == "tabular", "agent.name", self.name, "must be tabular here")
+        require(
+            is_number(self.alpha) and 0 < self.alpha <= 1, "agent.alpha", self.alpha,
+            "must be in (0, 1]",
+        )  # fmt: skip
+        require(
+            is_number(self.gamma) and 0 <= self.gamma < 1, "agent.gamma", self.gamma,
+            "must be in [0, 1)",
+        )  # fmt: skip
+        for key in ("bins_d", "bins_w", "bins_theta"):
+            value = getattr(self, key)
+            require(is_int(value) and value >= 1, f"agent.{key}", value, "must be an integer >= 1")
+        require(is_number(self.q_init), "agent.q_init", self.q_init, "must be a finite number")
+
+
+CONTROLLERS = ("supplied", "scripted")
+
+
+@dataclass
+class ControllerConfig:
+    """The `agent=controller` config group: which fixed controller drives."""
+
+    name: str = "controller"
+    controller: str = "supplied"
+
+    def __post_init__(self):
+        require(self.name == "controller", "agent.name", self.name, "must be controller here")
+        require(
+            self.controller in CONTROLLERS,
+            "agent.controller",
+            self.controller,
+            f"must be one of {', '.join(CONTROLLERS)}",
+        )
+
+
+TEACHERS = ("supplied", "scripted", "demos")
+
+
+@dataclass
+class TeacherConfig:
+    """Who drives in phase one (SPEC.md section 6.2). `path` (a demonstration file or a folder
+    of them) is read only by `demos`; `learn.teachers.check_teacher` checks the files."""
+
+    name: str = "supplied"
+    path: str | None = None
+
+    def __post_init__(self):
+        require(
+            self.name in TEACHERS,
+            "teacher.name",
+            self.name,
+            f"must be one of {', '.join(TEACHERS)}",
+        )
+        require(
+            self.name != "demos" or bool(self.path),
+            "teacher.path",
+            self.path,
+            "required with teacher=demos: a demonstration file or folder of them "
+            "(corridor-rl drive or corridor-rl demos record writes one)",
+        )

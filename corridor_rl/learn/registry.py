@@ -1,0 +1,35 @@
+"""Every agent kind, by `agent.name`: its config dataclass and how to build it. The one registry:
+the config store (`run.config`) registers each dataclass as `agent/base_<name>`, and the
+experiment builds its agent here, so a new kind is one line below and one file in conf/agent/."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from corridor_rl.learn.agent import Agent
+from corridor_rl.learn.config import ControllerConfig, HedgerConfig, TabularConfig
+from corridor_rl.learn.controllers import FixedController
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.tabular import TabularQ
+from corridor_rl.sim.config import EnvConfig
+
+
+@dataclass(frozen=True)
+class AgentKind:
+    config: type
+    build: Callable[[object, EnvConfig], Agent]  # (agent config, env config) -> the agent
+
+
+# tabular Q-learning and the fixed controllers are the study's baselines (docs/study.md).
+AGENTS: dict[str, AgentKind] = {
+    "hedger": AgentKind(HedgerConfig, lambda c, env: Hedger(c, env.n_actions, env.actions)),
+    "tabular": AgentKind(TabularConfig, lambda c, env: TabularQ(c, env.n_actions)),
+    "controller": AgentKind(ControllerConfig, lambda c, env: FixedController(c, env.n_actions)),
+}
+AGENT_CONFIGS: dict[str, type] = {name: kind.config for name, kind in AGENTS.items()}
+
+
+def make_agent(agent_config, env_config: EnvConfig) -> Agent:
+    """The agent that `agent_config` describes, for the corridor of `env_config`."""
+    return AGENTS[agent_config.name].build(agent_config, env_config)

@@ -1,0 +1,128 @@
+"""The two-phase experiment of docs/design.md §4, and what it writes (section 5)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
+from corridor_rl.learn.registry import make_agent
+from corridor_rl.learn.teachers import make_teacher
+from corridor_rl.run.config import TrainConfig
+from corridor_rl.run.files import CsvLog, save_agent
+from corridor_rl.sim.env import optimal_steps
+
+__all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
+
+
+@dataclass
+class Streams:
+    """Independent random streams from one seed, so evaluating more or less often, or not at
+    all, never changes what is learned."""
+
+    train_env_seed: int
+    policy: np.random.Generator
+    eval_env_seed: int
+    evaluation: np.random.Generator
+
+    @classmethod
+    def from_seed(cls, seed: int) -> Streams:
+        train_ss, policy_ss, eval_env_ss, eval_ss = np.random.SeedSequence(seed).spawn(4)
+        return cls(
+            train_env_seed=int(train_ss.generate_state(1)[0]),
+            policy=np.random.default_rng(policy_ss),
+            eval_env_seed=int(eval_env_ss.generate_state(1)[0]),
+            evaluation=np.random.default_rng(eval_ss),
+        )
+
+
+def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
+    """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then what the
+    agent learned (`Agent.save`); returns the summary, which the caller writes last."""
+    out_dir = Path(out_dir)
+    start = time.perf_counter()
+    streams = Streams.from_seed(cfg.seed)
+    train_env, eval_env = cfg.env.make(), cfg.env.make()
+    train_env.reset(seed=streams.train_env_seed)
+    eval_env.reset(seed=streams.eval_env_seed)
+    agent = make_agent(cfg.agent, cfg.env)
+    teacher = make_teacher(cfg)
+    schedule = cfg.schedule
+    eval_rounds = {0, schedule.total} | set(
+        range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
+    )
+    show = cfg.progress if progress is None else progress
+    bar = tqdm(
+        total=schedule.total, desc="train", unit="round", disable=not (show and sys.stderr.isatty())
+    )
+    eval_rows = []  # (round, steps) of every evaluation episode, for the final steps
+    with (
+        CsvLog(out_dir / "eval.csv", EVAL_COLUMNS) as eval_log,
+        CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
+        CsvLog(out_dir / "paths.csv", PATH_COLUMNS) as path_log,
+    ):
+
+        def evaluate(round_: int) -> None:
+            record = round_ in (0, schedule.total)  # Figure 5's early and late paths
+            for episode in range(cfg.eval.episodes):
+                ep = agent.eval_episode(eval_env, cfg.eval.noise, streams.evaluation, record)
+                eval_log.write(
+                    (round_, schedule.phase(round_), episode, ep.steps, int(ep.success), ep.ret)
+                )
+                if record:
+                    path_log.write_many(
+                        (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
+                    )
+                eval_rows.append((round_, ep.steps))
+
+        evaluate(0)
+        for round_ in range(1, schedule.total + 1):
+            phase = schedule.phase(round_)
+            reasons_before = agent.reason_counts.copy()
+            ep = agent.train_episode(
+                train_env,
+                teacher if phase == 1 else None,
+                cfg.policy.epsilon,
+                streams.policy,
+                k=round_ - 1,
+            )
+            reasons = agent.reason_counts - reasons_before
+            train_log.write(
+                (
+                    round_,
+                    phase,
+                    ep.steps,
+                    int(ep.success),
+                    ep.ret,
+                    agent.n,
+                    int(reasons[1:].sum()),
+                    *(int(c) for c in reasons[1:]),
+                    int(reasons.sum()),
+                    round(time.perf_counter() - start, 6),
+                )
+            )
+            if round_ in eval_rounds:
+                evaluate(round_)
+            bar.set_postfix(phase=phase, steps=ep.steps, points=agent.n)
+            bar.update()
+    bar.close()
+
+    save_agent(agent, out_dir)
+    summary = {
+        "agent": cfg.agent.name,
+        "rounds": schedule.total,
+        "seed": cfg.seed,
+        "final_steps": final_steps(*zip(*eval_rows, strict=True)),
+        "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x),
+        "training_points": agent.n,
+        "fallbacks": agent.fallbacks,
+        "predictions": int(agent.reason_counts.sum()),
+        "q_bounds": list(agent.q_bounds),
+        "wall_s": time.perf_counter() - start,
+    }
+    return summary
