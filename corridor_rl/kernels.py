@@ -2,10 +2,11 @@
 and 2, the neighbour index and the episode loops, as numba kernels.
 
 Read it in this order: the bundles (what travels between Python and the kernels), the simulator
-and the action module (docs/design.md §1-2), HEDGER (section 3: `predict_actions` is Algorithm
-1, `learn` is Algorithm 2, each step numbered as in the spec), then the episode loops, then
-continuous actions (section 6.1: the maximiser with Brent's method, `learn_u`, their loops), then
-the machinery behind them (the neighbour index, the binned sums, the 5×5 linear algebra).
+and the action module (docs/design.md §1-2), HEDGER (§3: `predict_actions` is Algorithm 1,
+`learn` is Algorithm 2, each step numbered as in the design), continuous actions (§6.1: the
+maximiser with Brent's method, `learn_u`), then the episode loops, one body for both kinds of
+action, then the machinery behind them (the neighbour index, the binned sums, the 5×5 linear
+algebra).
 
 Every compiled function lives in this one file, on purpose: numba's on-disk cache checks only
 the file that holds a function, so a kernel that called into another module would keep running
@@ -19,7 +20,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 TWO_PI = 2.0 * math.pi
 FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading
@@ -28,6 +30,7 @@ P = 5  # regression parameters: 4 inputs + intercept
 NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
 CHUNK = 16  # points per chunk of a grid bucket's chain
 SUBDIV = 3  # grid cells per radius D along each coordinate
+JIT = {"cache": True, "error_model": "numpy"}  # every kernel's options
 
 
 # == The bundles ================================================================================
@@ -134,18 +137,27 @@ class Candidates(NamedTuple):
     part: np.ndarray
 
 
-class Batch(NamedTuple):
-    """Predictions at one state for a set of action inputs, with what they were made from: the
-    candidates (to list any query's neighbours), the training-set size and the Q bounds (so a
-    later step can tell whether the batch still holds)."""
+class Stamp(NamedTuple):
+    """What a prediction was made on: the training-set size, the Q bounds and the state, so a
+    later step can tell whether it still holds (`_holds`)."""
 
-    q: np.ndarray
-    reasons: np.ndarray
-    cands: Candidates
     n: int
     q_min: float
     q_max: float
     state: tuple[float, float, float]
+
+
+NEVER = Stamp(-1, 0.0, 0.0, (math.nan, math.nan, math.nan))  # holds for no prediction
+
+
+class Batch(NamedTuple):
+    """Predictions at one state for a set of action inputs, with the candidates they were made
+    from (to list any query's neighbours) and their stamp."""
+
+    q: np.ndarray
+    reasons: np.ndarray
+    cands: Candidates
+    made: Stamp
 
 
 class Bins(NamedTuple):
@@ -160,14 +172,11 @@ class Bins(NamedTuple):
 
 class Scope(NamedTuple):
     """Continuous actions: one state's candidates and bins, to predict any action there, with
-    the set size and Q bounds they were made on (so `learn_u` can tell whether they hold)."""
+    their stamp (so `learn_u` can tell whether they still hold)."""
 
     cands: Candidates
     bins: Bins
-    n: int
-    q_min: float
-    q_max: float
-    state: tuple[float, float, float]
+    made: Stamp
 
 
 class Best(NamedTuple):
@@ -328,7 +337,7 @@ def predict_actions(model, state, xs):
         cands = _neighbours_only(cands, xs[0], params.radius2)
     q = np.empty(xs.shape[0])
     reasons = np.empty(xs.shape[0], dtype=np.int64)
-    work = (np.empty((5, P, P)), np.empty((2, NS)))  # _lwr's scratch: matrices, sums
+    work = _scratch()
     bounds = (q_min, q_max)
     if index.use_grid:
         bins = _binned(cands, params)
@@ -341,7 +350,7 @@ def predict_actions(model, state, xs):
             own = brute_candidates(store, state, xs[j], params.radius2)
             q[j], reasons[j] = _lwr(own, _binned(own, params), state, a, xs[j], params, bounds,
                                     work)  # fmt: skip
-    return Batch(q, reasons, cands, n, q_min, q_max, state)
+    return Batch(q, reasons, cands, Stamp(n, q_min, q_max, state))
 
 
 @njit(cache=True, error_model="numpy")
@@ -391,8 +400,7 @@ def learn(model, transition, batch):
     state, action, reward, next_state, terminal = transition
     xa = params.action_inputs[action]
     # Step 1: the reward range, before any prediction (it sets the bounds of steps 2 and 3).
-    store.rewards[0] = min(store.rewards[0], reward)
-    store.rewards[1] = max(store.rewards[1], reward)
+    _see_reward(store, reward)
     # Step 2: q' = max_a' Q(s', a'), or 0 at a terminal state.
     q_next = 0.0
     if not terminal:
@@ -407,14 +415,44 @@ def learn(model, transition, batch):
         own = predict_actions(model, state, params.action_inputs[action : action + 1])
         q_t, reason, ids, w = _one_of(own, 0, xa, params)
     store.reason_counts[reason] += 1
-    # Step 4: q_new = q_t + α(r + γq' − q_t); append (x, q_new) to S.
+    _update(model, (state[0], state[1], state[2], xa), reward, q_next, q_t, ids, w)
+    return q_t, reason, ids, w
+
+
+@njit(cache=True, error_model="numpy")
+def _see_reward(store, reward):
+    """Step 1 of Algorithm 2: the reward range seen so far (both ends start at 0)."""
+    store.rewards[0] = min(store.rewards[0], reward)
+    store.rewards[1] = max(store.rewards[1], reward)
+
+
+@njit(cache=True, error_model="numpy")
+def _update(model, x, reward, q_next, q_t, ids, w):
+    """Steps 4 and 5 of Algorithm 2 at x = (s, a), after q' and (q_t, K, w) are known."""
+    store, _, params = model
+    # Step 4: q_new = q_t + α(r + γq' − q_t); (x, q_new) joins S below, after step 5.
     q_new = q_t + params.alpha * (reward + params.gamma * q_next - q_t)
     # Step 5: pull each neighbour towards q_new by its own weight (none if q_t fell back).
     for j in range(ids.shape[0]):
         i = ids[j]
         store.values[i] += params.alpha * w[j] * (q_new - store.values[i])
-    append_point(model, (state[0], state[1], state[2], xa), q_new)
-    return q_t, reason, ids, w
+    append_point(model, x, q_new)
+
+
+@njit(cache=True, error_model="numpy")
+def _holds(made, model, state):
+    """Whether a prediction stamped `made` was made at `state` on the current set and bounds."""
+    store, _, params = model
+    q_min, q_max = q_bounds(store, params)
+    return (made.n == store.size[0] and made.q_min == q_min and made.q_max == q_max
+            and made.state[0] == state[0] and made.state[1] == state[1]
+            and made.state[2] == state[2])  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _scratch():
+    """`_lwr`'s scratch space: five P×P matrices and two rows of bin sums."""
+    return np.empty((5, P, P)), np.empty((2, NS))
 
 
 @njit(cache=True, error_model="numpy")
@@ -430,19 +468,15 @@ def _one_of(batch, j, xa, params):
 @njit(cache=True, error_model="numpy")
 def _batch_holds(batch, model, state):
     """Whether `batch` was made at `state`, for every action, on the current set and bounds."""
-    store, _, params = model
-    q_min, q_max = q_bounds(store, params)
-    return (batch.n == store.size[0] and batch.q.shape[0] == params.action_inputs.shape[0]
-            and batch.q_min == q_min and batch.q_max == q_max and batch.state[0] == state[0]
-            and batch.state[1] == state[1] and batch.state[2] == state[2])  # fmt: skip
+    params = model.params
+    return batch.q.shape[0] == params.action_inputs.shape[0] and _holds(batch.made, model, state)
 
 
 @njit(cache=True, error_model="numpy")
 def no_batch():
     """A batch that never holds: `learn` then predicts q_t itself."""
     empty = Candidates(np.empty(0, dtype=np.int64), np.empty((0, 4)), np.empty(0), np.empty(0))
-    return Batch(np.empty(0), np.empty(0, dtype=np.int64), empty, -1, 0.0, 0.0,
-                 (math.nan, math.nan, math.nan))  # fmt: skip
+    return Batch(np.empty(0), np.empty(0, dtype=np.int64), empty, NEVER)
 
 
 @njit(cache=True, error_model="numpy")
@@ -521,81 +555,6 @@ def weight(part, da, h2):
     """Step 4's weight exp(−‖x_i − x‖²/h²), factored as exp(−part/h²)·exp(−da²/h²) so that
     points sharing a state part share its factor across actions (see `_binned`)."""
     return state_factor(part, h2) * action_factor(da, h2)
-
-
-# == The episode loops ==========================================================================
-# One training or evaluation episode of the experiment (docs/design.md §2 and 4) for HEDGER, as
-# experiment.py's Python loops do it for any agent, drawing the same random numbers in the same
-# order, so both give the same bytes. The caller resets the environment (which draws the start
-# heading) and, for training, reserves room for task.max_steps new points.
-
-
-@njit(cache=True, error_model="numpy")
-def _step(pose, action, task):
-    """The environment's step: (pose', reward, terminated, bumped)."""
-    x, y, heading, bumped = move(pose[0], pose[1], pose[2], action, task.geometry)
-    terminated = (not bumped) and y >= task.geometry.length - task.geometry.reward_depth
-    reward = task.goal_reward if terminated else 0.0
-    return (x, y, heading), reward, terminated
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _record(poses, i, pose):
-    if poses.shape[0] > 0:  # an empty buffer: the caller keeps no path
-        poses[i, 0] = pose[0]
-        poses[i, 1] = pose[1]
-        poses[i, 2] = pose[2]
-
-
-@njit(cache=True, error_model="numpy")
-def train_episode(model, task, pose, rng, supplied, epsilon):
-    """One training round from `pose`: supplied or ε-greedy control with bump avoidance; HEDGER
-    learns from every transition. Returns (steps, terminated, return)."""
-    geometry = task.geometry
-    params = model.params
-    obs = observe3(pose[0], pose[1], pose[2], geometry)
-    ret = 0.0
-    steps = 0
-    while True:
-        if supplied:
-            action = supplied_action(pose[2], geometry, rng)
-            batch = no_batch()
-        else:
-            batch = predict_actions(model, obs, params.action_inputs)
-            action = epsilon_greedy_action(batch.q, epsilon, rng)
-        action = avoid_bump(action, pose, geometry, rng)  # the action actually taken
-        pose, reward, terminated = _step(pose, action, task)
-        next_obs = observe3(pose[0], pose[1], pose[2], geometry)
-        learn(model, (obs, action, reward, next_obs, terminated), batch)
-        ret += reward
-        steps += 1
-        obs = next_obs
-        if terminated or steps >= task.max_steps:
-            return steps, terminated, ret
-
-
-@njit(cache=True, error_model="numpy")
-def eval_episode(model, task, pose, rng, noise, poses):
-    """One evaluation episode from `pose`: greedy with action noise, bump avoidance, nothing
-    learned. Fills poses[0..steps] and returns (steps, terminated, return)."""
-    geometry = task.geometry
-    action_inputs = model.params.action_inputs
-    _record(poses, 0, pose)
-    ret = 0.0
-    steps = 0
-    while True:
-        if rng.random() < noise:
-            action = rng.integers(0, geometry.n_actions)
-        else:
-            obs = observe3(pose[0], pose[1], pose[2], geometry)
-            action = greedy_action(predict_actions(model, obs, action_inputs).q, rng)
-        action = avoid_bump(action, pose, geometry, rng)
-        pose, reward, terminated = _step(pose, action, task)
-        ret += reward
-        steps += 1
-        _record(poses, steps, pose)
-        if terminated or steps >= task.max_steps:
-            return steps, terminated, ret
 
 
 # == Continuous actions (docs/design.md §6.1) ===============================================
@@ -683,7 +642,7 @@ def make_scope(model, state):
     q_min, q_max = q_bounds(store, params)
     cands = state_candidates(store, index, state, params.radius2)
     bins = _binned(cands, params)
-    return Scope(cands, bins, store.size[0], q_min, q_max, state)
+    return Scope(cands, bins, Stamp(store.size[0], q_min, q_max, state))
 
 
 @njit(cache=True, error_model="numpy")
@@ -692,7 +651,7 @@ def no_scope():
     b = no_batch()
     bins = Bins(np.empty((0, NS)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
                 np.empty(0, dtype=np.int64), 0)  # fmt: skip
-    return Scope(b.cands, bins, -1, 0.0, 0.0, b.state)
+    return Scope(b.cands, bins, NEVER)
 
 
 @njit(cache=True, error_model="numpy")
@@ -701,12 +660,12 @@ def predict_in(model, scope, xa, work):
     scope's candidates and bins; brute force scans every point for this query, as
     `predict_actions` does, so both give the same bits."""
     store, index, params = model
-    bounds = (scope.q_min, scope.q_max)
+    bounds = (scope.made.q_min, scope.made.q_max)
     a = _group(xa, params)
     if index.use_grid:
-        return _lwr(scope.cands, scope.bins, scope.state, a, xa, params, bounds, work)
-    own = brute_candidates(store, scope.state, xa, params.radius2)
-    return _lwr(own, _binned(own, params), scope.state, a, xa, params, bounds, work)
+        return _lwr(scope.cands, scope.bins, scope.made.state, a, xa, params, bounds, work)
+    own = brute_candidates(store, scope.made.state, xa, params.radius2)
+    return _lwr(own, _binned(own, params), scope.made.state, a, xa, params, bounds, work)
 
 
 @njit(cache=True, error_model="numpy")
@@ -719,7 +678,7 @@ def maximise(model, state):
     params = model.params
     lattice, n = params.lattice_u, params.lattice_u.shape[0]
     scope = make_scope(model, state)
-    work = (np.empty((5, P, P)), np.empty((2, NS)))
+    work = _scratch()
     lq = np.empty(n)
     lr = np.empty(n, dtype=np.int64)
     best = -1
@@ -827,8 +786,7 @@ def learn_u(model, transition, scope):
     state, u, reward, next_state, terminal = transition
     xa = action_input(u)
     # Step 1: the reward range, before any prediction.
-    store.rewards[0] = min(store.rewards[0], reward)
-    store.rewards[1] = max(store.rewards[1], reward)
+    _see_reward(store, reward)
     # Step 2: q' from the maximiser at s', or 0 at a terminal state.
     q_next = 0.0
     if not terminal:
@@ -837,33 +795,16 @@ def learn_u(model, transition, scope):
         for r in after.lattice_reasons:
             store.reason_counts[r] += 1
     # Step 3: (q_t, K, w) = predict(s, a), reusing the policy's scope when it still holds.
-    q_min, q_max = q_bounds(store, params)
-    if not (scope.n == store.size[0] and scope.q_min == q_min and scope.q_max == q_max
-            and scope.state[0] == state[0] and scope.state[1] == state[1]
-            and scope.state[2] == state[2]):  # fmt: skip
+    if not _holds(scope.made, model, state):
         scope = make_scope(model, state)
-    work = (np.empty((5, P, P)), np.empty((2, NS)))
+    work = _scratch()
     q_t, reason = predict_in(model, scope, xa, work)
     store.reason_counts[reason] += 1
     ids, w = np.empty(0, dtype=np.int64), np.empty(0)
     if reason == OK:
         ids, w = neighbours_and_weights(scope.cands, xa, params)
-    # Steps 4 and 5, as in `learn`.
-    q_new = q_t + params.alpha * (reward + params.gamma * q_next - q_t)
-    for j in range(ids.shape[0]):
-        i = ids[j]
-        store.values[i] += params.alpha * w[j] * (q_new - store.values[i])
-    append_point(model, (state[0], state[1], state[2], xa), q_new)
+    _update(model, (state[0], state[1], state[2], xa), reward, q_next, q_t, ids, w)
     return q_t, reason, ids, w
-
-
-@njit(cache=True, error_model="numpy")
-def _step_u(pose, u, task):
-    """The continuous environment's step: (pose', reward, terminated)."""
-    x, y, heading, bumped = move_u(pose[0], pose[1], pose[2], u, task.geometry)
-    terminated = (not bumped) and y >= task.geometry.length - task.geometry.reward_depth
-    reward = task.goal_reward if terminated else 0.0
-    return (x, y, heading), reward, terminated
 
 
 @njit(cache=True, error_model="numpy")
@@ -876,26 +817,34 @@ def greedy_u(model, obs, rng):
     return random_u(rng), best.scope
 
 
+# == The episode loops ==========================================================================
+# One training or evaluation episode of the experiment (docs/design.md §2 and §4) for HEDGER, one
+# body each for discrete actions and real u. What differs between the two is chosen when numba
+# compiles the loop, by the type of its last argument `kind` (DISCRETE, an int, or CONTINUOUS, a
+# float): each `_`-helper below is overloaded per kind, so the loop reads once and runs as fast
+# as two hand-written loops. The agents' Python loop (learn/agent.py) draws the same random
+# numbers in the same order, so both give the same bytes. The caller resets the environment
+# (which draws the start heading) and, for training, reserves room for task.max_steps points.
+
+DISCRETE = 0  # `kind` of a discrete episode: actions are indices 0..n_actions-1
+CONTINUOUS = 0.0  # `kind` of a continuous one: actions are real u in [-1, 1]
+
+
 @njit(cache=True, error_model="numpy")
-def train_episode_u(model, task, pose, rng, supplied, epsilon):
-    """`train_episode` with real actions: supplied, or ε-greedy on the maximiser; bump
-    avoidance; HEDGER learns from the u actually taken. Returns (steps, terminated, return)."""
+def train_episode(model, task, pose, rng, supplied, epsilon, kind):
+    """One training round from `pose`: supplied or ε-greedy control with bump avoidance; HEDGER
+    learns from every transition. Returns (steps, terminated, return)."""
     geometry = task.geometry
     obs = observe3(pose[0], pose[1], pose[2], geometry)
     ret = 0.0
     steps = 0
     while True:
-        scope = no_scope()
-        if supplied:
-            u = supplied_u(pose[2], rng)
-        elif rng.random() < epsilon:
-            u = random_u(rng)
-        else:
-            u, scope = greedy_u(model, obs, rng)
-        u = avoid_bump_u(u, pose, geometry, rng)  # the action actually taken
-        pose, reward, terminated = _step_u(pose, u, task)
+        # `made`: what the choice predicted at obs (a batch or a scope), reused for q_t.
+        action, made = _choose(kind, model, obs, pose, geometry, rng, supplied, epsilon)
+        action = _avoid(kind, action, pose, geometry, rng)  # the action actually taken
+        pose, reward, terminated = _step(kind, pose, action, task)
         next_obs = observe3(pose[0], pose[1], pose[2], geometry)
-        learn_u(model, (obs, u, reward, next_obs, terminated), scope)
+        _learn(kind, model, (obs, action, reward, next_obs, terminated), made)
         ret += reward
         steps += 1
         obs = next_obs
@@ -904,25 +853,140 @@ def train_episode_u(model, task, pose, rng, supplied, epsilon):
 
 
 @njit(cache=True, error_model="numpy")
-def eval_episode_u(model, task, pose, rng, noise, poses):
-    """`eval_episode` with real actions: the maximiser's u, or with probability `noise` a
-    uniform u; bump avoidance; nothing learned."""
+def eval_episode(model, task, pose, rng, noise, poses, kind):
+    """One evaluation episode from `pose`: greedy with action noise, bump avoidance, nothing
+    learned. Fills poses[0..steps] (an empty buffer keeps no path) and returns (steps,
+    terminated, return)."""
     geometry = task.geometry
     _record(poses, 0, pose)
     ret = 0.0
     steps = 0
     while True:
         if rng.random() < noise:
-            u = random_u(rng)
+            action = _random(kind, geometry, rng)
         else:
-            u, _ = greedy_u(model, observe3(pose[0], pose[1], pose[2], geometry), rng)
-        u = avoid_bump_u(u, pose, geometry, rng)
-        pose, reward, terminated = _step_u(pose, u, task)
+            action = _greedy(kind, model, observe3(pose[0], pose[1], pose[2], geometry), rng)
+        action = _avoid(kind, action, pose, geometry, rng)
+        pose, reward, terminated = _step(kind, pose, action, task)
         ret += reward
         steps += 1
         _record(poses, steps, pose)
         if terminated or steps >= task.max_steps:
             return steps, terminated, ret
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record(poses, i, pose):
+    if poses.shape[0] > 0:
+        poses[i, 0] = pose[0]
+        poses[i, 1] = pose[1]
+        poses[i, 2] = pose[2]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _outcome(moved, task):
+    """A move's result as the environment reports it: (pose', reward, terminated)."""
+    x, y, heading, bumped = moved
+    terminated = (not bumped) and y >= task.geometry.length - task.geometry.reward_depth
+    reward = task.goal_reward if terminated else 0.0
+    return (x, y, heading), reward, terminated
+
+
+# The steps that differ by kind. Each stub is what Python would see; numba compiles the
+# overload's implementation for the kind at hand.
+def _choose(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+    """(action, what was predicted at obs): supplied control, or ε-greedy on HEDGER."""
+
+
+def _random(kind, geometry, rng):
+    """A uniformly random action (evaluation noise)."""
+
+
+def _greedy(kind, model, obs, rng):
+    """HEDGER's greedy action at obs."""
+
+
+def _avoid(kind, action, pose, geometry, rng):
+    """Bump avoidance."""
+
+
+def _step(kind, pose, action, task):
+    """The environment's step: (pose', reward, terminated)."""
+
+
+def _learn(kind, model, transition, made):
+    """Algorithm 2 on the transition, reusing `made` for q_t when it holds."""
+
+
+def _discrete(kind) -> bool:
+    if isinstance(kind, types.Integer):
+        return True
+    if isinstance(kind, types.Float):
+        return False
+    raise TypeError(f"episode kind must be DISCRETE (int) or CONTINUOUS (float), not {kind}")
+
+
+@overload(_choose, jit_options=JIT)
+def _choose_kind(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+    if _discrete(kind):
+
+        def discrete(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+            if supplied:
+                return supplied_action(pose[2], geometry, rng), no_batch()
+            batch = predict_actions(model, obs, model.params.action_inputs)
+            return epsilon_greedy_action(batch.q, epsilon, rng), batch
+
+        return discrete
+
+    def continuous(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+        if supplied:
+            return supplied_u(pose[2], rng), no_scope()
+        if rng.random() < epsilon:
+            return random_u(rng), no_scope()
+        return greedy_u(model, obs, rng)
+
+    return continuous
+
+
+@overload(_random, jit_options=JIT)
+def _random_kind(kind, geometry, rng):
+    if _discrete(kind):
+        return lambda kind, geometry, rng: rng.integers(0, geometry.n_actions)
+    return lambda kind, geometry, rng: random_u(rng)
+
+
+@overload(_greedy, jit_options=JIT)
+def _greedy_kind(kind, model, obs, rng):
+    if _discrete(kind):
+        return lambda kind, model, obs, rng: greedy_action(
+            predict_actions(model, obs, model.params.action_inputs).q, rng
+        )
+    return lambda kind, model, obs, rng: greedy_u(model, obs, rng)[0]
+
+
+@overload(_avoid, jit_options=JIT)
+def _avoid_kind(kind, action, pose, geometry, rng):
+    if _discrete(kind):
+        return lambda kind, action, pose, geometry, rng: avoid_bump(action, pose, geometry, rng)
+    return lambda kind, action, pose, geometry, rng: avoid_bump_u(action, pose, geometry, rng)
+
+
+@overload(_step, jit_options=JIT)
+def _step_kind(kind, pose, action, task):
+    if _discrete(kind):
+        return lambda kind, pose, action, task: _outcome(
+            move(pose[0], pose[1], pose[2], action, task.geometry), task
+        )
+    return lambda kind, pose, action, task: _outcome(
+        move_u(pose[0], pose[1], pose[2], action, task.geometry), task
+    )
+
+
+@overload(_learn, jit_options=JIT)
+def _learn_kind(kind, model, transition, made):
+    if _discrete(kind):
+        return lambda kind, model, transition, made: learn(model, transition, made)
+    return lambda kind, model, transition, made: learn_u(model, transition, made)
 
 
 # == The neighbour index (see neighbors.py) =====================================================

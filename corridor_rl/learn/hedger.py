@@ -52,6 +52,7 @@ class Hedger(ValueAgent):
         self.config = config
         self.n_actions = n_actions
         self.continuous = actions == "continuous"
+        self.kind = kernels.CONTINUOUS if self.continuous else kernels.DISCRETE  # for the loops
         if self.continuous:
             # docs/design.md §6.1: the lattice u_i, ascending; inputs a = (u+1)/2, evenly spaced.
             self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
@@ -233,20 +234,19 @@ class Hedger(ValueAgent):
             return super().train_episode(env, teacher, epsilon, rng, k)
         _, info = env.reset()  # the start heading comes from the environment's own generator
         self.reserve(env.max_steps)  # the kernel appends one point per step
-        loop = kernels.train_episode_u if self.continuous else kernels.train_episode
         with held():  # a Ctrl-C waits for the episode's end (see signals.py)
-            steps, terminated, ret = loop(
-                self.model, env.task, info["pose"], rng, teacher is not None, float(epsilon)
-            )
+            steps, terminated, ret = kernels.train_episode(
+                self.model, env.task, info["pose"], rng, teacher is not None, float(epsilon),
+                self.kind,
+            )  # fmt: skip
         return Episode(int(steps), bool(terminated), float(ret))
 
     def eval_episode(self, env, noise, rng, record) -> Episode:
         _, info = env.reset()
         buffer = np.empty((env.max_steps + 1 if record else 0, 3))
-        loop = kernels.eval_episode_u if self.continuous else kernels.eval_episode
         with held():
-            steps, terminated, ret = loop(
-                self.model, env.task, info["pose"], rng, float(noise), buffer
+            steps, terminated, ret = kernels.eval_episode(
+                self.model, env.task, info["pose"], rng, float(noise), buffer, self.kind
             )
         poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
         return Episode(int(steps), bool(terminated), float(ret), poses)
