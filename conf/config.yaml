@@ -15,6 +15,9 @@ hydra:
     # Checks every job's config and run directory before Hydra writes anything.
     preflight:
       _target_: corridor_rl.run.app.Preflight
+    # Ends a run with one line (final steps, where it is, how to plot it), a sweep with a table.
+    closing:
+      _target_: corridor_rl.cli.closing.ClosingReport
   job:
     name: train
     chdir: false
