@@ -33,6 +33,7 @@ import tune  # noqa: E402
 
 from corridor_rl.report import analysis as an
 from corridor_rl.report import figures as pl
+from corridor_rl.report import tables as tb
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "outputs" / "study"
@@ -113,88 +114,16 @@ def groups_of(sweep: Sweep) -> list[an.Group]:
     return groups
 
 
-# -- naming groups ----------------------------------------------------------------------------
-def arm_name(group: an.Group) -> str:
-    """A reader's name for a group: what it is, not which keys differ."""
-    c = group.config
-    kind = c.agent.name
-    if kind == "controller":
-        return {"supplied": "supplied controller", "scripted": "scripted controller"}[
-            c.agent.controller
-        ]
-    if kind == "tabular":
-        a = c.agent
-        return f"tabular Q ({a.bins_d}×{a.bins_w}×{a.bins_theta} bins)"
-    s = c.schedule
-    teacher = "" if c.teacher.name == "supplied" else f", teacher {c.teacher.name}"
-    return f"HEDGER {s.phase1_rounds}/{s.phase2_rounds}{teacher}"
-
-
-def ablation_name(group: an.Group) -> str:
-    a = group.config.agent
-    return f"hull {'on' if a.ivh else 'off'}, bounds {'on' if a.q_bounds else 'off'}"
-
-
-# -- tables -----------------------------------------------------------------------------------
-def fmt(value: float, digits: int = 1) -> str:
-    return "never" if not math.isfinite(value) else f"{value:.{digits}f}"
-
-
-def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.DataFrame]:
-    """The study's table: one row per group, steps as raw numbers and ratios to the optimum."""
-    summary = an.summarize(groups)
-    summary.insert(0, "arm", names)
-    lines = [
-        "| arm | seeds | final steps, mean [95% CI] | IQM [95% CI] | median × optimum "
-        "| worst seed × optimum | first round ≤ 1.5× optimum (median) "
-        "| seeds reaching the goal in every evaluation of the second half |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for row in summary.to_dict("records"):
-        lines.append(
-            f"| {row['arm']} | {row['seeds']} | {row['final_steps']:.1f} "
-            f"[{fmt(row['final_steps_low'])}, {fmt(row['final_steps_high'])}] "
-            f"| {row['final_steps_iqm']:.1f} [{fmt(row['final_steps_iqm_low'])}, "
-            f"{fmt(row['final_steps_iqm_high'])}] | {row['median_ratio']:.2f} "
-            f"| {row['worst_ratio']:.2f} | {fmt(row['round_within_1.5x'], 0)} "
-            f"({row['seeds_within_1.5x']} seeds) | {row['seeds_goal_late']} of {row['seeds']} |"
-        )
-    return "\n".join(lines), summary
-
-
-def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
-    x, y = an.group_final_steps(a), an.group_final_steps(b)
-    p = an.probability_of_improvement(x, y)
-    low, high = an.improvement_ci(x, y)
-    return (
-        f"P({name_a} needs fewer final steps than {name_b}) = {p:.2f} "
-        f"[{fmt(low, 2)}, {fmt(high, 2)}]"
-    )
-
-
-def curves_figure(groups: list[an.Group], names: list[str], path: Path, title: str) -> Path:
-    curves = {name: an.learning_curve(g) for g, name in zip(groups, names, strict=True)}
-    ax = pl.plot_steps_to_goal(
-        curves,
-        optimal_steps=groups[0].optimal_steps,
-        phase_switch=sorted(
-            {g.config.schedule.phase1_rounds for g in groups if g.config.schedule.phase1_rounds}
-        ),
-        cutoff=groups[0].config.env.max_steps,
-        episodes=groups[0].config.eval.episodes,
-    )
-    ax.set_title(title)
-    return pl.save(ax.figure, path)
-
-
 # -- sections ---------------------------------------------------------------------------------
 def section_ablation(groups) -> str:
-    names = [ablation_name(g) for g in groups]
-    table, summary = results_table(groups, names)
+    names = [tb.ablation_name(g) for g in groups]
+    table, summary = tb.results_table(groups, names)
     by = dict(zip(names, groups, strict=True))
     on = by["hull on, bounds on"]
-    lines = [improvement_line(on, by[n], "hull on, bounds on", n) for n in names if by[n] is not on]
-    late = {n: late_success(g) for n, g in by.items()}
+    lines = [
+        tb.improvement_line(on, by[n], "hull on, bounds on", n) for n in names if by[n] is not on
+    ]
+    late = {n: tb.late_success(g) for n, g in by.items()}
     return f"""## 1. Safe approximation works
 
 `{SWEEP["ablation"].command}` then `{SWEEP["ablation"].plot_command}`: the independent variable hull
@@ -219,20 +148,15 @@ improvement between the two hull-on arms is the last line above.
 """
 
 
-def late_success(group: an.Group, after: int = 40) -> float:
-    episodes = pd.concat([r.eval[r.eval["round"] > after] for r in group.runs])
-    return float(episodes["success"].mean())
-
-
 def section_phases(groups) -> str:
-    names = [arm_name(g) for g in groups]
-    table, summary = results_table(groups, names)
+    names = [tb.arm_name(g) for g in groups]
+    table, summary = tb.results_table(groups, names)
     by = dict(zip(names, groups, strict=True))
     scratch = by["HEDGER 0/80"]
     lines = [
-        improvement_line(by[n], scratch, n, "HEDGER 0/80") for n in names if n != "HEDGER 0/80"
+        tb.improvement_line(by[n], scratch, n, "HEDGER 0/80") for n in names if n != "HEDGER 0/80"
     ]
-    curves_figure(groups, names, FIGURES / "phases_curves.png", "Phase splits, 80 rounds in all")
+    tb.curves_figure(groups, names, FIGURES / "phases_curves.png", "Phase splits, 80 rounds in all")
     return f"""## 2. Two-phase learning
 
 `{SWEEP["phases"].command}` then `{SWEEP["phases"].plot_command}`:
@@ -249,7 +173,7 @@ wanders for most of them).
 Watching the supplied controller is what gets the learner to the goal at all within 80 rounds:
 from scratch (0/80) the seeds are still cut off at the step limit late in training. Ten rounds
 of supplied control are not enough for every seed; 30 (the report's) and 50 end alike: {
-        improvement_line(by["HEDGER 30/50"], by["HEDGER 50/30"], "30/50", "50/30")
+        tb.improvement_line(by["HEDGER 30/50"], by["HEDGER 50/30"], "30/50", "50/30")
     }.
 """
 
@@ -259,20 +183,25 @@ def section_baselines(report, tuned, controllers, tabular) -> str:
     names = [
         "HEDGER, report settings (seeds 0-19)",
         "HEDGER, tuned (seeds 20-39)",
-        *[arm_name(g) for g in controllers],
-        *[arm_name(g) for g in tabular],
+        *[tb.arm_name(g) for g in controllers],
+        *[tb.arm_name(g) for g in tabular],
     ]
-    table, summary = results_table(groups, names)
+    table, summary = tb.results_table(groups, names)
     supplied = next(g for g in controllers if g.config.agent.controller == "supplied")
     lines = [
-        improvement_line(report, supplied, "HEDGER report", "supplied controller"),
-        improvement_line(tuned, supplied, "HEDGER tuned", "supplied controller"),
-        improvement_line(tuned, report, "HEDGER tuned", "HEDGER report"),
-        *[improvement_line(report, t, "HEDGER report", arm_name(t)) for t in tabular],
+        tb.improvement_line(report, supplied, "HEDGER report", "supplied controller"),
+        tb.improvement_line(tuned, supplied, "HEDGER tuned", "supplied controller"),
+        tb.improvement_line(tuned, report, "HEDGER tuned", "HEDGER report"),
+        *[tb.improvement_line(report, t, "HEDGER report", tb.arm_name(t)) for t in tabular],
     ]
-    curves_figure(
+    tb.curves_figure(
         [report, tuned, *tabular, supplied],
-        ["HEDGER report", "HEDGER tuned", *[arm_name(t) for t in tabular], "supplied controller"],
+        [
+            "HEDGER report",
+            "HEDGER tuned",
+            *[tb.arm_name(t) for t in tabular],
+            "supplied controller",
+        ],
         FIGURES / "baselines_curves.png",
         "Learners and the supplied controller, same evaluation",
     )
@@ -311,8 +240,8 @@ def headline(report, tuned, controllers, tabular) -> str:
     arms = [
         ("HEDGER, the report's settings", report),
         ("HEDGER, tuned (`+experiment=tuned`, unseen seeds 20-39)", tuned),
-        *[(f"{arm_name(g)} alone (`agent=controller`)", g) for g in controllers],
-        (f"{arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular),
+        *[(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in controllers],
+        (f"{tb.arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular),
     ]
     lines = [
         "| arm (20 seeds each) | median × optimum | mean × optimum [95% CI] | IQM × optimum |",
@@ -349,7 +278,7 @@ def section_teachers(groups, controllers) -> str:
         "demos": "demonstrations (the scripted controller with noise 0.2, not a person)",
     }
     order = [t for t in names if t in by]
-    table, summary = results_table([by[t] for t in order], [names[t] for t in order])
+    table, summary = tb.results_table([by[t] for t in order], [names[t] for t in order])
     own = {c.config.agent.controller: float(an.group_final_steps(c).mean()) for c in controllers}
     demo_file = by["demos"].config.teacher.path if "demos" in by else None
     if demo_file:
@@ -365,10 +294,10 @@ def section_teachers(groups, controllers) -> str:
             f"| {names[t]} | {mine:.1f} ({mine / optimum:.2f}) | "
             f"{np.median(final) / optimum:.2f} | {int((final < mine).sum())} of {len(final)} |"
         )
-    lines = [improvement_line(by[a], by[b], a, b) for a in order for b in order if a < b]
+    lines = [tb.improvement_line(by[a], by[b], a, b) for a in order for b in order if a < b]
     phase_one = {t: float(an.steps_table(by[t])[30].mean()) for t in order}
     title = "Phase one's teacher, the report's settings"
-    curves_figure([by[t] for t in order], [names[t] for t in order],
+    tb.curves_figure([by[t] for t in order], [names[t] for t in order],
                   FIGURES / "teachers_curves.png", title)  # fmt: skip
     return f"""## 6. Teachers: does a better teacher make a better learner?
 
@@ -404,21 +333,16 @@ learner of the three; none of the learners comes close to the scripted controlle
 """
 
 
-def task_name(group: an.Group) -> str:
-    return {0: "no obstacles", 1: "pillar", 2: "slalom"}.get(
-        len(group.config.env.obstacles), f"{len(group.config.env.obstacles)} discs"
-    )
-
-
 def section_obstacles(groups) -> str:
     names = [
-        f"{task_name(g)}, {'tuned (α 0.5)' if g.config.agent.alpha == 0.5 else 'report settings'}"
+        f"{tb.task_name(g)}, "
+        + ("tuned (α 0.5)" if g.config.agent.alpha == 0.5 else "report settings")
         for g in groups
     ]
-    table, summary = results_table(groups, names)
+    table, summary = tb.results_table(groups, names)
     by = dict(zip(names, groups, strict=True))
     lines = [
-        improvement_line(
+        tb.improvement_line(
             by[f"{t}, tuned (α 0.5)"], by[f"{t}, report settings"], f"{t} tuned", f"{t} report"
         )  # fmt: skip
         for t in ("pillar", "slalom")
@@ -456,13 +380,13 @@ def section_continuous(groups) -> str:
         "discrete, report settings"
         for g in groups
     ]  # fmt: skip
-    table, summary = results_table(groups, names)
+    table, summary = tb.results_table(groups, names)
     by = dict(zip(names, groups, strict=True))
-    line = improvement_line(
+    line = tb.improvement_line(
         by["continuous, tuned (α 1.0)"], by["discrete, report settings"], "continuous tuned",
         "discrete report",
     )  # fmt: skip
-    curves_figure(groups, names, FIGURES / "continuous_curves.png",
+    tb.curves_figure(groups, names, FIGURES / "continuous_curves.png",
                   "Continuous actions (Brent's method) against discrete")  # fmt: skip
     return f"""## 8. Continuous actions
 

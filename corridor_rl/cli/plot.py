@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.common.checks import one_line
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -76,9 +77,7 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as ex:
-        raise an.PlotError(
-            f"{out}: cannot create the output directory ({an.one_line(ex)})"
-        ) from None
+        raise an.PlotError(f"{out}: cannot create the output directory ({one_line(ex)})") from None
 
     env = representative.config.env
     who = f"seed {representative.seed}" + (
@@ -116,7 +115,7 @@ def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]
             an.improvements(groups).to_csv(out / "improvement.csv", index=False)
             written.append(out / "improvement.csv")
     except OSError as ex:
-        raise an.PlotError(f"{out}: cannot write ({an.one_line(ex)})") from None
+        raise an.PlotError(f"{out}: cannot write ({one_line(ex)})") from None
     return written, an.markdown_table(summary)
 
 

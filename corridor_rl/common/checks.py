@@ -152,3 +152,8 @@ def field_type(schema, key) -> str | None:
 def first_line(text: str) -> str:
     lines = [s.strip() for s in str(text).strip().splitlines() if s.strip()]
     return lines[0] if lines else ""
+
+
+def one_line(ex: BaseException) -> str:
+    """An exception as one line for a message: its first line, or its type's name."""
+    return first_line(str(ex)) or type(ex).__name__

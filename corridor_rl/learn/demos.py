@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from corridor_rl.common.checks import one_line
 from corridor_rl.sim.config import EnvConfig
 from corridor_rl.sim.env import CorridorEnv
 
@@ -278,8 +279,3 @@ def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
 def fmt_pose(pose) -> str:
     x, y, h = (float(v) for v in pose)
     return f"(x={x:.6g}, y={y:.6g}, heading={math.degrees(h):.6g} deg)"
-
-
-def one_line(ex: BaseException) -> str:
-    lines = [s.strip() for s in str(ex).splitlines() if s.strip()]
-    return lines[0] if lines else type(ex).__name__

@@ -12,7 +12,6 @@ Every problem with the input is a `PlotError` whose message is one line naming t
 from __future__ import annotations
 
 import inspect
-import json
 import math
 import zipfile
 from dataclasses import dataclass
@@ -26,8 +25,9 @@ from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
 from corridor_rl import kernels
-from corridor_rl.common.checks import ConfigError, is_number
+from corridor_rl.common.checks import ConfigError, is_number, one_line
 from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
+from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
 from corridor_rl.sim.env import observe, optimal_steps
@@ -93,7 +93,7 @@ class Group:
 def find_run_dirs(root: Path) -> tuple[list[Path], list[Path]]:
     """(completed, incomplete) run directories at any depth under root: completed ones hold
     summary.json; incomplete ones (killed runs) have eval.csv but no summary.json."""
-    completed = sorted(p.parent for p in root.rglob("summary.json") if p.is_file())
+    completed = sorted(p.parent for p in root.rglob(files.SUMMARY) if p.is_file())
     done = set(completed)
     incomplete = sorted(
         p.parent for p in root.rglob("eval.csv") if p.is_file() and p.parent not in done
@@ -145,7 +145,7 @@ def load_run(path: Path) -> Run:
     if not config_path.is_file():
         raise RunError(path, "no .hydra/config.yaml, so not a run written by `corridor-rl train`")
     config, flat = read_config(config_path)
-    summary = read_summary(path / "summary.json", config)
+    summary = read_summary(path / files.SUMMARY, config)
     eval_df = read_eval(path / "eval.csv", config)
     read_paths(path / "paths.csv", eval_df)  # checked now, so a bad run is skipped up front
     if config.agent.name == "hedger":
@@ -168,11 +168,9 @@ def read_config(path: Path) -> tuple[TrainConfig, dict]:
 
 def read_summary(path: Path, config: TrainConfig) -> dict:
     try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as ex:
-        raise RunError(path, f"unreadable ({one_line(ex)})") from None
-    if not isinstance(summary, dict):
-        raise RunError(path, "not a JSON object")
+        summary = files.read_summary(path)
+    except files.RunFileError as ex:
+        raise RunError(path, str(ex)) from None
     if "optimal_steps" not in summary:  # older runs: the same number, from the config
         geometry = config.env.make().geometry
         summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y, config.env.start_x)
@@ -292,12 +290,12 @@ def flatten(tree: dict, prefix: str = "") -> dict:
     return out
 
 
-def format_value(value) -> str:
-    """As one would type it in a Hydra override."""
+def as_override(value) -> str:
+    """A config value as one would type it in a Hydra override."""
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, list | tuple):  # env.obstacles (grouped as tuples): [[150,400,50]]
-        return "[" + ",".join(f"{v:g}" if is_number(v) else format_value(v) for v in value) + "]"
+        return "[" + ",".join(f"{v:g}" if is_number(v) else as_override(v) for v in value) + "]"
     return str(value)
 
 
@@ -325,7 +323,7 @@ def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
     groups, warnings = [], []
     for config, members in zip(configs, by_config.values(), strict=True):
         if differing:
-            label = ", ".join(f"{k}={format_value(config.get(k, '(unset)'))}" for k in differing)
+            label = ", ".join(f"{k}={as_override(config.get(k, '(unset)'))}" for k in differing)
         else:
             label = "default"
         kept, seen = [], {}
@@ -617,8 +615,3 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
             value[i, j] = q.max()
             refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
     return QMap(x_edges, y_edges, value, refused, heading, q_default, unreachable)
-
-
-def one_line(ex: BaseException) -> str:
-    text = " ".join(str(ex).split())
-    return text or type(ex).__name__

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import signal
 import sys
 import threading
@@ -24,9 +23,10 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from corridor_rl.common.checks import ConfigError, config_error_from
 from corridor_rl.learn.teachers import check_teacher
+from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 from corridor_rl.run.experiment import run_experiment
-from corridor_rl.run.files import write_summary
+from corridor_rl.run.files import SUMMARY, write_summary
 from corridor_rl.run.job_failure import log_in_job
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
@@ -97,14 +97,14 @@ def hydra_files(run_dir: Path) -> dict[str, str]:
 
 def read_summary(run_dir: Path) -> dict | None:
     """The summary of the completed run in `run_dir`, or None when it holds none."""
-    summary_path = run_dir / "summary.json"
+    summary_path = run_dir / SUMMARY
     if not summary_path.exists():
         return None
     try:
-        summary = json.loads(summary_path.read_text())
-    except ValueError as ex:
-        raise RunDirError(f"{summary_path}: unreadable ({ex}); move it away to rerun") from None
-    if not isinstance(summary, dict) or not {"config", "hydra_files"} <= summary.keys():
+        summary = files.read_summary(summary_path)
+    except files.RunFileError as ex:
+        raise RunDirError(f"{summary_path}: {ex}; move it away to rerun") from None
+    if not {"config", "hydra_files"} <= summary.keys():
         raise RunDirError(f"{summary_path}: no config in it; move it away to rerun")
     return summary
 
@@ -242,12 +242,12 @@ def train(cfg: DictConfig) -> dict:
         summary = run_experiment(config, run_dir)
         summary["config"] = comparable_config(cfg)
         summary["hydra_files"] = hydra_files(run_dir)
-        write_summary(run_dir / "summary.json", summary)
+        write_summary(run_dir / SUMMARY, summary)
     except BaseException as ex:
         name = interruption(ex)
         if name is None:
             raise
-        if (run_dir / "summary.json").exists():
+        if (run_dir / SUMMARY).exists():
             print(f"corridor-rl: interrupted by {name} after {run_dir} completed", file=sys.stderr)
         else:
             again = (

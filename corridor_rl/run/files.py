@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from corridor_rl.common.checks import one_line
 from corridor_rl.learn.registry import make_agent
 
 SUMMARY = "summary.json"
@@ -60,6 +61,21 @@ def complete_text(path: Path) -> str:
     of a large write) can leave a partial last line; a reader should ignore it."""
     data = Path(path).read_bytes()
     return data[: data.rfind(b"\n") + 1].decode("utf-8")
+
+
+class RunFileError(ValueError):
+    """A file of a run that cannot be read back; the message names the problem."""
+
+
+def read_summary(path: Path) -> dict:
+    """summary.json as written by `write_summary`: RunFileError if unreadable or not an object."""
+    try:
+        summary = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as ex:
+        raise RunFileError(f"unreadable ({one_line(ex)})") from None
+    if not isinstance(summary, dict):
+        raise RunFileError("not a JSON object")
+    return summary
 
 
 def write_summary(path: Path, summary: dict) -> None:

@@ -15,6 +15,8 @@ import sys
 import traceback
 from pathlib import Path
 
+from corridor_rl.common.checks import first_line
+
 
 @dataclasses.dataclass(frozen=True)
 class FailedJob:
@@ -108,8 +110,3 @@ def last_error_line(text: str) -> str:
     lines = [s.strip() for s in text.splitlines() if s.strip() and not s.strip().startswith("-")]
     errors = [s for s in lines if ": " in s and s.split(":")[0].replace(".", "").isidentifier()]
     return errors[-1] if errors else ""
-
-
-def first_line(text: str) -> str:
-    lines = [s.strip() for s in text.splitlines() if s.strip()]
-    return lines[0] if lines else ""

@@ -1,0 +1,101 @@
+"""The study's tables and names: what `scripts/study.py` prints about groups of runs.
+
+A reader's name for a group (`arm_name`: what it is, not which keys differ), the study's results
+table (mean and IQM with 95% intervals, median and worst ratio to the optimum, how many seeds
+reach the goal late), one line of probability of improvement, and the share of late evaluation
+episodes that reach the goal. The numbers come from `report.analysis`; this module only words
+and arranges them.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from corridor_rl.report import analysis as an
+from corridor_rl.report import figures as pl
+
+
+def arm_name(group: an.Group) -> str:
+    """A reader's name for a group: what it is, not which keys differ."""
+    c = group.config
+    kind = c.agent.name
+    if kind == "controller":
+        return {"supplied": "supplied controller", "scripted": "scripted controller"}[
+            c.agent.controller
+        ]
+    if kind == "tabular":
+        a = c.agent
+        return f"tabular Q ({a.bins_d}×{a.bins_w}×{a.bins_theta} bins)"
+    s = c.schedule
+    teacher = "" if c.teacher.name == "supplied" else f", teacher {c.teacher.name}"
+    return f"HEDGER {s.phase1_rounds}/{s.phase2_rounds}{teacher}"
+
+
+def ablation_name(group: an.Group) -> str:
+    a = group.config.agent
+    return f"hull {'on' if a.ivh else 'off'}, bounds {'on' if a.q_bounds else 'off'}"
+
+
+def fmt(value: float, digits: int = 1) -> str:
+    return "never" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.DataFrame]:
+    """The study's table: one row per group, steps as raw numbers and ratios to the optimum."""
+    summary = an.summarize(groups)
+    summary.insert(0, "arm", names)
+    lines = [
+        "| arm | seeds | final steps, mean [95% CI] | IQM [95% CI] | median × optimum "
+        "| worst seed × optimum | first round ≤ 1.5× optimum (median) "
+        "| seeds reaching the goal in every evaluation of the second half |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in summary.to_dict("records"):
+        lines.append(
+            f"| {row['arm']} | {row['seeds']} | {row['final_steps']:.1f} "
+            f"[{fmt(row['final_steps_low'])}, {fmt(row['final_steps_high'])}] "
+            f"| {row['final_steps_iqm']:.1f} [{fmt(row['final_steps_iqm_low'])}, "
+            f"{fmt(row['final_steps_iqm_high'])}] | {row['median_ratio']:.2f} "
+            f"| {row['worst_ratio']:.2f} | {fmt(row['round_within_1.5x'], 0)} "
+            f"({row['seeds_within_1.5x']} seeds) | {row['seeds_goal_late']} of {row['seeds']} |"
+        )
+    return "\n".join(lines), summary
+
+
+def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
+    x, y = an.group_final_steps(a), an.group_final_steps(b)
+    p = an.probability_of_improvement(x, y)
+    low, high = an.improvement_ci(x, y)
+    return (
+        f"P({name_a} needs fewer final steps than {name_b}) = {p:.2f} "
+        f"[{fmt(low, 2)}, {fmt(high, 2)}]"
+    )
+
+
+def curves_figure(groups: list[an.Group], names: list[str], path: Path, title: str) -> Path:
+    curves = {name: an.learning_curve(g) for g, name in zip(groups, names, strict=True)}
+    ax = pl.plot_steps_to_goal(
+        curves,
+        optimal_steps=groups[0].optimal_steps,
+        phase_switch=sorted(
+            {g.config.schedule.phase1_rounds for g in groups if g.config.schedule.phase1_rounds}
+        ),
+        cutoff=groups[0].config.env.max_steps,
+        episodes=groups[0].config.eval.episodes,
+    )
+    ax.set_title(title)
+    return pl.save(ax.figure, path)
+
+
+def task_name(group: an.Group) -> str:
+    return {0: "no obstacles", 1: "pillar", 2: "slalom"}.get(
+        len(group.config.env.obstacles), f"{len(group.config.env.obstacles)} discs"
+    )
+
+
+def late_success(group: an.Group, after: int = 40) -> float:
+    episodes = pd.concat([r.eval[r.eval["round"] > after] for r in group.runs])
+    return float(episodes["success"].mean())
