@@ -8,10 +8,29 @@
 # with MariaDB, because submitit learns that a job died from sacct, which needs accounting),
 # without letting apt start any service. Everything else lives in a fresh private directory:
 # its own munge key and socket, slurm.conf for this host's real CPUs and memory (from
-# `slurmd -C`), free ports, a throwaway database. The daemons run in the foreground as children
-# of this script; on exit, whatever the command's status or a signal, the jobs left are
-# cancelled and exactly those daemons are stopped. The command's exit status is passed on.
-# Needs root and, where something is missing, apt-get; otherwise one line and exit 1.
+# `slurmd -C`), free ports, a throwaway database. The daemons (munged, mariadbd, slurmdbd,
+# slurmctld, slurmd) run in the foreground as children of this script, and slurmd starts one
+# slurmstepd per job step, which runs the job's processes (the batch script, srun, the submitit
+# workers). On exit, whatever the command's status or a signal (INT, TERM, HUP), every one of
+# them is ended: the jobs left are cancelled, the script waits for their steps to end, stops
+# the daemons, then kills whatever of the cluster is still alive and says so in one line
+# ("slurm_cluster: down; ..."). The command's exit status is passed on.
+# Needs root and, where something is missing, apt-get; otherwise one line and exit 1. Bad usage
+# (no command, or one that does not exist): one line and exit 2.
+#
+# How it knows what the cluster started: this script makes itself a child subreaper
+# (prctl(PR_SET_CHILD_SUBREAPER), Linux 3.4+) before it starts anything. The kernel then
+# reparents every orphan below it to it instead of to init: slurmstepd (which slurmd detaches by
+# forking twice), a job's script and srun after slurmstepd is gone, a process a job put in a
+# session of its own with setsid. So every process the cluster started stays, whatever it did,
+# a descendant of this script, and the descendants of this script are only processes it started
+# (the daemons, the command and what they started): ending "every live descendant" after the
+# command and the daemons have been waited for ends exactly the cluster's leftovers and can
+# never reach another user's or another session's processes (another cluster of this script
+# has its own reaper). Process groups or sessions would not do (a job may leave its group,
+# slurmstepd has its own), nor /proc environ markers (a job can be submitted with
+# --export=NONE), nor cgroups (often read-only in containers, and systemd owns them elsewhere).
+# Only a SIGKILL of this script itself escapes it: its orphans then go to init.
 set -euo pipefail
 
 say() { echo "slurm_cluster: $*" >&2; }
@@ -20,8 +39,35 @@ die() {
     exit 1
 }
 
-[ $# -gt 0 ] || die "usage: scripts/slurm_cluster.sh CMD [ARGS ...]"
+USAGE="usage: scripts/slurm_cluster.sh CMD [ARGS ...] (runs CMD on a one-node SLURM cluster)"
+usage_error() {
+    say "$*"
+    exit 2
+}
+[ $# -gt 0 ] || usage_error "$USAGE"
+case $1 in
+-h | --help)
+    echo "$USAGE"
+    exit 0
+    ;;
+-*) usage_error "unknown option $1; $USAGE" ;;
+esac
+command -v "$1" >/dev/null || usage_error "cannot run: no command $1; $USAGE"
 [ "$(id -u)" -eq 0 ] || die "cannot run: needs root to install and start the SLURM daemons (run as root, e.g. in CI)"
+
+# --- this script as the reaper of everything it starts (see the top) --------------------------
+# python3 sets the flag, which execve keeps, and execs this script again, in the same process.
+if [ "${SLURM_CLUSTER_REAPER:-}" != "$$" ]; then
+    export SLURM_CLUSTER_REAPER=$$ # a nested run (another pid) sets up its own
+    exec python3 -c '
+import ctypes, os, sys
+if ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0) != 0:  # PR_SET_CHILD_SUBREAPER
+    err = os.strerror(ctypes.get_errno())
+    sys.exit(f"slurm_cluster: cannot run: prctl(PR_SET_CHILD_SUBREAPER) failed: {err}")
+os.execv(sys.argv[1], sys.argv[1:])
+' "$BASH" "$0" "$@"
+fi
+unset SLURM_CLUSTER_REAPER
 
 # --- install what is missing, with no service started by apt -------------------------------
 declare -A PACKAGE_OF=(
@@ -59,19 +105,75 @@ NAMES=()
 
 CMD_PID=""
 
-stop_daemons() {
+# Sets LEFT to the pids of the live processes below this script (the reaper, see the top) and
+# LEFT_WHAT to "comm[pid]" of each. Pure bash (no command substitution, no pipe), so that the
+# scan never sees a process of its own.
+LEFT=()
+LEFT_WHAT=()
+scan_descendants() {
+    local -A children=() comm_of=()
+    local f line pid comm rest state ppid queue child
+    LEFT=()
+    LEFT_WHAT=()
+    for f in /proc/[0-9]*/stat; do
+        { read -r line <"$f"; } 2>/dev/null || continue # gone meanwhile
+        pid=${line%% *}
+        comm=${line#*\(}
+        comm=${comm%\)*}
+        rest=${line##*\) }
+        read -r state ppid _ <<<"$rest"
+        [ "$state" = Z ] && continue # exited, its parent not yet told; nothing left to end
+        children[$ppid]+=" $pid"
+        comm_of[$pid]=$comm
+    done
+    queue=("$$")
+    while [ ${#queue[@]} -gt 0 ]; do
+        for child in ${children[${queue[0]}]:-}; do
+            LEFT+=("$child")
+            LEFT_WHAT+=("${comm_of[$child]}[$child]")
+            queue+=("$child")
+        done
+        queue=("${queue[@]:1}")
+    done
+}
+
+steps_left() { # are slurmstepd processes of this cluster still running?
+    local what
+    scan_descendants
+    for what in "${LEFT_WHAT[@]}"; do
+        [[ $what == "slurmstepd["* ]] && return 0
+    done
+    return 1
+}
+
+stop_cluster() {
     local status=$? i pid
-    trap - EXIT INT TERM
+    trap - EXIT
+    trap '' INT TERM HUP # the teardown is bounded (about a minute at worst); let it finish
     if [ -n "$CMD_PID" ] && kill -0 "$CMD_PID" 2>/dev/null; then
         # Interrupted: the command and every process it started stop first.
         kill -TERM -- "-$CMD_PID" 2>/dev/null || true
+        for _ in $(seq 100); do
+            kill -0 "$CMD_PID" 2>/dev/null || break
+            sleep 0.1
+        done
+        kill -KILL -- "-$CMD_PID" 2>/dev/null || true
         wait "$CMD_PID" 2>/dev/null || true
     fi
     if [[ " ${NAMES[*]} " == *" slurmctld "* ]]; then
-        # Jobs outlive slurmd (slurmstepd detaches), so cancel them and wait until they are gone.
+        # Cancel the jobs and wait until squeue has none. Then wait until their steps have
+        # ended too: squeue can be empty while a cancelled step's slurmstepd is still tearing
+        # down, and one that loses slurmd and slurmctld then never ends (seen alive 45 minutes
+        # later, with its job script and srun, ignoring SIGTERM). A step cancelled gets SIGTERM,
+        # then SIGKILL KillWait (5 s) later, so 20 s is ample; what still runs then is killed
+        # below, after the daemons.
         timeout 10 scancel --user=root >/dev/null 2>&1 || true
         for _ in $(seq 40); do
             [ -z "$(timeout 5 squeue -h -o %A 2>/dev/null)" ] && break
+            sleep 0.5
+        done
+        for _ in $(seq 40); do
+            steps_left || break
             sleep 0.5
         done
     fi
@@ -88,6 +190,32 @@ stop_daemons() {
         fi
         wait "$pid" 2>/dev/null || true
     done
+    # The check: the command and the daemons have been waited for, so any process still below
+    # this script is one the cluster (or the command) left behind. SIGKILL, since slurmstepd
+    # ignores SIGTERM; in rounds, for what a process forks before it is killed. (A pid scanned
+    # and then freed before the kill is not handed to another process that soon: Linux hands
+    # out pids in increasing order up to pid_max before it reuses one.)
+    local -A killed=()
+    for _ in $(seq 50); do
+        scan_descendants
+        [ ${#LEFT[@]} -gt 0 ] || break
+        for i in "${!LEFT[@]}"; do
+            killed[${LEFT[$i]}]=${LEFT_WHAT[$i]}
+        done
+        kill -KILL "${LEFT[@]}" 2>/dev/null || true
+        sleep 0.1 # bash reaps the orphans it adopted as they end
+    done
+    scan_descendants
+    if [ ${#LEFT[@]} -gt 0 ]; then
+        say "down, but ${#LEFT[@]} of its processes outlived SIGKILL: ${LEFT_WHAT[*]}"
+        [ "$status" -ne 0 ] || status=1
+    elif [ ${#killed[@]} -gt 0 ]; then
+        local n="${#killed[@]} processes"
+        [ ${#killed[@]} -gt 1 ] || n="1 process"
+        say "down; killed $n of the cluster still running after its daemons stopped: ${killed[*]}"
+    else
+        say "down; no process of the cluster left"
+    fi
     if [ "$status" -eq 0 ] || [ -z "${KEEP_SLURM_STATE:-}" ]; then
         rm -rf "$STATE"
     else
@@ -95,9 +223,10 @@ stop_daemons() {
     fi
     exit "$status"
 }
-trap stop_daemons EXIT
+trap stop_cluster EXIT
 trap 'exit 130' INT
 trap 'exit 143' TERM
+trap 'exit 129' HUP
 
 start() { # NAME CMD ...: run a daemon in the foreground, in the background of this script
     local name=$1
