@@ -231,7 +231,13 @@ trap 'exit 129' HUP
 start() { # NAME CMD ...: run a daemon in the foreground, in the background of this script
     local name=$1
     shift
+    # In a process group of its own (job control on while it starts): a Ctrl-C reaches the
+    # terminal's whole foreground group, and the SLURM daemons shut down on SIGINT, so in this
+    # script's group they would go at once, before the jobs are cancelled, leaving their steps
+    # retrying for ever to report to slurmctld. Out of it, they stop when the teardown says.
+    set -m
     "$@" >"$STATE/$name.out" 2>&1 &
+    set +m
     PIDS+=("$!")
     NAMES+=("$name")
 }

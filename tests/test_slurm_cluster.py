@@ -5,8 +5,9 @@ The teardown tests (marked slurm: they need root and the packages `make test-slu
 stand up a second cluster, nested in the one of `make test-slurm`, with its own private
 directory. Its command submits a job whose step (srun) runs a sleep and which also starts a
 process in a session of its own (setsid: SLURM's proctrack/pgid loses it, so scancel does not
-end it). Then the command cancels the job and returns at once, or the script is sent SIGTERM
-with the job still running. Once the script has returned, no process of that cluster is left:
+end it). Then the command cancels the job and returns at once, or, with the job still running,
+the script's process group gets SIGINT (a Ctrl-C, which also reaches whatever of the cluster
+shares the group). Once the script has returned, no process of that cluster is left:
 no daemon, no slurmstepd, no srun, no job script, no sleep. The processes are found from
 outside the script (whatever names its private directory in its environment, command line or
 working directory), so the check does not take the script's word for it.
@@ -32,7 +33,7 @@ srun --ntasks=1 sleep 600
 
 # Run by the nested cluster's script. Waits until the job's step runs, tells the test the
 # cluster's private directory, waits until the test has looked at the processes, then either
-# cancels the job and returns (cancel) or waits to be interrupted (interrupt).
+# cancels the job and returns (cancel) or waits to be interrupted (ctrl-c).
 COMMAND = r"""
 set -eu
 cd "$WORK"
@@ -97,7 +98,7 @@ def still_alive(pid: int, start_time: str) -> bool:
 
 
 @pytest.mark.slurm
-@pytest.mark.parametrize("how", ["cancel", "interrupt"])
+@pytest.mark.parametrize("how", ["cancel", "ctrl-c"])
 def test_taking_the_cluster_down_leaves_no_process_of_it(tmp_path, how):
     (tmp_path / "job.sh").write_text(JOB)
     proc = subprocess.Popen(
@@ -107,6 +108,7 @@ def test_taking_the_cluster_down_leaves_no_process_of_it(tmp_path, how):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,  # a process group of its own, as a terminal's foreground job
     )
     state = None
     try:
@@ -129,17 +131,19 @@ def test_taking_the_cluster_down_leaves_no_process_of_it(tmp_path, how):
         assert len(escaped) == 1, names  # the sleep in a session of its own
 
         (tmp_path / "go").touch()
-        if how == "interrupt":
-            proc.send_signal(signal.SIGTERM)
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=150)
-        assert proc.returncode == (0 if how == "cancel" else 143), err
+        assert proc.returncode == (0 if how == "cancel" else 130), err
 
         left = {p: name for p, (start, name) in running.items() if still_alive(p, start)}
         assert not left, f"still running after the script returned: {left}\n{err}"
         assert not cluster_processes(state), err
         (down,) = [line for line in err.splitlines() if line.startswith("slurm_cluster: down")]
-        # The script's own check found the process SLURM had lost, and ended it.
+        # The script's own check found the process SLURM had lost, and ended it; the job's steps
+        # had ended before, in the orderly teardown.
         assert f"sleep[{escaped[0]}]" in down, down
+        assert "slurmstepd[" not in down, down
         assert not Path(state).exists()
     finally:
         if proc.poll() is None:
