@@ -1,4 +1,4 @@
-# HEDGER (docs/design.md §3). Every key and its default: corridor_rl/config.py, HedgerConfig.
+# HEDGER (docs/design.md §3). Every key and its default: corridor_rl/learn/config.py, HedgerConfig.
 # index: grid (fast) or brute (the reference).
 defaults:
   - base_hedger

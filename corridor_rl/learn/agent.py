@@ -112,7 +112,7 @@ class Agent:
 
 class ValueAgent(Agent):
     """An agent that acts on `q_values(obs)`, its predicted Q of each discrete action:
-    ε-greedy in training, greedy in evaluation, ties broken uniformly (SPEC.md section 2)."""
+    ε-greedy in training, greedy in evaluation, ties broken uniformly (docs/design.md §2)."""
 
     def q_values(self, obs) -> np.ndarray:
         raise NotImplementedError

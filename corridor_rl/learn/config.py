@@ -17,7 +17,7 @@ N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
 
 @dataclass
 class HedgerConfig:
-    """`agent=hedger`: HEDGER's settings (SPEC.md section 3)."""
+    """`agent=hedger`: HEDGER's settings (docs/design.md §3)."""
 
     name: str = "hedger"
     alpha: float = 0.2
@@ -135,7 +135,7 @@ TEACHERS = ("supplied", "scripted", "demos")
 
 @dataclass
 class TeacherConfig:
-    """Who drives in phase one (SPEC.md section 6.2). `path` (a demonstration file or a folder
+    """Who drives in phase one (docs/design.md §6.2). `path` (a demonstration file or a folder
     of them) is read only by `demos`; `learn.teachers.check_teacher` checks the files."""
 
     name: str = "supplied"

@@ -9,7 +9,7 @@ from corridor_rl.sim.env import CorridorEnv, check_arguments
 
 @dataclass
 class EnvConfig:
-    """The corridor (SPEC.md section 1)."""
+    """The corridor (docs/design.md §1)."""
 
     width: float = 300.0
     length: float = 800.0
@@ -21,8 +21,8 @@ class EnvConfig:
     start_y: float = 40.0
     n_actions: int = 12
     max_steps: int = 2000
-    actions: str = "discrete"  # or "continuous": u in [-1, 1] (SPEC.md 6.1)
-    # [x, y, radius] discs that block like a wall (SPEC.md 6.3); conf/env/pillar.yaml, slalom.yaml
+    actions: str = "discrete"  # or "continuous": u in [-1, 1] (docs/design.md §6.1)
+    # [x, y, radius] discs that block like a wall (docs/design.md §6.3); conf/env/pillar.yaml, slalom.yaml
     # Typed loosely: OmegaConf refuses an int inside a nested float list; check_obstacles checks.
     obstacles: list = field(default_factory=list)
 
