@@ -109,6 +109,7 @@ class Params(NamedTuple):
     # the lattice's a = (u+1)/2, ascending (the binning needs them evenly spaced and sorted)
     lattice_u: np.ndarray  # continuous: the lattice u of each action_inputs entry; else empty
     inv_spacing: float  # 1 / the spacing of action_inputs
+    reach: int  # how many actions apart a neighbour can be (`action_reach`)
     radius2: float  # D²
     h2: float  # h²
     min_points: int
@@ -324,8 +325,9 @@ def reward_bounds(r_min, r_max, gamma):
 
 @njit(cache=True, error_model="numpy")
 def predict_actions(model, state, xs):
-    """Algorithm 1 at one state for every action input in xs: the one prediction entry point,
-    behind `predict` (one input), `q_values` (every action) and `learn` (q' and q_t).
+    """Algorithm 1 at one state for every action input in xs, behind `predict` (one input),
+    `q_values` (every action) and `learn` (q' and q_t); `predict_in` is its twin for real
+    actions, predicting any u within a state's scope.
 
     The grid gathers the candidates once for all of xs (step 1's search by state) and sorts
     them into bins once; brute force, the reference, scans every point for every query."""
@@ -1241,11 +1243,13 @@ def _add_point(s, p0, p1, p2, p3, q, e):
 
 @njit(cache=True, error_model="numpy")
 def action_reach(action_inputs, radius2):
-    """(spacing, reach): the actions' even spacing, and how many actions apart a point and a
-    query can be and still be neighbours."""
+    """(1 / spacing, reach): the actions' even spacing inverted, and how many actions apart a
+    point and a query can be and still be neighbours. Computed once, into Params."""
     n_act = action_inputs.shape[0]
     spacing = (action_inputs[n_act - 1] - action_inputs[0]) / (n_act - 1)
-    return spacing, min(int(math.sqrt(radius2) / spacing) + 1, n_act - 1)
+    return (n_act - 1) / (action_inputs[n_act - 1] - action_inputs[0]), min(
+        int(math.sqrt(radius2) / spacing) + 1, n_act - 1
+    )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -1282,7 +1286,7 @@ def _binned(cands, params):
     ones; all in index order."""
     action_inputs, radius2 = params.action_inputs, params.radius2
     n_act = action_inputs.shape[0]
-    _, reach = action_reach(action_inputs, radius2)
+    reach = params.reach
     n_bins = n_act * (reach + 1) * (reach + 1)
     c = cands.ids.shape[0]
     sums = np.empty((n_bins, NS))  # a bin's row is zeroed when its first member arrives

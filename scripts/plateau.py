@@ -21,7 +21,7 @@ from scipy import stats
 
 from corridor_rl.common.schema import REASONS
 from corridor_rl.report.analysis import Group, Run, load_paths, load_run_agent
-from corridor_rl.sim.env import observe, turn
+from corridor_rl.sim.env import CorridorEnv, observe, turn
 
 FALLBACKS = [f"fallback_{r}" for r in REASONS[1:]]
 
@@ -55,7 +55,7 @@ def local_fit_error(agent, x: np.ndarray) -> tuple[float, float]:
 def path_states(run: Run) -> pd.DataFrame:
     """One row per step of the run's last evaluation episodes: what the learned Q says there."""
     cfg = run.config
-    geometry = cfg.env.make().geometry
+    geometry = CorridorEnv.from_config(cfg.env).geometry
     agent = load_run_agent(run)
     paths = load_paths(run)
     last = paths[paths["round"] == paths["round"].max()]

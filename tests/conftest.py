@@ -37,3 +37,37 @@ def smoke_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("smoke") / "run"
     run_cli("train", "+experiment=smoke", f"hydra.run.dir={out}")
     return out
+
+
+def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) -> dict:
+    """`corridor-rl train OVERRIDES +run/sweep dirs` for every case, `workers` at a time, each
+    in its own directory under root: {name: (process, directory)}."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(item):
+        name, overrides = item
+        where = root / name.replace(" ", "_")
+        proc = run_cli(
+            "train",
+            *overrides,
+            f"hydra.run.dir={where / 'run'}",
+            f"hydra.sweep.dir={where / 'sweep'}",
+            check=False,
+            timeout=120,
+        )
+        return name, (proc, where)
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return dict(pool.map(run, cases.items()))
+
+
+def assert_refused(proc, where: Path, starts: str, parts) -> None:
+    """A user mistake: exit 2, one line on stderr starting `starts` and holding every part, no
+    traceback, and no run directory written at all."""
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr + proc.stdout, proc.stderr
+    assert lines[0].startswith(starts), lines[0]
+    for part in parts:
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+    assert not (where / "run").exists() and not (where / "sweep").exists()

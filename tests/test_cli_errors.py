@@ -7,12 +7,10 @@ in sweeps, with the basic and the joblib launcher.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from conftest import assert_refused, run_cli, train_refusals
 
 # id -> (overrides, substrings the message must hold: the key, the value, what is allowed)
 CASES = {
@@ -63,39 +61,17 @@ CASES = {
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory) -> dict:
     """Every case run once, two at a time: (process, its directory)."""
-    root = tmp_path_factory.mktemp("cli_errors")
-
-    def run(item):
-        name, (overrides, _) = item
-        where = root / name.replace(" ", "_")
-        proc = run_cli(
-            "train",
-            *overrides,
-            "+experiment=smoke" if "preset" not in name else "progress=false",
-            f"hydra.run.dir={where / 'run'}",
-            f"hydra.sweep.dir={where / 'sweep'}",
-            check=False,
-            timeout=120,
-        )
-        return name, (proc, where)
-
-    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 2)) as pool:
-        return dict(pool.map(run, CASES.items()))
+    cases = {
+        name: [*overrides, "+experiment=smoke" if "preset" not in name else "progress=false"]
+        for name, (overrides, _) in CASES.items()
+    }
+    return train_refusals(tmp_path_factory.mktemp("cli_errors"), cases)
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_config_mistake_is_one_line_and_exit_2(outcomes, name):
     proc, where = outcomes[name]
-    overrides, expected = CASES[name]
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr + proc.stdout
-    message = lines[0]
-    assert message.startswith("corridor-rl: config error: ")
-    for part in expected:
-        assert part in message, f"{part!r} not in {message!r}"
-    assert not list(Path(where).rglob("*.csv")) and not list(Path(where).rglob("summary.json"))
+    assert_refused(proc, where, "corridor-rl: config error: ", CASES[name][1])
     # Stronger than required: Preflight refuses before Hydra creates any directory.
     assert not Path(where).exists(), sorted(Path(where).rglob("*"))
 

@@ -5,20 +5,20 @@ script, two at a time."""
 from __future__ import annotations
 
 import json
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import assert_refused, run_cli, train_refusals
 
 from corridor_rl.learn import demos as dm
 from corridor_rl.learn.teachers import Noisy, Scripted
 from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv
 
 
 def good_arrays() -> dict:
-    env = EnvConfig().make()
+    env = CorridorEnv.from_config(EnvConfig())
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     teacher = Noisy(Scripted(), 0.2)
@@ -103,32 +103,13 @@ def outcomes(tmp_path_factory) -> dict:
         path = make_path(where, spec)
         jobs[name] = (where, ["teacher=demos"] + ([f"teacher.path={path}"] if path else []))
 
-    def run(item):
-        name, (where, overrides) = item
-        proc = run_cli(
-            "train",
-            "+experiment=smoke",
-            *overrides,
-            f"hydra.run.dir={where / 'run'}",
-            check=False,
-            timeout=120,
-        )
-        return name, (proc, where)
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(run, jobs.items()))
+    return train_refusals(root, {name: ["+experiment=smoke", *o] for name, (_, o) in jobs.items()})
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_unusable_demonstrations_are_refused_in_one_line(outcomes, name):
     proc, where = outcomes[name]
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert lines[0].startswith("corridor-rl: config error: teacher.path=")
-    for part in CASES[name][1]:
-        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
-    assert not (where / "run").exists()
+    assert_refused(proc, where, "corridor-rl: config error: teacher.path=", CASES[name][1])
 
 
 def test_a_sweep_with_demos_is_refused_before_any_job(tmp_path):

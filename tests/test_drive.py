@@ -9,6 +9,7 @@ import pytest
 from corridor_rl.cli import drive as dr
 from corridor_rl.learn import demos as dm
 from corridor_rl.sim.config import EnvConfig
+from corridor_rl.sim.env import CorridorEnv
 from corridor_rl.sim.render import pygame
 
 K = pygame
@@ -63,7 +64,7 @@ def test_drive_records_what_was_pressed_and_replays(tmp_path):
     loaded = dm.load(out)
     assert loaded.source == "person (corridor-rl drive)"
     assert len(loaded.episodes) == len(episodes)
-    env = EnvConfig().make()
+    env = CorridorEnv.from_config(EnvConfig())
     for ep, again in zip(episodes, loaded.episodes, strict=True):
         assert np.array_equal(ep.poses, again.poses)
         poses, success = dm.replay(again, env)

@@ -168,7 +168,7 @@ def test_unusable_obstacles_are_refused_naming_the_key(obstacles, key, allowed):
     ],
 )
 def test_obstacles_at_the_limits_are_accepted(obstacles):
-    env = EnvConfig(obstacles=obstacles).make()
+    env = CorridorEnv.from_config(EnvConfig(obstacles=obstacles))
     assert math.isfinite(path_length(env))
 
 

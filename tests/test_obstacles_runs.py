@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import run_cli
+from conftest import assert_refused, run_cli, train_refusals
 from hydra import compose, initialize_config_dir
 
 from corridor_rl.cli.plot import make_plots
@@ -41,34 +40,14 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def refusals(tmp_path_factory) -> dict:
-    root = tmp_path_factory.mktemp("obstacle_errors")
-
-    def run(item):
-        name, (overrides, _) = item
-        where = root / name.replace(" ", "_")
-        proc = run_cli(
-            "train",
-            *overrides,
-            "+experiment=smoke",
-            f"hydra.run.dir={where / 'run'}",
-            f"hydra.sweep.dir={where / 'sweep'}",
-            check=False,
-            timeout=120,
-        )
-        return name, (proc, where)
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(run, CASES.items()))
+    cases = {name: [*overrides, "+experiment=smoke"] for name, (overrides, _) in CASES.items()}
+    return train_refusals(tmp_path_factory.mktemp("obstacle_errors"), cases)
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_bad_obstacles_end_in_one_line_and_exit_2(refusals, name):
     proc, where = refusals[name]
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert CASES[name][1] in lines[0], lines[0]
-    assert not where.exists()  # nothing written
+    assert_refused(proc, where, "corridor-rl: ", [CASES[name][1]])
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from corridor_rl.learn.teachers import Noisy, Replay, Scripted, Supplied, script
 from corridor_rl.run.config import ScheduleConfig, TrainConfig
 from corridor_rl.run.experiment import run_experiment
 from corridor_rl.sim.config import EnvConfig
-from corridor_rl.sim.env import Geometry, optimal_steps
+from corridor_rl.sim.env import CorridorEnv, Geometry, optimal_steps
 
 DEG = math.pi / 180
 G = Geometry()
@@ -45,7 +45,7 @@ def test_scripted_action_off_centre_aims_at_the_middle():
 
 def record(teacher, episodes, env_cfg=None, seed=0):
     env_cfg = env_cfg or EnvConfig()
-    env = env_cfg.make()
+    env = CorridorEnv.from_config(env_cfg)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     eps = [
@@ -76,7 +76,7 @@ def test_round_trip_record_file_replay_gives_identical_poses(tmp_path, teacher):
     path = dm.save(tmp_path / "d.npz", demos)
     loaded = dm.load(path)
     assert loaded.source == teacher.name and loaded.env == dm.env_record(EnvConfig())
-    env = EnvConfig().make()
+    env = CorridorEnv.from_config(EnvConfig())
     for original, again in zip(demos.episodes, loaded.episodes, strict=True):
         assert np.array_equal(original.actions, again.actions)
         assert original.success == again.success
@@ -126,7 +126,7 @@ def test_training_replays_demonstrations_round_k_mod_n(tmp_path):
 
 def test_replay_teacher_gives_the_recorded_poses_in_training():
     demos = record(Noisy(Scripted(), 0.3), 2, seed=9)
-    teacher, env = Replay(demos), EnvConfig().make()
+    teacher, env = Replay(demos), CorridorEnv.from_config(EnvConfig())
     env.reset(seed=123)  # another start heading would be drawn; the demonstration's is used
     for k, demo in enumerate(demos.episodes):
         _, info = teacher.start(env, k)

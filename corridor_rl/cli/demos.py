@@ -93,6 +93,7 @@ def record(args) -> int:
     from corridor_rl.common.checks import ConfigError
     from corridor_rl.learn.demos import DemoSet, env_record, record_episode, save
     from corridor_rl.learn.teachers import Noisy, Scripted, Supplied
+    from corridor_rl.sim.env import CorridorEnv
 
     if args.episodes < 1:
         raise ConfigError("--episodes", args.episodes, "must be an integer >= 1")
@@ -107,7 +108,7 @@ def record(args) -> int:
         teacher = Noisy(teacher, args.noise)
     source = teacher.name if args.noise > 0 else f"{teacher.name} controller"
     env_seed, policy_seed = np.random.SeedSequence(args.seed).spawn(2)
-    env = env_cfg.make()
+    env = CorridorEnv.from_config(env_cfg)
     env.reset(seed=int(env_seed.generate_state(1)[0]))
     rng = np.random.default_rng(policy_seed)
     episodes = [
@@ -122,13 +123,13 @@ def record(args) -> int:
 
 def episode_summary(episodes, env_cfg) -> str:
     """How many reached the goal, and how long those took against the optimum."""
-    from corridor_rl.sim.env import optimal_steps
+    from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
     won = [d.steps for d in episodes if d.success]
     head = f"{len(won)} of {len(episodes)} reached the goal"
     if not won:
         return head
-    opt = optimal_steps(env_cfg.make().geometry, env_cfg.start_y)
+    opt = optimal_steps(CorridorEnv.from_config(env_cfg).geometry, env_cfg.start_y)
     mean = sum(won) / len(won)
     return (
         f"{head}, in {mean:.1f} steps on average ({mean / opt:.2f}x the optimum {opt}; "

@@ -79,6 +79,11 @@ class HedgerConfig:
         """D = h·sqrt(ln(1/κ)): beyond it a neighbour's weight would fall below κ."""
         return self.bandwidth * math.sqrt(math.log(1.0 / self.kappa))
 
+    @property
+    def h2(self) -> float:
+        """h², the Gaussian's denominator in every weight."""
+        return self.bandwidth * self.bandwidth
+
 
 @dataclass
 class TabularConfig:

@@ -247,7 +247,7 @@ def verify(demos: DemoSet, env_cfg: EnvConfig) -> None:
     """Refuse demonstrations whose re-run in this corridor differs from what was recorded.
     An episode longer than this run's `env.max_steps` is cut off there, in training too."""
     check_corridor(demos, env_cfg)
-    env = env_cfg.make()
+    env = CorridorEnv.from_config(env_cfg)
     for k, demo in enumerate(demos.episodes):
         where = f"{demo.origin or 'demonstrations'}: episode {k}"
         bad = np.flatnonzero((demo.actions < 0) | (demo.actions >= env.n_actions))

@@ -25,7 +25,7 @@ from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Episode, ValueAgent
 from corridor_rl.learn.config import N_INPUTS, HedgerConfig
 from corridor_rl.learn.neighbors import NeighborIndex
-from corridor_rl.sim.env import ACTIONS
+from corridor_rl.sim.config import ACTIONS
 
 __all__ = ["Hedger", "Prediction"]
 
@@ -60,13 +60,15 @@ class Hedger(ValueAgent):
         else:
             self.lattice_u = np.empty(0)
             self.action_inputs = (np.arange(n_actions, dtype=np.float64) + 1.0) / n_actions
-        self.index = NeighborIndex(config.index, config.radius)
+        self.index = NeighborIndex(config.index, config.radius)  # owns D and D²
+        inv_spacing, reach = kernels.action_reach(self.action_inputs, self.index.radius2)
         self.params = kernels.Params(
             action_inputs=self.action_inputs,
             lattice_u=self.lattice_u,
-            inv_spacing=(n_actions - 1) / (self.action_inputs[-1] - self.action_inputs[0]),
+            inv_spacing=inv_spacing,
+            reach=reach,
             radius2=self.index.radius2,
-            h2=config.bandwidth * config.bandwidth,
+            h2=config.h2,
             min_points=config.min_points,
             rcond=config.rcond,
             use_ivh=config.ivh,

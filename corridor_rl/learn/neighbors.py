@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from corridor_rl import kernels
+from corridor_rl.common.schema import REASONS
 from corridor_rl.kernels import CHUNK, SUBDIV
 
 INDEX_KINDS = ("grid", "brute")
@@ -96,8 +97,9 @@ class NeighborIndex:
     def query(self, points: np.ndarray, n: int, x) -> np.ndarray:
         """Indices of the first n points strictly closer than D to x, in insertion order."""
         x = np.asarray(x, dtype=np.float64)
-        store = kernels.Store(np.ascontiguousarray(points, dtype=np.float64), np.zeros(len(points)),
-                              np.array([n]), np.zeros(2), np.zeros(5, dtype=np.int64))  # fmt: skip
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        counts = np.zeros(len(REASONS), dtype=np.int64)
+        store = kernels.Store(points, np.zeros(len(points)), np.array([n]), np.zeros(2), counts)
         state = (float(x[0]), float(x[1]), float(x[2]))
         if not self.use_grid:
             return kernels.brute_candidates(store, state, float(x[3]), self.radius2).ids

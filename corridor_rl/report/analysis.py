@@ -30,7 +30,7 @@ from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
 from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
-from corridor_rl.sim.env import observe, optimal_steps
+from corridor_rl.sim.env import CorridorEnv, observe, optimal_steps
 from corridor_rl.sim.obstacles import hits_obstacle
 
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
@@ -172,7 +172,7 @@ def read_summary(path: Path, config: TrainConfig) -> dict:
     except files.RunFileError as ex:
         raise RunError(path, str(ex)) from None
     if "optimal_steps" not in summary:  # older runs: the same number, from the config
-        geometry = config.env.make().geometry
+        geometry = CorridorEnv.from_config(config.env).geometry
         summary["optimal_steps"] = optimal_steps(geometry, config.env.start_y, config.env.start_x)
     value = summary["optimal_steps"]
     if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -591,7 +591,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     of the reward area, facing `heading` (the far end by default)."""
     agent = load_run_agent(run)
     env = run.config.env
-    geometry = env.make().geometry
+    geometry = CorridorEnv.from_config(env).geometry
     r = env.robot_radius
     x_edges = np.linspace(r, env.width - r, nx + 1)
     y_edges = np.linspace(r, geometry.goal_y, ny + 1)

@@ -15,7 +15,7 @@ from corridor_rl.learn.registry import make_agent
 from corridor_rl.learn.teachers import make_teacher
 from corridor_rl.run.config import TrainConfig
 from corridor_rl.run.files import CsvLog, save_agent
-from corridor_rl.sim.env import optimal_steps
+from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
 __all__ = ["EVAL_COLUMNS", "PATH_COLUMNS", "TRAIN_COLUMNS", "run_experiment"]
 
@@ -47,7 +47,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     out_dir = Path(out_dir)
     start = time.perf_counter()
     streams = Streams.from_seed(cfg.seed)
-    train_env, eval_env = cfg.env.make(), cfg.env.make()
+    train_env, eval_env = CorridorEnv.from_config(cfg.env), CorridorEnv.from_config(cfg.env)
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
     agent = make_agent(cfg.agent, cfg.env)

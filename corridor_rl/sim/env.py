@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -9,10 +10,10 @@ import numpy as np
 from gymnasium import spaces
 
 from corridor_rl import kernels
-from corridor_rl.common.checks import is_int, is_number, require
 from corridor_rl.common.signals import held
 from corridor_rl.kernels import TWO_PI, Geometry
-from corridor_rl.sim.obstacles import as_array, check_obstacles, optimum
+from corridor_rl.sim.config import EnvConfig, check_arguments, env_defaults
+from corridor_rl.sim.obstacles import as_array, optimum
 
 __all__ = ["CorridorEnv", "Geometry", "blocked_actions", "is_blocked", "move", "observe"]
 
@@ -23,7 +24,6 @@ move = kernels.move  # (x, y, heading, action, geometry) -> (x', y', heading', b
 blocked_actions = kernels.blocked_actions  # which actions would bump into a wall or obstacle
 move_u = kernels.move_u  # (x, y, heading, u, geometry) -> (x', y', heading', bumped): §6.1
 lattice_u = kernels.lattice_u  # (i, n_actions) -> the real u that is discrete action i
-ACTIONS = ("discrete", "continuous")
 
 
 def is_blocked(x: float, y: float, heading: float, action: int, geometry: Geometry) -> bool:
@@ -127,41 +127,20 @@ class CorridorEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
 
-    def __init__(
-        self,
-        width: float = 300.0,
-        length: float = 800.0,
-        robot_radius: float = 10.0,
-        speed: float = 10.0,
-        reward_depth: float = 50.0,
-        goal_reward: float = 10.0,
-        start_x: float = 150.0,
-        start_y: float = 40.0,
-        n_actions: int = 12,
-        max_steps: int = 2000,
-        render_mode: str | None = None,
-        actions: str = "discrete",
-        obstacles=(),
-    ):
+    def __init__(self, render_mode: str | None = None, **settings):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r}: must be None or one of "
                 f"{', '.join(self.metadata['render_modes'])}"
             )
-        check_arguments(
-            width,
-            length,
-            robot_radius,
-            speed,
-            reward_depth,
-            goal_reward,
-            start_x,
-            start_y,
-            n_actions,
-            max_steps,
-            actions,
-            obstacles,
-        )
+        # The defaults are EnvConfig's (the one place they live); a bad argument is named as
+        # the constructor's, without the config's "env." prefix.
+        check_arguments(**{**env_defaults(), **settings})
+        c = self.config = EnvConfig(**settings)
+        width, length, robot_radius, speed = c.width, c.length, c.robot_radius, c.speed
+        reward_depth, goal_reward, n_actions = c.reward_depth, c.goal_reward, c.n_actions
+        start_x, start_y, max_steps, actions = c.start_x, c.start_y, c.max_steps, c.actions
+        obstacles = c.obstacles
         self.geometry = Geometry(
             float(width),
             float(length),
@@ -188,6 +167,10 @@ class CorridorEnv(gym.Env):
         self.render_mode = render_mode
         self.trail = [self.pose]  # this episode's poses, for rendering
         self._renderer = None
+
+    @classmethod
+    def from_config(cls, config: EnvConfig, render_mode: str | None = None) -> CorridorEnv:
+        return cls(render_mode=render_mode, **dataclasses.asdict(config))
 
     @property
     def task(self) -> kernels.Task:
@@ -250,78 +233,3 @@ class CorridorEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def check_arguments(
-    width,
-    length,
-    robot_radius,
-    speed,
-    reward_depth,
-    goal_reward,
-    start_x,
-    start_y,
-    n_actions,
-    max_steps,
-    actions="discrete",
-    obstacles=(),
-    prefix: str = "",
-) -> None:
-    """Reject impossible corridors up front, naming the argument and what is allowed."""
-    finite = {
-        "width": width,
-        "length": length,
-        "robot_radius": robot_radius,
-        "speed": speed,
-        "reward_depth": reward_depth,
-        "goal_reward": goal_reward,
-        "start_x": start_x,
-        "start_y": start_y,
-    }
-    for name, value in finite.items():
-        require(is_number(value), prefix + name, value, "must be a finite number")
-    require(robot_radius > 0, prefix + "robot_radius", robot_radius, "must be > 0")
-    require(
-        width > 2 * robot_radius,
-        prefix + "width",
-        width,
-        f"must be > 2*robot_radius = {2 * robot_radius}",
-    )
-    require(length > 0, prefix + "length", length, "must be > 0")
-    require(speed > 0, prefix + "speed", speed, "must be > 0")
-    require(
-        0 < reward_depth < length,
-        prefix + "reward_depth",
-        reward_depth,
-        f"must be in (0, length={length})",
-    )
-    require(
-        is_int(n_actions) and n_actions >= 2,
-        prefix + "n_actions",
-        n_actions,
-        "must be an integer >= 2",
-    )
-    require(
-        is_int(max_steps) and max_steps >= 1,
-        prefix + "max_steps",
-        max_steps,
-        "must be an integer >= 1",
-    )
-    require(actions in ACTIONS, prefix + "actions", actions, f"must be one of {', '.join(ACTIONS)}")
-    require(
-        robot_radius <= start_x <= width - robot_radius,
-        prefix + "start_x",
-        start_x,
-        f"must be in [robot_radius, width - robot_radius] = [{robot_radius}, "
-        f"{width - robot_radius}], or the robot starts inside a wall",
-    )
-    require(
-        robot_radius <= start_y < length - reward_depth,
-        prefix + "start_y",
-        start_y,
-        f"must be in [robot_radius, length - reward_depth) = [{robot_radius}, "
-        f"{length - reward_depth}), inside the corridor and short of the reward area",
-    )
-    check_obstacles(
-        obstacles, width, length, robot_radius, speed, reward_depth, start_x, start_y, prefix
-    )
