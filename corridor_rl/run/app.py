@@ -16,6 +16,7 @@ import threading
 from pathlib import Path
 
 import hydra
+from hydra._internal.hydra import Hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
@@ -276,6 +277,36 @@ def train_task(cfg: DictConfig) -> dict:
         raise
 
 
+def plainly_one_run(args: list[str], conf_dir: Path) -> bool:
+    """True when nothing in `args` can make this a sweep: no --multirun, no sweep preset, no
+    hydra.mode, and no experiment preset that sets hydra.mode. Hydra otherwise composes the
+    whole config once more, before the run's own composition, only to learn its mode."""
+    for arg in args:
+        if arg in ("-m", "--multirun") or "sweep" in arg or "hydra.mode" in arg:
+            return False
+        key, _, value = arg.lstrip("+~").partition("=")
+        if key == "experiment":
+            preset = OmegaConf.load(conf_dir / "experiment" / f"{value}.yaml")
+            if OmegaConf.select(preset, "hydra.mode") is not None:
+                return False
+    return True
+
+
+def _mode_of(original):
+    def get_mode(self, config_name, overrides):
+        args = sys.argv[1:]
+        if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
+            try:
+                if plainly_one_run(args, find_conf_dir()):
+                    return None  # Hydra then runs with hydra.mode=RUN
+            except OSError:  # a preset that does not exist: Hydra's own composition says so
+                pass
+        return original(self, config_name, overrides)
+
+    return get_mode
+
+
+Hydra.get_mode = _mode_of(Hydra.get_mode)
 register_configs()
 hydra_main = hydra.main(version_base="1.3", config_path=str(find_conf_dir()), config_name="config")(
     train_task
