@@ -121,7 +121,7 @@ def test_plots_of_obstacle_runs(sweep, tmp_path):
             inside |= np.hypot(gx - cx, gy - cy) < radius + run.config.env.robot_radius
         assert inside.any()
         np.testing.assert_array_equal(qmap.unreachable, inside)
-        assert np.all(np.isnan(qmap.value[inside])) and not qmap.refused[inside].any()
+        assert np.all(np.isnan(qmap.value[inside])) and not qmap.fell_back[inside].any()
 
 
 def compose_config(*overrides: str):

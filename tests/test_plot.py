@@ -254,9 +254,9 @@ def test_steps_to_goal_axes(grid):
 def test_q_map_marks_where_hedger_refuses(grid):
     run = an.load_run(grid / "bw0.05" / f"seed{SEEDS[0]}")
     qmap = an.q_map(run, nx=12, ny=30)
-    assert qmap.value.shape == qmap.refused.shape == (30, 12)
-    assert np.all(qmap.value[qmap.refused] == run.config.agent.q_default)
-    assert (~qmap.refused).any()  # it learned something somewhere
+    assert qmap.value.shape == qmap.fell_back.shape == (30, 12)
+    assert np.all(qmap.value[qmap.fell_back] == run.config.agent.q_default)
+    assert (~qmap.fell_back).any()  # it learned something somewhere
 
 
 # -- bad input ---------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ TRAIN_COLUMNS = (
     "fallback_singular",
     "fallback_outside_hull",
     "fallback_out_of_bounds",
-    "predictions",  # all of training's predictions that round, refused or not
+    "predictions",  # all of training's predictions that round, fallen back or not
     "wall_s",
 )
 PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")

@@ -15,7 +15,7 @@ from corridor_rl.learn.config import TabularConfig
 
 
 class TabularQ(ValueAgent):
-    """Q[d bin, w bin, θ bin, action], updated by one-step Q-learning. It never refuses: its
+    """Q[d bin, w bin, θ bin, action], updated by one-step Q-learning. It never falls back: its
     reason counters stay at zero."""
 
     saved_as = "tabular.npz"

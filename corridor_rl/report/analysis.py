@@ -573,14 +573,14 @@ def markdown_table(summary: pd.DataFrame) -> str:
 # -- the Q-value map --------------------------------------------------------------------------
 @dataclass
 class QMap:
-    """max_a Q over a grid of robot positions at one heading. `refused` marks cells where every
+    """max_a Q over a grid of robot positions at one heading. `fell_back` marks cells where every
     action's prediction fell back to q_default; `unreachable` cells whose centre lies inside an
-    obstacle grown by the robot's radius (no pose there; value NaN, not refused)."""
+    obstacle grown by the robot's radius (no pose there; value NaN, not fallen back)."""
 
     x_edges: np.ndarray  # cell edges, px
     y_edges: np.ndarray
     value: np.ndarray  # shape (len(y), len(x))
-    refused: np.ndarray
+    fell_back: np.ndarray
     heading: float
     q_default: float
     unreachable: np.ndarray | None = None
@@ -597,7 +597,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     y_edges = np.linspace(r, geometry.goal_y, ny + 1)
     xs, ys = (x_edges[:-1] + x_edges[1:]) / 2, (y_edges[:-1] + y_edges[1:]) / 2
     value = np.empty((ny, nx))
-    refused = np.zeros((ny, nx), dtype=bool)
+    fell_back = np.zeros((ny, nx), dtype=bool)
     unreachable = np.zeros((ny, nx), dtype=bool)
     q_default = run.config.agent.q_default
     for i, y in enumerate(ys):
@@ -609,9 +609,9 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
             obs = observe(x, y, heading, geometry)
             if agent.continuous:  # max over u by the learner's own maximiser (docs/design.md §6.1)
                 value[i, j], ok = agent.greedy_value(obs)
-                refused[i, j] = not ok  # no lattice point predicted ok
+                fell_back[i, j] = not ok  # no lattice point predicted ok
                 continue
             q, reasons = agent.q_values_with_reasons(obs)
             value[i, j] = q.max()
-            refused[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
-    return QMap(x_edges, y_edges, value, refused, heading, q_default, unreachable)
+            fell_back[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
+    return QMap(x_edges, y_edges, value, fell_back, heading, q_default, unreachable)

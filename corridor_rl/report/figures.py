@@ -378,7 +378,7 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
     )
     unreachable = qmap.unreachable
     if unreachable is None:
-        unreachable = np.zeros_like(qmap.refused)
+        unreachable = np.zeros_like(qmap.fell_back)
     if unreachable.any():
         ax.pcolormesh(
             qmap.x_edges,
@@ -389,7 +389,7 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
             zorder=1,
             rasterized=True,
         )
-    shown = qmap.value[~qmap.refused & ~unreachable]
+    shown = qmap.value[~qmap.fell_back & ~unreachable]
     norm, values, scale_note = None, qmap.value, ""
     if len(shown) and shown.min() >= 0 and shown.max() > 0:
         vmax = float(shown.max())
@@ -398,7 +398,7 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
             norm = LogNorm(vmin=vmin, vmax=vmax)
             values = np.maximum(values, vmin)
             scale_note = ", log scale"
-    masked = np.ma.masked_array(values, mask=qmap.refused | unreachable)
+    masked = np.ma.masked_array(values, mask=qmap.fell_back | unreachable)
     mesh = ax.pcolormesh(
         qmap.x_edges,
         qmap.y_edges,
@@ -417,15 +417,15 @@ def plot_q_map(qmap: QMap, env: EnvConfig, title: str = "", ax=None):
         colorbar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     heading_deg = math.degrees(qmap.heading)
     if env.actions == "continuous":  # the maximiser of docs/design.md §6.1: lattice, then Brent
-        label, refused = "$\\max_u Q(s, u)$ (lattice + Brent)", "no lattice point predicted ok"
+        label, hatched = "$\\max_u Q(s, u)$ (lattice + Brent)", "no lattice point predicted ok"
     else:
-        label, refused = "$\\max_a Q(s, a)$", "every action falls back"
+        label, hatched = "$\\max_a Q(s, a)$", "every action falls back"
     colorbar.set_label(
         f"greedy value {label} facing {heading_deg:g}° (the far end){scale_note}\n"
-        f"hatched: {refused}, q_default = {qmap.q_default:g}",
+        f"hatched: {hatched}, q_default = {qmap.q_default:g}",
         fontsize=9,
     )
-    share = qmap.refused[~unreachable].mean() if (~unreachable).any() else 0.0
+    share = qmap.fell_back[~unreachable].mean() if (~unreachable).any() else 0.0
     where = "of the reachable cells" if unreachable.any() else "of the cells"
     note = (
         "\ndark grey: inside an obstacle grown by the robot's radius" if unreachable.any() else ""
