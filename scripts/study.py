@@ -357,7 +357,7 @@ report's settings and `+experiment=tuned_obstacles` (α = 0.5, searched on seeds
 `scripts/obstacles_search.py`), two-phase, on seeds 20-39. Ratios are to each task's exact
 shortest collision-free path (72 steps on both). Learning from scratch on these tasks
 (`+sweep=obstacles_scratch`) is left out of `make study`: a run takes minutes, and on seeds
-20-22 only 1 of 12 such runs learned (README, Harder tasks).
+20-22 only 1 of 12 such runs learned (docs/obstacles.md).
 
 {table}
 
