@@ -458,6 +458,19 @@ def _scratch():
 
 
 @njit(cache=True, error_model="numpy")
+def backups(model, states, rewards, terminal, gamma):
+    """One sweep of fitted Q iteration (the value ladder's Rung 2, docs/design.md §7): for each
+    stored transition r_i + γ·max_a' Q̂(s'_i, a'), or r_i at a terminal. Nothing is counted."""
+    out = np.empty(states.shape[0])
+    for i in range(states.shape[0]):
+        out[i] = rewards[i]
+        if not terminal[i]:
+            s = (states[i, 0], states[i, 1], states[i, 2])
+            out[i] += gamma * predict_actions(model, s, model.params.action_inputs).q.max()
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def _one_of(batch, j, xa, params):
     """Query j of a batch (action input xa): q, reason, and its neighbours and weights when it
     used them."""
