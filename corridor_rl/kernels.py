@@ -513,6 +513,14 @@ def append_point(model, x, q):
 
 
 @njit(cache=True, error_model="numpy")
+def append_points(model, points, values):
+    """Rows n.. of the set become (points, values), in order, as `append_point` one by one."""
+    for i in range(points.shape[0]):
+        p = points[i]
+        append_point(model, (p[0], p[1], p[2], p[3]), values[i])
+
+
+@njit(cache=True, error_model="numpy")
 def neighbours_and_weights(cands, xa, params):
     """The neighbours of the query with action input xa among the candidates, in index order,
     with the weights the fit gave them (for Algorithm 2's step 5)."""

@@ -19,6 +19,7 @@ USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--h
        corridor-rl demos record --teacher scripted|supplied --episodes N --out FILE
        corridor-rl demos show FILE
        corridor-rl animate RUN_DIR_OR_DEMO_FILE [--round R] [--episode E] [--out FILE.gif]
+       corridor-rl ladder DIR [--episodes N] [--no-fqi]   where the steps are lost
 """
 
 USER_ERROR = 2
@@ -45,12 +46,17 @@ def main(argv: list[str] | None = None) -> int:
         from corridor_rl.cli.demos import demos_command
 
         return demos_command(rest)
+    if command == "ladder":
+        from corridor_rl.cli.ladder import ladder_command
+
+        return ladder_command(rest)
     if command == "animate":
         from corridor_rl.cli.animate import animate_command
 
         return animate_command(rest)
     print(
-        f"corridor-rl: unknown command {command!r}; use train, plot, drive, demos or animate\n"
+        f"corridor-rl: unknown command {command!r}; use train, plot, drive, demos, animate "
+        f"or ladder\n"
         f"{USAGE}",
         end="",
         file=sys.stderr,

@@ -264,8 +264,11 @@ class Hedger(ValueAgent):
 
     def restore(self, data) -> None:
         """The training set and reward range that `save` wrote (arrays by name)."""
-        for x, q in zip(data["points"], data["values"], strict=True):
-            self.add(x, float(q))
+        points = np.ascontiguousarray(data["points"], dtype=np.float64)
+        values = np.ascontiguousarray(data["values"], dtype=np.float64)
+        self.reserve(len(points))
+        with held():
+            kernels.append_points(self.model, points, values)
         self.r_min, self.r_max = (float(v) for v in data["reward_range"])
 
 

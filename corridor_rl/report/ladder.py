@@ -234,3 +234,72 @@ def table(rungs: list[Rung], optimal_steps: float) -> pd.DataFrame:
             )
         )
     return pd.DataFrame(rows, columns=list(LADDER_COLUMNS))
+
+
+# -- every run of a sweep ---------------------------------------------------------------------
+def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool = False):
+    """ladder.csv of one completed run: read if it is there (and not `fresh`), else made."""
+    path = Path(run.path) / LADDER_FILE
+    if path.is_file() and not fresh:
+        return pd.read_csv(path)
+    frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
+    tmp = path.with_suffix(".csv.tmp")
+    frame.to_csv(tmp, index=False)
+    tmp.replace(path)  # whole or not at all
+    return frame
+
+
+def can_climb(run) -> bool:
+    """The ladder stands on HEDGER's training set with discrete actions."""
+    return run.config.agent.name == "hedger" and run.config.env.actions == "discrete"
+
+
+def summarize_ladder(groups, frames: dict) -> pd.DataFrame:
+    """Per group and rung, over seeds: the median and mean ratio to the optimum with the mean's
+    95% bootstrap interval, the median value/Q*_ideal and agreement with Rung 0, and how many
+    seeds' fitted Q iteration converged. `frames`: {run path: its ladder table}."""
+    from corridor_rl.report.analysis import bootstrap_ci
+
+    rows = []
+    for group in groups:
+        tables = [frames[run.path] for run in group.runs if run.path in frames]
+        if not tables:
+            continue
+        stacked = pd.concat(tables)
+        for rung, part in stacked.groupby("rung", sort=True):
+            ratios = part["ratio"].to_numpy()
+            low, high = bootstrap_ci(ratios)
+            rows.append(
+                {
+                    "group": group.label,
+                    "rung": int(rung),
+                    "name": part["name"].iloc[0],
+                    "seeds": len(part),
+                    "median_ratio": float(np.median(ratios)),
+                    "mean_ratio": float(ratios.mean()),
+                    "mean_low": float(low),
+                    "mean_high": float(high),
+                    "value_ratio": float(part["value_ratio"].median()),
+                    "agreement": float(part["agreement"].median()),
+                    "converged": int(part["converged"].sum()),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def markdown_ladder(summary: pd.DataFrame) -> str:
+    """The ladder summary as a Markdown table."""
+    lines = [
+        "| group | rung | seeds | median × optimum | mean × optimum [95% CI] "
+        "| median value / Q*_ideal | agreement with Rung 0 | FQI converged |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in summary.to_dict("records"):
+        converged = f"{row['converged']} of {row['seeds']}" if row["rung"] == 2 else ""
+        lines.append(
+            f"| {row['group']} | {row['rung']}: {row['name']} | {row['seeds']} "
+            f"| {row['median_ratio']:.2f} | {row['mean_ratio']:.2f} [{row['mean_low']:.2f}, "
+            f"{row['mean_high']:.2f}] | {row['value_ratio']:.3g} | {row['agreement']:.0%} "
+            f"| {converged} |"
+        )
+    return "\n".join(lines)

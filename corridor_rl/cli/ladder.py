@@ -1,0 +1,73 @@
+"""`corridor-rl ladder DIR`: the value ladder (docs/design.md §7) of every HEDGER run under DIR.
+
+Each completed run with discrete actions gets its `ladder.csv` (Rungs 0-3: the planner on
+Q*_ideal, the stored points with exact values, fitted Q iteration, the learned values), made once
+and reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib,
+on every core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.common.checks import one_line
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="corridor-rl ladder",
+        label="ladder",
+        description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
+        "DIR (discrete actions), each evaluated like the learner.",
+    )
+    parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
+    parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
+    parser.add_argument("--no-fqi", action="store_true", help="skip Rung 2 (fitted Q iteration)")
+    parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
+    parser.add_argument("--jobs", type=int, default=-1, help="parallel runs (joblib; -1: all)")
+    return parser
+
+
+def ladder_command(argv: list[str]) -> int:
+    args = parse(build_parser(), argv)
+    if isinstance(args, int):
+        return args
+    if args.episodes < 1:
+        return fail(f"ladder: --episodes={args.episodes}: must be >= 1")
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    from corridor_rl.report import analysis as an
+    from corridor_rl.report import ladder as ld
+
+    try:
+        runs, warnings = an.load_runs(args.dir)
+        groups, more = an.group_runs(runs)
+    except an.PlotError as ex:
+        return fail(str(ex))
+    for message in warnings + more:
+        print(f"corridor-rl: warning: {message}", file=sys.stderr)
+    climbing = [r for r in runs if ld.can_climb(r)]
+    if not climbing:
+        return fail(f"{args.dir}: no completed HEDGER run with discrete actions to climb")
+    bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
+    work = Parallel(n_jobs=args.jobs, return_as="generator")(
+        delayed(ld.ladder_of_run)(r, args.episodes, not args.no_fqi, args.fresh) for r in climbing
+    )
+    frames = {}
+    for run, frame in zip(climbing, work, strict=True):
+        frames[run.path] = frame
+        bar.update()
+    bar.close()
+    summary = ld.summarize_ladder(groups, frames)
+    out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None
+    try:
+        if out is not None and not (out.parent / "summary.json").exists():
+            summary.to_csv(out, index=False)  # a sweep's summary; a single run keeps its own
+    except OSError as ex:
+        return fail(f"{out}: cannot write ({one_line(ex)})")
+    print(ld.markdown_ladder(summary))
+    return 0

@@ -1,0 +1,139 @@
+"""The value ladder (report/ladder.py, docs/design.md §7) against hand-worked values: Q*_ideal by
+hand geometry, the observation inverted, fitted Q iteration on a set whose answer is known, the
+compiled backup against a second formula, and `corridor-rl ladder` end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import run_cli
+
+from corridor_rl import kernels
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.report import ladder as ld
+from corridor_rl.sim.env import CorridorEnv, observe
+from corridor_rl.sim.obstacles import optimum
+
+G, GAMMA = 10.0, 0.99
+UP = math.pi / 2
+
+
+def ideal(**env) -> ld.IdealValue:
+    return ld.IdealValue(CorridorEnv(**env), GAMMA)
+
+
+def test_the_observation_inverts_to_its_pose():
+    env = CorridorEnv()
+    rng = np.random.default_rng(0)
+    for x, y, h in zip(rng.uniform(10, 290, 200), rng.uniform(10, 790, 200),
+                       rng.uniform(0, 2 * math.pi, 200), strict=True):  # fmt: skip
+        px, py, ph = ld.pose_of(observe(x, y, h, env.geometry), env.geometry)
+        assert px == pytest.approx(x, abs=1e-9) and py == pytest.approx(y, abs=1e-9)
+        assert math.cos(ph - h) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_q_star_ideal_by_hand():
+    q = ideal()
+    # Facing +x, a quarter turn (action 2 of 12: 90°) moves up 10 px to y = 50: 700 px, 70
+    # steps, to the goal line at 750: Q = γ·G·γ^69.
+    assert q.after((150.0, 40.0, 0.0), 2) == pytest.approx(G * GAMMA**70, rel=1e-12)
+    # Straight on (action 11, 360°) from y = 745 facing up enters the reward area: Q = G.
+    assert q.after((150.0, 745.0, UP), 11) == G
+    # Straight into the start wall is blocked: the robot stays at y = 15, 735 px, 73.5 steps.
+    assert q.after((150.0, 15.0, 3 * UP), 11) == pytest.approx(G * GAMMA**73.5, rel=1e-12)
+    # Fractional steps: 4.5 px short of the line after the move counts as one step (m >= 1).
+    assert q.after((150.0, 735.5, UP), 11) == pytest.approx(G * GAMMA, rel=1e-12)
+
+
+def test_q_star_ideal_goes_round_obstacles():
+    pillar = [[150.0, 400.0, 50.0]]
+    q = ideal(obstacles=pillar)
+    g = q.geometry
+    for x, y in [(100.0, 200.0), (150.0, 300.0), (40.0, 420.0)]:
+        exact = optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, x, y)
+        assert q.distance(x, y) == pytest.approx(exact.length, rel=1e-12)
+        assert q.distance(x, y) > g.goal_y - y - 1e-9  # never shorter than the straight line
+    assert ideal().distance(150.0, 300.0) == 450.0
+
+
+def test_values_at_points_are_those_of_their_poses():
+    q = ideal()
+    rng = np.random.default_rng(1)
+    points, expected = [], []
+    for _ in range(100):
+        pose = (rng.uniform(20, 280), rng.uniform(20, 740), rng.uniform(0, 2 * math.pi))
+        a = int(rng.integers(12))
+        points.append([*observe(*pose, q.geometry), (a + 1) / 12])
+        expected.append(q.after(pose, a))
+    assert np.allclose(q.at_points(np.array(points)), expected, rtol=1e-9)
+
+
+def near_goal_learner() -> Hedger:
+    """Points one straight step short of the reward area, facing up: every transition ends the
+    episode with the goal reward, so fitted Q iteration must land on G in two sweeps."""
+    env = CorridorEnv()
+    h = Hedger(HedgerConfig(), 12)
+    rng = np.random.default_rng(2)
+    for x, y in zip(rng.uniform(60, 240, 40), rng.uniform(741, 749, 40), strict=True):
+        h.add([*observe(x, y, UP, env.geometry), 1.0], 0.0)
+    h.r_max = G
+    return h
+
+
+def test_fitted_q_iteration_lands_on_the_terminal_rewards():
+    h = near_goal_learner()
+    sweeps, converged = ld.fitted_q_iteration(h, ideal(), GAMMA)
+    assert (sweeps, converged) == (2, True)
+    assert np.all(h.values == G)
+
+
+def test_the_compiled_backup_is_r_plus_gamma_max_q():
+    h = Hedger(HedgerConfig(bandwidth=0.3), 12)
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        h.add([*rng.uniform(0.2, 0.8, 3), (rng.integers(12) + 1) / 12], float(rng.uniform(0, 5)))
+    h.r_max = G
+    states = rng.uniform(0.3, 0.7, (50, 3))
+    rewards = rng.choice([0.0, G], 50)
+    terminal = rewards > 0
+    got = kernels.backups(h.model, states, rewards, terminal, GAMMA)
+    by_hand = [r if t else r + GAMMA * h.q_values(s).max() for s, r, t in
+               zip(states, rewards, terminal, strict=True)]  # fmt: skip
+    assert np.array_equal(got, by_hand)
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ladder") / "sweep"
+    run_cli("train", "-m", "+experiment=smoke", "seed=0,1", f"hydra.sweep.dir={out}")
+    return out
+
+
+def test_ladder_command_writes_each_runs_rungs(sweep):
+    proc = run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1")
+    for seed in (0, 1):
+        frame = pd.read_csv(sweep / str(seed) / ld.LADDER_FILE)
+        assert list(frame["rung"]) == [0, 1, 2, 3]
+        assert list(frame.columns) == list(ld.LADDER_COLUMNS)
+        assert frame.loc[0, "agreement"] == 1.0 and frame.loc[1, "value_ratio"] == 1.0
+        assert np.allclose(frame["ratio"] * 71, frame["final_steps"])  # smoke: optimum 71
+    summary = pd.read_csv(sweep / "ladder.csv")
+    assert list(summary["seeds"]) == [2, 2, 2, 2]
+    assert proc.stdout.count("| default |") == 4
+    before = (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns
+    run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1")
+    assert (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns == before  # made once, reused
+
+
+def test_ladder_refusals(tmp_path, sweep):
+    for args, part in [
+        ([str(tmp_path / "nothing")], "nothing"),
+        ([str(sweep), "--episodes", "0"], "--episodes=0"),
+    ]:
+        proc = run_cli("ladder", *args, check=False)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert part in proc.stderr
