@@ -28,11 +28,10 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import plateau  # noqa: E402
 import tune  # noqa: E402
 
 from corridor_rl.report import analysis as an
-from corridor_rl.report import figures as pl
+from corridor_rl.report import ladder as ld
 from corridor_rl.report import tables as tb
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -439,81 +438,74 @@ goal in every evaluation after round 40 (target ≥ 19).
 """
 
 
-def section_diagnosis(report, tuned) -> str:
-    rates = {name: plateau.fallback_rates(g) for name, g in (("report", report), ("tuned", tuned))}
-    ax = None
-    fig = pl.new_figure(7.5, 4.2)
-    ax = fig.add_subplot()
-    for (name, table), style in zip(rates.items(), ("-", "--"), strict=True):
-        for i, column in enumerate(table.columns):
-            ax.plot(table.index, table[column], style, color=f"C{i}",
-                    label=f"{column.removeprefix('fallback_')} ({name})")  # fmt: skip
-    ax.set_xlabel("training round")
-    ax.set_ylabel("share of training's predictions")
-    ax.set_title(f"HEDGER's refusals by reason ({len(report.runs)} seeds pooled)")
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    pl.save(fig, FIGURES / "fallbacks.png")
-    diag = {}
-    for name, group in (("report settings", report), ("tuned", tuned)):
-        states = pd.concat([plateau.path_states(run) for run in group.runs])
-        diag[name] = plateau.summarize_paths(states)
-    rows = [
-        ("median learned max Q / optimal Q*", "q_over_q_star", 3),
-        ("median gap between the best two actions, / max Q", "relative_gap", 3),
-        ("median standard error of the prediction, / max Q", "relative_se", 3),
-        ("median RMS residual of the local fit, / max Q", "relative_sigma", 3),
-        ("states where the gap is below 2 standard errors", "gap_below_2se", 2),
-        ("forward component of the greedy action", "greedy_forward", 2),
-        ("forward component of the best available action", "best_forward", 2),
-        ("forward component of the moves made (noise, bumps included)", "move_forward", 2),
-        ("share of steps that bump", "bumps", 3),
-        ("mean distance from the centre line (px)", "off_centre", 0),
-        ("actions predicted (not refused) per state, of 12", "ok_actions", 1),
-        ("median rank correlation of Q with the forward component", "rank_forward", 2),
-        ("median rank correlation of Q with the neighbours behind it", "rank_support", 2),
-    ]
-    table = ["| along the last evaluation's paths | report settings | tuned |", "|---|---:|---:|"]
-    for label, key, digits in rows:
-        table.append(
-            f"| {label} | {diag['report settings'][key]:.{digits}f} "
-            f"| {diag['tuned'][key]:.{digits}f} |"
+LADDER_ARMS = ("report", "tuned")  # the sweeps whose every seed climbs the ladder
+LADDER_FQI_SEEDS = 5  # Rung 2 (fitted Q iteration, the slow rung) on the lowest 5 seeds of each
+
+
+def run_ladder(sweep: Sweep) -> float:
+    """`corridor-rl ladder` over a sweep's runs (each run's ladder.csv is made once)."""
+    start = time.perf_counter()
+    log = RUNS / f"ladder-{sweep.name}.log"
+    command = [*CLI, "ladder", str(sweep.runs), "--fqi-seeds", str(LADDER_FQI_SEEDS)]
+    with open(log, "w") as out:
+        done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
+    if done.returncode != 0:
+        tail = log.read_text().strip().splitlines()[-1:]
+        raise SystemExit(f"study: ladder of {sweep.name} failed: {tail[0] if tail else ''} ({log})")
+    return time.perf_counter() - start
+
+
+def ladder_summary(group: an.Group) -> pd.DataFrame:
+    frames = {r.path: pd.read_csv(r.path / ld.LADDER_FILE) for r in group.runs}
+    return ld.summarize_ladder([group], frames)
+
+
+def section_ladder(arms: dict[str, an.Group]) -> str:
+    """The value ladder over the arms' seeds: where the steps between the planner and the
+    learner are lost."""
+    blocks, lost = [], []
+    for name, group in arms.items():
+        summary = ladder_summary(group)
+        summary["group"] = name
+        blocks.append(summary)
+        by = summary.set_index("rung")["median_ratio"]
+        total = by[3] - by[0]
+        lost.append(
+            f"{name}: of the {total:.2f}× the learner loses against the planner (Rung 0, "
+            f"{by[0]:.2f}×), keeping its points but giving them exact values (Rung 1, "
+            f"{by[1]:.2f}×) recovers {(by[3] - by[1]) / total:.0%}; the approximator on this "
+            f"data costs the other {(by[1] - by[0]) / total:.0%}"
         )
-    early = {n: t.iloc[:5].sum(axis=1).mean() for n, t in rates.items()}
-    late = {n: t.iloc[-10:].sum(axis=1).mean() for n, t in rates.items()}
-    d, t = diag["report settings"], diag["tuned"]
-    return f"""## 5. Why the report's settings plateau
+    table = ld.markdown_ladder(pd.concat(blocks))
+    report = ladder_summary(arms["the report's settings"]).set_index("rung")
+    fqi = report.loc[2]
+    return f"""## 5. Where the steps are lost: the value ladder
 
-Measured on the final Q-function of every seed (hedger.npz) along its last evaluation's paths
-(paths.csv), and from train.csv's per-reason refusal counts; `scripts/plateau.py` holds the
-definitions. Q* = 10·γ^(n−1) is the optimal value, n the straight-line steps left.
+`corridor-rl ladder outputs/study/report --fqi-seeds {LADDER_FQI_SEEDS}` (and the same for the
+tuned sweep) holds each seed's training set fixed and changes one thing at a time
+(docs/design.md §7): Rung 0 is the planner on Q*_ideal (r + γ·G·γ^(m−1), m the fractional
+steps of the exact shortest path after the move), Rung 1 keeps the stored points and gives them
+the values Q*_ideal, Rung 2 is fitted Q iteration over the stored transitions (until no value
+moves by 1e-3, at most 100 sweeps; on the {LADDER_FQI_SEEDS} lowest seeds only, it is the slow
+rung), Rung 3 is what Algorithm 2 learned. Every rung is evaluated as the learner is, from each
+run's own evaluation streams, on 30 episodes; "agreement" is the share of greedy choices along
+those paths that are one of Rung 0's best actions; "value / Q*_ideal" is the median ratio at
+the stored points.
 
-{chr(10).join(table)}
+{table}
 
-![Refusals by reason](study/fallbacks.png)
+{bullets(lost)}
 
-Refusals: in the first five rounds {early["report"]:.0%} of training's predictions fall back
-(report settings; tuned {early["tuned"]:.0%}), in the last ten {late["report"]:.0%}
-(tuned {late["tuned"]:.0%}); almost all of them are "too few" neighbours or "outside the hull",
-so HEDGER predicts on average only {d["ok_actions"]:.1f} of 12 actions along a final path.
-
-What limits the report's settings is not that the gaps between actions drown in the
-regression's error: the gap between the best two actions is a large share of the value
-({d["relative_gap"]:.0%} in the median) and larger than twice the prediction's standard error in
-{1 - d["gap_below_2se"]:.0%} of the states. It is that the values themselves have not
-converged: after 80 rounds the learned value along the path is {d["q_over_q_star"]:.2g} of the
-optimal value in the median (tuned: {t["q_over_q_star"]:.2g}). Values that small are set by how
-often each region was backed up (α = 0.2 moves a value a fifth of the way per visit, and a new
-point starts from the prediction it replaces), not by how far each action takes the robot:
-across the actions at a state, Q follows the number of training points behind each prediction
-(rank correlation {d["rank_support"]:.2f}) more than the progress each would make
-({d["rank_forward"]:.2f}). The greedy action's forward component, {d["greedy_forward"]:.2f}
-against {d["best_forward"]:.2f} available, is close to a random forward controller's, which is
-why the learner ends near its teacher. The tuned settings (α near 1) let the values converge
-much further and gain about a tenth of the optimum, not more: where HEDGER refuses (it predicts
-only {t["ok_actions"]:.1f} of 12 actions along the tuned paths) the learner can only choose
-among the actions its data covers, and the 30° lattice with the evaluation noise sets a floor
-of about 1.08× (the scripted controller).
+What the ladder shows: the approximator is not what holds the learner back. With exact values on
+its own points HEDGER's greedy policy needs {report.loc[1, "median_ratio"]:.2f}× the optimum,
+close to the planner's {report.loc[0, "median_ratio"]:.2f}× (the lattice and the 5% noise), and
+it picks one of the planner's actions {report.loc[1, "agreement"]:.0%} of the time; the learned
+values, {report.loc[3, "value_ratio"]:.2g} of Q*_ideal in the median at the report's settings,
+agree {report.loc[3, "agreement"]:.0%} of the time. The obvious cure fails: fitted Q iteration
+on the same transitions converged on {fqi["converged"]} of {fqi["seeds"]} seeds, with values
+{fqi["value_ratio"]:.3g}× Q*_ideal and a policy at {fqi["median_ratio"]:.2f}×: LWR is a linear
+smoother whose hat rows can sum to more than 1 in absolute value, so repeated backups through
+it are not a contraction, and the max over its predictions picks the ones that overshoot.
 """
 
 
@@ -541,7 +533,7 @@ def write_report(walls: dict[str, float]) -> None:
         section_phases(phases),
         section_baselines(report, tuned, by["controllers"], by["tabular"]),
         section_tuned(tuned, trials),
-        section_diagnosis(report, tuned),
+        section_ladder({"the report's settings": report, "tuned": tuned}),
         section_teachers(by["teachers"], by["controllers"]),
         section_obstacles(by["obstacles"]),
         section_continuous(by["continuous_study"]),
@@ -597,8 +589,13 @@ def main() -> None:
         if fresh:  # a sweep's time from nothing; a resumed one only redraws
             walls[sweep.name] = seconds
             walls_path.write_text(json.dumps(walls, indent=2))
+    for name in LADDER_ARMS:
+        if not args.report_only and (not args.only or name in args.only):
+            walls[f"ladder {name}"] = run_ladder(SWEEP[name])
+            walls_path.write_text(json.dumps(walls, indent=2))
     if not args.only:
-        write_report({k: v for k, v in walls.items() if k in {s.name for s in SWEEPS}})
+        names = {s.name for s in SWEEPS} | {f"ladder {n}" for n in LADDER_ARMS}
+        write_report({k: v for k, v in walls.items() if k in names})
     print(f"wrote {REPORT} in {time.perf_counter() - start:.0f} s")
 
 

@@ -25,7 +25,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
-    parser.add_argument("--no-fqi", action="store_true", help="skip Rung 2 (fitted Q iteration)")
+    parser.add_argument(
+        "--fqi-seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="Rung 2 (fitted Q iteration, the slow rung) on the N lowest seeds of each group "
+        "only (default: every seed; 0: none)",
+    )
     parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
     parser.add_argument("--jobs", type=int, default=-1, help="parallel runs (joblib; -1: all)")
     return parser
@@ -51,11 +58,18 @@ def ladder_command(argv: list[str]) -> int:
     for message in warnings + more:
         print(f"corridor-rl: warning: {message}", file=sys.stderr)
     climbing = [r for r in runs if ld.can_climb(r)]
+    fqi_runs = set()
+    for group in groups:
+        seeds = [r for r in group.runs if ld.can_climb(r)]
+        fqi_runs |= {
+            r.path for r in seeds[: len(seeds) if args.fqi_seeds is None else args.fqi_seeds]
+        }
     if not climbing:
         return fail(f"{args.dir}: no completed HEDGER run with discrete actions to climb")
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
     work = Parallel(n_jobs=args.jobs, return_as="generator")(
-        delayed(ld.ladder_of_run)(r, args.episodes, not args.no_fqi, args.fresh) for r in climbing
+        delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
+        for r in climbing
     )
     frames = {}
     for run, frame in zip(climbing, work, strict=True):

@@ -19,7 +19,7 @@ USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--h
        corridor-rl demos record --teacher scripted|supplied --episodes N --out FILE
        corridor-rl demos show FILE
        corridor-rl animate RUN_DIR_OR_DEMO_FILE [--round R] [--episode E] [--out FILE.gif]
-       corridor-rl ladder DIR [--episodes N] [--no-fqi]   where the steps are lost
+       corridor-rl ladder DIR [--episodes N] [--fqi-seeds N]  where the steps are lost
 """
 
 USER_ERROR = 2

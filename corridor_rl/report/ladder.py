@@ -241,7 +241,9 @@ def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool =
     """ladder.csv of one completed run: read if it is there (and not `fresh`), else made."""
     path = Path(run.path) / LADDER_FILE
     if path.is_file() and not fresh:
-        return pd.read_csv(path)
+        kept = pd.read_csv(path)
+        if not fqi or 2 in set(kept["rung"]):  # asked for fitted Q iteration: it must be there
+            return kept
     frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
     tmp = path.with_suffix(".csv.tmp")
     frame.to_csv(tmp, index=False)
