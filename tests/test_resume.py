@@ -161,3 +161,17 @@ def test_guard_puts_hydra_files_back(tmp_path):
     (run_dir / "summary.json").write_text("{not json")
     with pytest.raises(RunDirError, match="unreadable"):
         guard_completed_run(run_dir, stored, True)
+
+
+def test_a_run_from_before_an_option_existed_is_the_same_run_at_its_default():
+    from corridor_rl.run.app import same_config
+
+    old = {"agent": {"name": "hedger", "alpha": 0.2}, "seed": 0}
+    assert same_config(old, {"agent": {"name": "hedger", "alpha": 0.2, "gamma": 0.99}, "seed": 0})
+    assert not same_config(
+        old, {"agent": {"name": "hedger", "alpha": 0.2, "gamma": 0.5}, "seed": 0}
+    )
+    assert not same_config(old, {"agent": {"name": "hedger", "alpha": 0.3}, "seed": 0})
+    assert not same_config(
+        {**old, "gone": 1}, {"agent": {"name": "hedger", "alpha": 0.2}, "seed": 0}
+    )

@@ -25,7 +25,13 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from corridor_rl.common.checks import ConfigError, config_error_from
 from corridor_rl.learn.teachers import check_teacher
 from corridor_rl.run import files
-from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
+from corridor_rl.run.config import (
+    PRESENTATION_KEYS,
+    TrainConfig,
+    agent_schema,
+    build,
+    register_configs,
+)
 from corridor_rl.run.experiment import run_experiment
 from corridor_rl.run.files import SUMMARY, write_summary
 from corridor_rl.run.job_failure import log_in_job
@@ -91,6 +97,27 @@ def comparable_config(cfg: DictConfig) -> dict:
     return plain
 
 
+def same_config(old: dict, new: dict) -> bool:
+    """Whether a completed run's config is this one. A key the completed run did not have yet
+    (an option added since) counts as the same when this run leaves it at its default: every
+    new option defaults to the behaviour that came before it, bit for bit."""
+    kind = agent_schema((new.get("agent") or {}).get("name", "hedger"))
+    defaults = OmegaConf.to_container(OmegaConf.structured(TrainConfig(agent=kind())))
+    return _same(old, new, defaults)
+
+
+def _same(old, new, defaults) -> bool:
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return old == new
+    for key, value in new.items():
+        if key not in old:
+            if not (isinstance(defaults, dict) and defaults.get(key) == value):
+                return False
+        elif not _same(old[key], value, defaults.get(key) if isinstance(defaults, dict) else None):
+            return False
+    return set(old) <= set(new)
+
+
 def hydra_files(run_dir: Path) -> dict[str, str]:
     hydra_dir = run_dir / ".hydra"
     return {p.name: p.read_text() for p in sorted(hydra_dir.glob("*.yaml"))}
@@ -112,7 +139,7 @@ def read_summary(run_dir: Path) -> dict | None:
 
 def check_completed_run(run_dir: Path, summary: dict, cfg: DictConfig, resume: bool) -> bool:
     """True when the completed run in `run_dir` is to be skipped; RunDirError when refused."""
-    same = summary["config"] == comparable_config(cfg)
+    same = same_config(summary["config"], comparable_config(cfg))
     if same and resume:
         return True
     if same:
