@@ -46,20 +46,17 @@ def frozen_discs(discs) -> np.ndarray:
     return out
 
 
-NO_OBSTACLES = frozen_discs(())
-
-
 class Geometry(NamedTuple):
     """The corridor and the robot (docs/design.md §1, and 6.3's obstacle discs): everything a
     move needs. Build `obstacles` with `frozen_discs` (or `obstacles.as_array`)."""
 
-    width: float = 300.0
-    length: float = 800.0
-    robot_radius: float = 10.0
-    speed: float = 10.0
-    reward_depth: float = 50.0
-    n_actions: int = 12
-    obstacles: np.ndarray = NO_OBSTACLES  # (n, 3): x, y, radius
+    width: float  # every value comes from EnvConfig, where the defaults live
+    length: float
+    robot_radius: float
+    speed: float
+    reward_depth: float
+    n_actions: int
+    obstacles: np.ndarray  # (n, 3): x, y, radius
 
     @property
     def goal_y(self) -> float:

@@ -12,7 +12,6 @@ from gymnasium.utils.env_checker import check_env
 import corridor_rl  # noqa: F401  (registers corridor_rl/Corridor-v0)
 from corridor_rl.sim.env import (
     CorridorEnv,
-    Geometry,
     blocked_actions,
     is_blocked,
     move,
@@ -228,10 +227,11 @@ def test_straight_run_takes_the_optimal_number_of_steps():
 
 
 def test_optimal_steps_formula():
-    assert optimal_steps(Geometry(), 40.0) == 71
+    assert optimal_steps(CorridorEnv().geometry, 40.0) == 71
     # ceil((L - depth - start_y) / v) worked out by hand for other corridors
-    assert optimal_steps(Geometry(length=100, reward_depth=10, speed=7), 20.0) == 10  # 70/7
-    assert optimal_steps(Geometry(length=100, reward_depth=10, speed=7), 19.0) == 11  # 71/7
+    short = CorridorEnv(length=100, reward_depth=10, speed=7).geometry
+    assert optimal_steps(short, 20.0) == 10  # 70/7
+    assert optimal_steps(short, 19.0) == 11  # 71/7
 
 
 def test_robot_never_leaves_the_corridor():
@@ -283,7 +283,7 @@ def test_observation_at_known_poses(x, y, heading, expected):
 
 
 def test_theta_is_symmetric_across_the_centre_line():
-    g = Geometry()
+    g = CorridorEnv().geometry
     for heading_deg in range(0, 360, 15):
         phi = heading_deg * DEG
         left = observe(100.0, 500.0, phi, g)[2]
@@ -384,7 +384,7 @@ def test_bad_arguments_through_make():
 
 
 def test_is_blocked_agrees_with_move_and_hand_geometry():
-    g = Geometry()
+    g = CorridorEnv().geometry
     rng = np.random.default_rng(1)
     for _ in range(500):
         # poses near the walls, where blocking happens
@@ -413,5 +413,5 @@ def test_blocked_actions_by_hand_next_to_the_left_wall():
     # At x = 12 facing +y, a move is blocked when x + 10cos(phi') < 10, i.e. cos(phi') < -0.2:
     # phi' = 90 + 30(i+1) degrees is blocked for 120 < phi' < 240 (cos 120 = -0.5 < -0.2, ...),
     # i.e. phi' in {120, 150, 180, 210, 240} -> actions 0..4; 270 (action 5) leaves y = 400 - 10.
-    mask = blocked_actions(12.0, 400.0, math.pi / 2, Geometry())
+    mask = blocked_actions(12.0, 400.0, math.pi / 2, CorridorEnv().geometry)
     assert np.flatnonzero(mask).tolist() == [0, 1, 2, 3, 4]

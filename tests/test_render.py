@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from corridor_rl.kernels import frozen_discs
 from corridor_rl.sim import render
-from corridor_rl.sim.env import CorridorEnv, Geometry
+from corridor_rl.sim.env import CorridorEnv
 from corridor_rl.sim.render import CorridorRenderer
 
 SCALE = 0.75  # 600 / 800, by hand
@@ -98,14 +98,16 @@ def test_walls_reward_area_and_background():
 
 def test_obstacles_are_drawn_when_the_geometry_has_them():
     discs = frozen_discs([(100.0, 300.0, 20.0), (0.0, 500.0, 30.0)])
-    frame = CorridorRenderer(Geometry(obstacles=discs), (150, 40)).draw((150, 40, 0))
+    frame = CorridorRenderer(CorridorEnv().geometry._replace(obstacles=discs), (150, 40)).draw(
+        (150, 40, 0)
+    )
     r, c = (round(v) for v in pixel(100, 300))
     assert tuple(frame[r, c]) == render.OBSTACLE
     r, c = (round(v) for v in pixel(100 + 25, 300))  # outside its 20 px radius
     assert tuple(frame[r, c]) == render.BACKGROUND
     r, c = (round(v) for v in pixel(10, 500))  # the buttress reaching into the left wall
     assert tuple(frame[r, c]) == render.OBSTACLE
-    plain = CorridorRenderer(Geometry(), (150, 40)).draw((150, 40, 0))
+    plain = CorridorRenderer(CorridorEnv().geometry, (150, 40)).draw((150, 40, 0))
     assert not colour_mask(plain, render.OBSTACLE).any()
 
 

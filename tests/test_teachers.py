@@ -15,10 +15,10 @@ from corridor_rl.learn.teachers import Noisy, Replay, Scripted, Supplied, script
 from corridor_rl.run.config import ScheduleConfig, TrainConfig
 from corridor_rl.run.experiment import run_experiment
 from corridor_rl.sim.config import EnvConfig
-from corridor_rl.sim.env import CorridorEnv, Geometry, optimal_steps
+from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
 DEG = math.pi / 180
-G = Geometry()
+G = CorridorEnv().geometry
 
 
 @pytest.mark.parametrize(
