@@ -414,7 +414,7 @@ def learn(model, transition, batch):
         own = predict_actions(model, state, params.action_inputs[action : action + 1])
         q_t, reason, ids, w = _one_of(own, 0, xa, params)
     store.reason_counts[reason] += 1
-    _update(model, (state[0], state[1], state[2], xa), reward, q_next, q_t, ids, w)
+    _update(model, (state[0], state[1], state[2], xa), reward + params.gamma * q_next, q_t, ids, w)
     return q_t, reason, ids, w
 
 
@@ -426,11 +426,11 @@ def _see_reward(store, reward):
 
 
 @njit(cache=True, error_model="numpy")
-def _update(model, x, reward, q_next, q_t, ids, w):
-    """Steps 4 and 5 of Algorithm 2 at x = (s, a), after q' and (q_t, K, w) are known."""
+def _update(model, x, target, q_t, ids, w):
+    """Steps 4 and 5 of Algorithm 2 at x = (s, a), after the target r + γq' and (q_t, K, w)."""
     store, _, params = model
     # Step 4: q_new = q_t + α(r + γq' − q_t); (x, q_new) joins S below, after step 5.
-    q_new = q_t + params.alpha * (reward + params.gamma * q_next - q_t)
+    q_new = q_t + params.alpha * (target - q_t)
     # Step 5: pull each neighbour towards q_new by its own weight (none if q_t fell back).
     for j in range(ids.shape[0]):
         i = ids[j]
@@ -823,7 +823,7 @@ def learn_u(model, transition, scope):
     ids, w = np.empty(0, dtype=np.int64), np.empty(0)
     if reason == OK:
         ids, w = neighbours_and_weights(scope.cands, xa, params)
-    _update(model, (state[0], state[1], state[2], xa), reward, q_next, q_t, ids, w)
+    _update(model, (state[0], state[1], state[2], xa), reward + params.gamma * q_next, q_t, ids, w)
     return q_t, reason, ids, w
 
 
@@ -837,11 +837,144 @@ def greedy_u(model, obs, rng):
     return random_u(rng), best.scope
 
 
+# == Afterstates (docs/design.md §6.4) ===========================================================
+# The robot knows its own motion: an action turns it, then it moves `speed` px. So Q(s, a) is
+# r + γ·V(p'), p' the pose after the move, and HEDGER can learn V over positions alone, (d, w),
+# choosing by one-step lookahead (Sutton and Barto's afterstates). The twelve candidate positions
+# of one choice lie within one step of each other, far inside the neighbour radius, so their
+# predictions share almost all neighbours and the errors that would reorder them cancel; over
+# (s, a) each action's prediction has neighbours of its own. Points live in the same store and
+# index as HEDGER's, as (d, w, 0, 0), so the index's state test is the exact distance in (d, w);
+# Algorithm 1 is the same (radius, k, hull, LWR, bounds) with X = (d, w, 1), and Algorithm 2 the
+# same with the target max_a [r(s, a) + γ·V̂(p'(s, a))].
+
+AFTERSTATE = True  # the `kind` of an afterstate episode (discrete actions)
+NOTHING_MADE = (np.empty(0), np.empty(0, dtype=np.int64))  # no lookahead to reuse
+VP = 3  # afterstate regression parameters: d, w, intercept
+
+
+@njit(cache=True, error_model="numpy")
+def predict_v(model, d, w, work):
+    """Algorithm 1 for V at the position (d, w): (v, reason, candidates). Every candidate is a
+    neighbour (the index tests the exact distance), with weight exp(−‖·‖²/h²)."""
+    store, index, params = model
+    cands = state_candidates(store, index, (d, w, 0.0), params.radius2)
+    m = cands.ids.shape[0]
+    if m < params.min_points:  # step 1
+        return params.q_default, TOO_FEW, cands
+    xtx, xtwx, low, inv = work[0], work[1], work[2], work[3]
+    rhs = np.zeros(VP)
+    xtx[:] = 0.0
+    xtwx[:] = 0.0
+    for j in range(m):
+        wj = state_factor(cands.part[j], params.h2)
+        z = (cands.x[j, 0], cands.x[j, 1], 1.0)
+        for r in range(VP):
+            rhs[r] += wj * z[r] * cands.q[j]
+            for c in range(VP):
+                xtx[r, c] += z[r] * z[c]
+                xtwx[r, c] += wj * z[r] * z[c]
+    # Step 2: M = (X'X)⁻¹ = inv'·inv; singular when badly conditioned.
+    if not _cholesky(xtx, low):
+        return params.q_default, SINGULAR, cands
+    _invert_lower(low, inv)
+    if reciprocal_condition(xtx, low, inv) < params.rcond:
+        return params.q_default, SINGULAR, cands
+    # Step 3: the hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
+    if params.use_ivh:
+        lev = _lower_norm2_v(inv, d, w)
+        inside = False
+        for j in range(m):
+            if _lower_norm2_v(inv, cands.x[j, 0], cands.x[j, 1]) >= lev:
+                inside = True
+                break
+        if not inside:
+            return params.q_default, OUTSIDE_HULL, cands
+    # Step 4: weighted least squares, by Cholesky of X'WX.
+    if not _cholesky(xtwx, low):
+        return params.q_default, SINGULAR, cands
+    beta = _solve_cholesky(low, rhs, np.empty(VP))
+    v = beta[2] + beta[0] * d + beta[1] * w
+    if not math.isfinite(v):
+        return params.q_default, SINGULAR, cands
+    q_min, q_max = q_bounds(store, params)  # step 5
+    if params.use_bounds and (v < q_min or v > q_max):
+        return params.q_default, OUT_OF_BOUNDS, cands
+    return v, OK, cands
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _lower_norm2_v(inv, z0, z1):
+    total = 0.0
+    for r in range(VP):
+        s = inv[r, 2] + inv[r, 0] * z0 + inv[r, 1] * z1
+        total += s * s
+    return total
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _scratch_v():
+    return np.empty((4, VP, VP))
+
+
+@njit(cache=True, error_model="numpy")
+def lookahead(model, pose, task, reasons):
+    """r(s, a) + γ·V̂(p'(s, a)) for every action at `pose`: G for a move into the reward area,
+    else γ times V̂ at the position after the move (blocked: where the robot stands). Each
+    prediction's reason goes to `reasons`."""
+    geometry, params = task.geometry, model.params
+    n = geometry.n_actions
+    out = np.empty(n)
+    work = _scratch_v()
+    for a in range(n):
+        x, y, _, bumped = move(pose[0], pose[1], pose[2], a, geometry)
+        if not bumped and y >= geometry.length - geometry.reward_depth:
+            out[a] = task.goal_reward
+            reasons[a] = OK
+            continue
+        d, w, _ = observe3(x, y, 0.0, geometry)
+        v, reasons[a], _ = predict_v(model, d, w, work)
+        out[a] = params.gamma * v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def learn_v(model, pose, reward, task, made):
+    """Algorithm 2 over afterstates at the pose a transition started from: step 1 as HEDGER's;
+    the target is max_a of the lookahead (step 2); q_t = V̂(s) with its neighbours (step 3);
+    steps 4 and 5 as HEDGER's, at x = (d, w, 0, 0). `made` is the policy's lookahead at this
+    pose (or empty): nothing has joined the set since, so it stands in, bit for bit, when the
+    bounds did not move either. Returns (q_t, reason)."""
+    store, _, params = model
+    before = q_bounds(store, params)
+    _see_reward(store, reward)
+    reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
+    if made[0].shape[0] == task.geometry.n_actions and q_bounds(store, params) == before:
+        target = made[0].max()
+        reasons[:] = made[1]
+    else:
+        target = lookahead(model, pose, task, reasons).max()
+    for r in reasons:
+        store.reason_counts[r] += 1
+    d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
+    q_t, reason, cands = predict_v(model, d, w, _scratch_v())
+    store.reason_counts[reason] += 1
+    ids, wts = np.empty(0, dtype=np.int64), np.empty(0)
+    if reason == OK:
+        ids = cands.ids
+        wts = np.empty(ids.shape[0])
+        for j in range(ids.shape[0]):
+            wts[j] = state_factor(cands.part[j], params.h2)
+    _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
+    return q_t, reason
+
+
 # == The episode loops ==========================================================================
 # One training or evaluation episode of the experiment (docs/design.md §2 and §4) for HEDGER, one
 # body each for discrete actions and real u. What differs between the two is chosen when numba
 # compiles the loop, by the type of its last argument `kind` (DISCRETE, an int, or CONTINUOUS, a
-# float): each `_`-helper below is overloaded per kind, so the loop reads once and runs as fast
+# float, or AFTERSTATE, a bool: HEDGER over afterstates with discrete actions): each `_`-helper
+# below is overloaded per kind, so the loop reads once and runs as fast
 # as two hand-written loops. The agents' Python loop (learn/agent.py) draws the same random
 # numbers in the same order, so both give the same bytes. The caller resets the environment
 # (which draws the start heading) and, for training, reserves room for task.max_steps points.
@@ -860,11 +993,12 @@ def train_episode(model, task, pose, rng, supplied, epsilon, kind):
     steps = 0
     while True:
         # `made`: what the choice predicted at obs (a batch or a scope), reused for q_t.
-        action, made = _choose(kind, model, obs, pose, geometry, rng, supplied, epsilon)
+        action, made = _choose(kind, model, obs, pose, task, rng, supplied, epsilon)
         action = _avoid(kind, action, pose, geometry, rng)  # the action actually taken
-        pose, reward, terminated = _step(kind, pose, action, task)
+        before = pose
+        pose, reward, terminated = _step(kind, before, action, task)
         next_obs = observe3(pose[0], pose[1], pose[2], geometry)
-        _learn(kind, model, (obs, action, reward, next_obs, terminated), made)
+        _learn(kind, model, (obs, action, reward, next_obs, terminated), made, (before, task))
         ret += reward
         steps += 1
         obs = next_obs
@@ -885,7 +1019,8 @@ def eval_episode(model, task, pose, rng, noise, poses, kind):
         if rng.random() < noise:
             action = _random(kind, geometry, rng)
         else:
-            action = _greedy(kind, model, observe3(pose[0], pose[1], pose[2], geometry), rng)
+            action = _greedy(kind, model, observe3(pose[0], pose[1], pose[2], geometry), pose,
+                             task, rng)  # fmt: skip
         action = _avoid(kind, action, pose, geometry, rng)
         pose, reward, terminated = _step(kind, pose, action, task)
         ret += reward
@@ -914,7 +1049,7 @@ def _outcome(moved, task):
 
 # The steps that differ by kind. Each stub is what Python would see; numba compiles the
 # overload's implementation for the kind at hand.
-def _choose(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+def _choose(kind, model, obs, pose, task, rng, supplied, epsilon):
     """(action, what was predicted at obs): supplied control, or ε-greedy on HEDGER."""
 
 
@@ -922,7 +1057,7 @@ def _random(kind, geometry, rng):
     """A uniformly random action (evaluation noise)."""
 
 
-def _greedy(kind, model, obs, rng):
+def _greedy(kind, model, obs, pose, task, rng):
     """HEDGER's greedy action at obs."""
 
 
@@ -934,31 +1069,47 @@ def _step(kind, pose, action, task):
     """The environment's step: (pose', reward, terminated)."""
 
 
-def _learn(kind, model, transition, made):
-    """Algorithm 2 on the transition, reusing `made` for q_t when it holds."""
+def _learn(kind, model, transition, made, where):
+    """Algorithm 2 on the transition, reusing `made` for q_t when it holds; `where` is the pose
+    it started from and the task (afterstates look ahead from there)."""
 
 
 def _discrete(kind) -> bool:
-    if isinstance(kind, types.Integer):
+    """Whether actions are indices (DISCRETE, AFTERSTATE) rather than real u (CONTINUOUS)."""
+    if isinstance(kind, types.Integer | types.Boolean):
         return True
     if isinstance(kind, types.Float):
         return False
-    raise TypeError(f"episode kind must be DISCRETE (int) or CONTINUOUS (float), not {kind}")
+    raise TypeError(f"episode kind must be DISCRETE, CONTINUOUS or AFTERSTATE, not {kind}")
+
+
+def _afterstate(kind) -> bool:
+    return isinstance(kind, types.Boolean)
 
 
 @overload(_choose, jit_options=JIT)
-def _choose_kind(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
+    if _afterstate(kind):
+
+        def afterstate(kind, model, obs, pose, task, rng, supplied, epsilon):
+            if supplied:
+                return supplied_action(pose[2], task.geometry, rng), NOTHING_MADE
+            reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
+            q = lookahead(model, pose, task, reasons)
+            return epsilon_greedy_action(q, epsilon, rng), (q, reasons)
+
+        return afterstate
     if _discrete(kind):
 
-        def discrete(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+        def discrete(kind, model, obs, pose, task, rng, supplied, epsilon):
             if supplied:
-                return supplied_action(pose[2], geometry, rng), no_batch()
+                return supplied_action(pose[2], task.geometry, rng), no_batch()
             batch = predict_actions(model, obs, model.params.action_inputs)
             return epsilon_greedy_action(batch.q, epsilon, rng), batch
 
         return discrete
 
-    def continuous(kind, model, obs, pose, geometry, rng, supplied, epsilon):
+    def continuous(kind, model, obs, pose, task, rng, supplied, epsilon):
         if supplied:
             return supplied_u(pose[2], rng), no_scope()
         if rng.random() < epsilon:
@@ -976,12 +1127,19 @@ def _random_kind(kind, geometry, rng):
 
 
 @overload(_greedy, jit_options=JIT)
-def _greedy_kind(kind, model, obs, rng):
+def _greedy_kind(kind, model, obs, pose, task, rng):
+    if _afterstate(kind):
+
+        def afterstate(kind, model, obs, pose, task, rng):
+            reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
+            return greedy_action(lookahead(model, pose, task, reasons), rng)
+
+        return afterstate
     if _discrete(kind):
-        return lambda kind, model, obs, rng: greedy_action(
+        return lambda kind, model, obs, pose, task, rng: greedy_action(
             predict_actions(model, obs, model.params.action_inputs).q, rng
         )
-    return lambda kind, model, obs, rng: greedy_u(model, obs, rng)[0]
+    return lambda kind, model, obs, pose, task, rng: greedy_u(model, obs, rng)[0]
 
 
 @overload(_avoid, jit_options=JIT)
@@ -1003,10 +1161,14 @@ def _step_kind(kind, pose, action, task):
 
 
 @overload(_learn, jit_options=JIT)
-def _learn_kind(kind, model, transition, made):
+def _learn_kind(kind, model, transition, made, where):
+    if _afterstate(kind):
+        return lambda kind, model, transition, made, where: learn_v(
+            model, where[0], transition[2], where[1], made
+        )
     if _discrete(kind):
-        return lambda kind, model, transition, made: learn(model, transition, made)
-    return lambda kind, model, transition, made: learn_u(model, transition, made)
+        return lambda kind, model, transition, made, where: learn(model, transition, made)
+    return lambda kind, model, transition, made, where: learn_u(model, transition, made)
 
 
 # == The neighbour index (see neighbors.py) =====================================================
@@ -1415,8 +1577,9 @@ def _fill_symmetric(a, t, o):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _cholesky(a, low):
-    """Lower Cholesky factor of the P×P symmetric matrix a into low; False if not PD."""
-    for i in range(P):
+    """Lower Cholesky factor of the symmetric matrix a (P×P, or 3×3 for afterstates) into low;
+    False if not positive definite."""
+    for i in range(a.shape[0]):
         for j in range(i + 1):
             s = a[i, j]
             for k in range(j):
@@ -1433,14 +1596,15 @@ def _cholesky(a, low):
 @njit(cache=True, error_model="numpy", inline="always")
 def _solve_cholesky(low, rhs, beta):
     """beta = (low·low')⁻¹·rhs, by forward then back substitution."""
-    for r in range(P):
+    n = low.shape[0]
+    for r in range(n):
         s = rhs[r]
         for k in range(r):
             s -= low[r, k] * beta[k]
         beta[r] = s / low[r, r]
-    for r in range(P - 1, -1, -1):
+    for r in range(n - 1, -1, -1):
         s = beta[r]
-        for k in range(r + 1, P):
+        for k in range(r + 1, n):
             s -= low[k, r] * beta[k]
         beta[r] = s / low[r, r]
     return beta
@@ -1448,10 +1612,11 @@ def _solve_cholesky(low, rhs, beta):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _invert_lower(low, inv):
-    """inv = low⁻¹ for a lower-triangular P×P matrix."""
-    for j in range(P):
+    """inv = low⁻¹ for a lower-triangular matrix."""
+    n = low.shape[0]
+    for j in range(n):
         inv[j, j] = 1.0 / low[j, j]
-        for i in range(j + 1, P):
+        for i in range(j + 1, n):
             s = 0.0
             for k in range(j, i):
                 s -= low[i, k] * inv[k, j]
@@ -1478,15 +1643,16 @@ def _lower_norm2(inv, z0, z1, z2, z3):
 def reciprocal_condition(a, low, inv):
     """1-norm reciprocal condition number of SPD a, 1 / (‖a‖₁ ‖a⁻¹‖₁) as LAPACK defines it,
     from its Cholesky factor (low) and that factor's inverse (inv); a⁻¹ = inv'·inv."""
+    n = a.shape[0]
     norm_a = 0.0
     norm_inv = 0.0
-    for c in range(P):
+    for c in range(n):
         col_a = 0.0
         col_inv = 0.0
-        for r in range(P):
+        for r in range(n):
             col_a += abs(a[r, c])
             s = 0.0
-            for k in range(P):
+            for k in range(n):
                 s += inv[k, r] * inv[k, c]
             col_inv += abs(s)
         norm_a = max(norm_a, col_a)

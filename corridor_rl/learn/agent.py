@@ -8,7 +8,8 @@ environment, built from four small questions a subclass answers:
 - `explore(obs, pose, geometry, epsilon, rng)`: the action to take while the agent drives in
   training, bump avoidance included (the action actually taken is the one learned from);
 - `greedy(obs, pose, geometry, rng)`: its choice in evaluation, before noise and bump avoidance;
-- `learn(obs, action, reward, next_obs, terminal)`: one transition, whoever drove;
+- `learn(obs, action, reward, next_obs, terminal, pose)`: one transition from `pose`, whoever
+  drove;
 - `save(path)`: what a report needs later (nothing, by default).
 
 HEDGER overrides the two episode methods with its compiled episodes where they apply (the
@@ -51,7 +52,8 @@ class Agent:
     def greedy(self, obs, pose, geometry, rng: np.random.Generator):
         raise NotImplementedError
 
-    def learn(self, obs, action, reward: float, next_obs, terminal: bool) -> None:
+    def learn(self, obs, action, reward: float, next_obs, terminal: bool, pose=None) -> None:
+        """One transition from `pose` (where it started, for learners that look ahead)."""
         raise NotImplementedError
 
     def save(self, path) -> None:
@@ -81,7 +83,7 @@ class Agent:
                 if action is None:  # a demonstration that ended short of the goal
                     return Episode(steps, False, ret)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            self.learn(obs, action, reward, next_obs, terminated)
+            self.learn(obs, action, reward, next_obs, terminated, pose)
             ret += reward
             steps += 1
             obs = next_obs
@@ -124,5 +126,5 @@ class ValueAgent(Agent):
     def greedy(self, obs, pose, geometry, rng):
         return greedy_action(self.q_values(obs), rng)
 
-    def learn(self, obs, action, reward, next_obs, terminal):
+    def learn(self, obs, action, reward, next_obs, terminal, pose=None):
         self.update(obs, action, reward, next_obs, terminal)

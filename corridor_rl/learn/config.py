@@ -13,6 +13,7 @@ from corridor_rl.common.checks import is_int, is_number, require
 from corridor_rl.learn.neighbors import INDEX_KINDS
 
 N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
+VALUES = ("action", "afterstate")
 
 
 @dataclass
@@ -30,9 +31,19 @@ class HedgerConfig:
     ivh: bool = True
     q_bounds: bool = True
     index: str = "grid"
+    # What HEDGER learns: Q over (s, a), the report's learner, or V over the position after the
+    # move, with the action chosen by one-step lookahead through the robot's own motion
+    # (docs/design.md §6.4, afterstates).
+    values: str = "action"
 
     def __post_init__(self):
         require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
+        require(
+            self.values in VALUES,
+            "agent.values",
+            self.values,
+            f"must be one of {', '.join(VALUES)}",
+        )
         require(
             is_number(self.alpha) and 0 < self.alpha <= 1,
             "agent.alpha",

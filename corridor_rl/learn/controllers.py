@@ -35,7 +35,7 @@ class FixedController(Agent):
     def greedy(self, obs, pose, geometry, rng):
         return self.act(pose, geometry, rng)
 
-    def learn(self, obs, action, reward, next_obs, terminal):
+    def learn(self, obs, action, reward, next_obs, terminal, pose=None):
         pass  # nothing is learned
 
     def train_episode(self, env, teacher, epsilon, rng, k=0):

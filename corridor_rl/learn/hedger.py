@@ -25,6 +25,7 @@ from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Episode, ValueAgent
 from corridor_rl.learn.config import N_INPUTS, HedgerConfig
 from corridor_rl.learn.neighbors import NeighborIndex
+from corridor_rl.sim.actions import avoid_bump, epsilon_greedy_action, greedy_action
 from corridor_rl.sim.config import ACTIONS
 
 __all__ = ["Hedger", "Prediction"]
@@ -52,7 +53,15 @@ class Hedger(ValueAgent):
         self.config = config
         self.n_actions = n_actions
         self.continuous = actions == "continuous"
-        self.kind = kernels.CONTINUOUS if self.continuous else kernels.DISCRETE  # for the loops
+        self.afterstate = config.values == "afterstate"
+        if self.afterstate and self.continuous:
+            raise ValueError("agent.values=afterstate: takes discrete actions (env.actions)")
+        self.kind = (  # which episode loops: real u, afterstates, or HEDGER's Q over (s, a)
+            kernels.CONTINUOUS if self.continuous
+            else kernels.AFTERSTATE if self.afterstate
+            else kernels.DISCRETE
+        )  # fmt: skip
+        self.task: kernels.Task | None = None  # the corridor of the last episode (lookahead)
         if self.continuous:
             # docs/design.md §6.1: the lattice u_i, ascending; inputs a = (u+1)/2, evenly spaced.
             self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
@@ -227,11 +236,44 @@ class Hedger(ValueAgent):
             )
         return Prediction(float(q_t), ids, w, REASONS[reason])
 
+    # -- afterstates (docs/design.md §6.4) ----------------------------------------------------
+    def action_values(self, pose, task) -> tuple[np.ndarray, np.ndarray]:
+        """r(s, a) + γ·V̂(p'(s, a)) of every action at `pose`, with each prediction's reason."""
+        reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
+        with held():
+            q = kernels.lookahead(self.model, tuple(float(v) for v in pose), task, reasons)
+        return q, reasons
+
+    def explore(self, obs, pose, geometry, epsilon, rng):
+        if not self.afterstate:
+            return super().explore(obs, pose, geometry, epsilon, rng)
+        action = epsilon_greedy_action(self.action_values(pose, self.task)[0], epsilon, rng)
+        return avoid_bump(action, pose, geometry, rng)
+
+    def greedy(self, obs, pose, geometry, rng):
+        if not self.afterstate:
+            return super().greedy(obs, pose, geometry, rng)
+        return greedy_action(self.action_values(pose, self.task)[0], rng)
+
+    def learn(self, obs, action, reward, next_obs, terminal, pose=None):
+        if not self.afterstate:
+            return super().learn(obs, action, reward, next_obs, terminal, pose)
+        self.reserve(1)
+        with held():
+            kernels.learn_v(
+                self.model,
+                tuple(float(v) for v in pose),
+                float(reward),
+                self.task,
+                kernels.NOTHING_MADE,
+            )
+
     # -- the agent interface: compiled episodes where they apply -------------------------------
     def train_episode(self, env, teacher, epsilon, rng, k=0) -> Episode:
         """The whole episode runs compiled with the supplied teacher or none (continuous actions
         take only these); the scripted and demonstration teachers go through the Python loop,
         which draws the same numbers in the same order."""
+        self.task = env.task
         if teacher is not None and teacher.name != "supplied":
             return super().train_episode(env, teacher, epsilon, rng, k)
         _, info = env.reset()  # the start heading comes from the environment's own generator
@@ -244,6 +286,7 @@ class Hedger(ValueAgent):
         return Episode(int(steps), bool(terminated), float(ret))
 
     def eval_episode(self, env, noise, rng, record) -> Episode:
+        self.task = env.task
         _, info = env.reset()
         buffer = np.empty((env.max_steps + 1 if record else 0, 3))
         with held():

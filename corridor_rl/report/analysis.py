@@ -591,7 +591,8 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     of the reward area, facing `heading` (the far end by default)."""
     agent = load_run_agent(run)
     env = run.config.env
-    geometry = CorridorEnv.from_config(env).geometry
+    task = CorridorEnv.from_config(env).task
+    geometry = task.geometry
     r = env.robot_radius
     x_edges = np.linspace(r, env.width - r, nx + 1)
     y_edges = np.linspace(r, geometry.goal_y, ny + 1)
@@ -611,7 +612,10 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
                 value[i, j], ok = agent.greedy_value(obs)
                 fell_back[i, j] = not ok  # no lattice point predicted ok
                 continue
-            q, reasons = agent.q_values_with_reasons(obs)
+            if agent.afterstate:  # r + γ·V̂ after each move (docs/design.md §6.4)
+                q, reasons = agent.action_values((x, y, heading), task)
+            else:
+                q, reasons = agent.q_values_with_reasons(obs)
             value[i, j] = q.max()
             fell_back[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
     return QMap(x_edges, y_edges, value, fell_back, heading, q_default, unreachable)

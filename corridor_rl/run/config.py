@@ -132,6 +132,12 @@ class TrainConfig:
             self.env.actions,
             "continuous actions work with agent=hedger and teacher=supplied only",
         )
+        require(
+            self.env.actions == "discrete" or getattr(self.agent, "values", "action") == "action",
+            "agent.values",
+            getattr(self.agent, "values", None),
+            "afterstate values take discrete actions (env.actions=discrete)",
+        )
 
 
 # Keys that say how a run is shown or resumed, not what it computes.

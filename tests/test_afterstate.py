@@ -1,0 +1,156 @@
+"""HEDGER over afterstates (agent.values=afterstate, docs/design.md §6.4) against hand-worked
+cases: the 2-input fit against lstsq and a linear function, the hull, the lookahead by hand
+geometry, one Algorithm 2 step by hand, the compiled loop against the Python one, and the
+report's learner unchanged."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from corridor_rl import kernels
+from corridor_rl.learn.agent import Agent
+from corridor_rl.learn.config import HedgerConfig
+from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.teachers import Supplied
+from corridor_rl.sim.env import CorridorEnv
+
+UP = math.pi / 2
+GAMMA = 0.99
+
+
+def v_learner(**kw) -> Hedger:
+    return Hedger(HedgerConfig(values="afterstate", **kw), 12)
+
+
+def fill(h: Hedger, points, values) -> Hedger:
+    for (d, w), v in zip(points, values, strict=True):
+        h.add([d, w, 0.0, 0.0], float(v))
+    h.r_max = 10.0
+    return h
+
+
+def predict(h, d, w):
+    v, reason, _ = kernels.predict_v(h.model, d, w, kernels._scratch_v())
+    return v, int(reason)
+
+
+def test_the_fit_is_weighted_least_squares_on_d_w():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0.4, 0.6, (60, 2))
+    vals = rng.uniform(1, 5, 60)
+    h = fill(v_learner(bandwidth=0.2, ivh=False, q_bounds=False), pts, vals)
+    for d, w in rng.uniform(0.45, 0.55, (20, 2)):
+        near = np.sum((pts - [d, w]) ** 2, axis=1) < h.index.radius2
+        x = np.c_[pts[near], np.ones(near.sum())]
+        sw = np.sqrt(np.exp(-np.sum((pts[near] - [d, w]) ** 2, axis=1) / 0.2**2))
+        beta = np.linalg.lstsq(x * sw[:, None], vals[near] * sw, rcond=None)[0]
+        v, reason = predict(h, d, w)
+        assert reason == kernels.OK
+        assert v == pytest.approx(beta @ [d, w, 1.0], rel=1e-10)
+
+
+def test_a_linear_value_is_reproduced_and_the_hull_refuses_outside():
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(0.3, 0.5, (80, 2))
+    h = fill(v_learner(bandwidth=0.5), pts, 2.0 + 3.0 * pts[:, 0] - pts[:, 1])
+    v, reason = predict(h, 0.4, 0.4)
+    assert reason == kernels.OK and v == pytest.approx(2.0 + 1.2 - 0.4, rel=1e-12)
+    assert predict(h, 0.4, 0.75)[1] == kernels.OUTSIDE_HULL  # beyond every point in w
+    narrow = fill(v_learner(bandwidth=0.05), pts, np.ones(len(pts)))
+    assert predict(narrow, 0.95, 0.95)[1] == kernels.TOO_FEW  # farther than D from them all
+
+
+def test_the_lookahead_by_hand_geometry():
+    env = CorridorEnv()
+    g = env.geometry
+    rng = np.random.default_rng(2)
+    pts = np.c_[rng.uniform(0.0, 1.0, 3000), rng.uniform(0.0, 1.0, 3000)]
+    h = fill(v_learner(bandwidth=0.1), pts, 5.0 - 2.0 * pts[:, 0] + pts[:, 1])  # exact: linear
+    pose = (150.0, 400.0, 0.0)
+    q, reasons = h.action_values(pose, env.task)
+    for a in range(12):
+        heading = (a + 1) * 2 * math.pi / 12
+        x, y = 150.0 + 10 * math.cos(heading), 400.0 + 10 * math.sin(heading)
+        d, w = (g.length - y) / g.length, x / g.width
+        assert reasons[a] == kernels.OK
+        assert q[a] == pytest.approx(GAMMA * (5.0 - 2.0 * d + w), rel=1e-9)
+    # One step short of the reward area facing up: straight on (action 11) enters it: G.
+    q, _ = h.action_values((150.0, 745.0, UP), env.task)
+    assert q[11] == 10.0
+
+
+def test_one_learning_step_by_hand():
+    env = CorridorEnv()
+    h = v_learner()
+    h.task = env.task
+    # An empty set: every lookahead falls back to q_default = 0 except the move into the reward
+    # area (G = 10), so the target is 10; q_t falls back too, and q_new = 0 + α(10 − 0).
+    h.learn(None, 11, 0.0, None, False, pose=(150.0, 745.0, UP))
+    assert h.n == 1 and h.values[0] == pytest.approx(0.2 * 10.0)
+    x, y = 150.0, 745.0
+    assert np.allclose(h.points[0], [(800 - y) / 800, x / 300, 0, 0])
+    # With neighbours: each is pulled towards q_new by α·w_i, as in Algorithm 2's step 5.
+    rng = np.random.default_rng(3)
+    pts = np.c_[rng.uniform(0.30, 0.34, 40), rng.uniform(0.48, 0.52, 40)]
+    h = fill(v_learner(bandwidth=0.1), pts, 4.0 + pts[:, 0])
+    h.task = env.task
+    pose = (150.0, 800 * (1 - 0.32), UP)
+    before = h.values.copy()
+    q = h.action_values(pose, env.task)[0]
+    v_t, _ = predict(h, 0.32, 0.5)
+    h.learn(None, 11, 0.0, None, False, pose=pose)
+    q_new = v_t + 0.2 * (q.max() - v_t)
+    assert h.values[-1] == pytest.approx(q_new, rel=1e-12)
+    part = np.sum((pts - [0.32, 0.5]) ** 2, axis=1)
+    w = np.exp(-part / 0.1**2) * (part < h.index.radius2)
+    assert np.allclose(h.values[:-1], before + 0.2 * w * (q_new - before), rtol=1e-12)
+
+
+def test_the_compiled_episodes_equal_the_python_loop():
+    twins = []
+    for python in (False, True):
+        env = CorridorEnv(max_steps=300)
+        env.reset(seed=4)
+        h = v_learner(alpha=0.9)
+        rng = np.random.default_rng(5)
+        for k in range(6):  # supplied rounds, then the learner drives
+            teacher = Supplied() if k < 3 else None
+            if python:
+                h.task = env.task
+                Agent.train_episode(h, env, teacher, 0.1, rng)
+            else:
+                h.train_episode(env, teacher, 0.1, rng)
+        h.task = env.task
+        run = Agent.eval_episode if python else type(h).eval_episode
+        poses = run(h, env, 0.05, rng, True).poses
+        twins.append((h.points.copy(), h.values.copy(), h.reason_counts.copy(), poses))
+    (p1, v1, r1, e1), (p2, v2, r2, e2) = twins
+    assert np.array_equal(p1, p2) and np.array_equal(v1, v2) and np.array_equal(r1, r2)
+    assert e1 == e2
+
+
+def test_afterstates_with_continuous_actions_are_refused(tmp_path):
+    args = ["+experiment=smoke", "env.actions=continuous", "agent.values=afterstate"]
+    proc = run_cli("train", *args, f"hydra.run.dir={tmp_path}/r", check=False)
+    assert proc.returncode == 2 and "agent.values" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+# sha256 of eval.csv of the default experiment (the report's learner) before the options
+# existed (main at a04fe55): every option off by default leaves it bit for bit.
+DEFAULT_EVAL_SHA256 = {
+    0: "02c63bf1a9cce4f4f3d9e04ecdb47ab03a0f991a8090205b3ff15c5e394cd296",
+    1: "c70ddad0b173c3cf7d62c6f7bf11a268db13b288d4799564f1091a3509e3cb96",
+}
+
+
+@pytest.mark.parametrize("seed", sorted(DEFAULT_EVAL_SHA256))
+def test_the_report_learner_is_unchanged_bit_for_bit(tmp_path, seed):
+    run_cli("train", f"seed={seed}", "progress=false", f"hydra.run.dir={tmp_path}")
+    digest = hashlib.sha256((tmp_path / "eval.csv").read_bytes()).hexdigest()
+    assert digest == DEFAULT_EVAL_SHA256[seed]
