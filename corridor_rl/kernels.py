@@ -850,30 +850,34 @@ def greedy_u(model, obs, rng):
 
 AFTERSTATE = True  # the `kind` of an afterstate episode (discrete actions)
 NOTHING_MADE = (np.empty(0), np.empty(0, dtype=np.int64))  # no lookahead to reuse
-VP = 3  # afterstate regression parameters: d, w, intercept
 
 
 @njit(cache=True, error_model="numpy")
-def predict_v(model, d, w, work):
-    """Algorithm 1 for V at the position (d, w): (v, reason, candidates). Every candidate is a
-    neighbour (the index tests the exact distance), with weight exp(−‖·‖²/h²)."""
+def predict_low(model, z, n_in, work):
+    """Algorithm 1 at the first n_in coordinates of z = (z0, z1, z2): two inputs for
+    afterstates, (d, w, 0), three for directions, (d, w, θ′); the points are stored as (z, 0).
+    Returns (q, reason, candidates); every candidate is a neighbour (the index tests the exact
+    distance over z), with weight exp(−‖·‖²/h²)."""
     store, index, params = model
-    cands = state_candidates(store, index, (d, w, 0.0), params.radius2)
+    p = n_in + 1
+    cands = state_candidates(store, index, z, params.radius2)
     m = cands.ids.shape[0]
     if m < params.min_points:  # step 1
         return params.q_default, TOO_FEW, cands
     xtx, xtwx, low, inv = work[0], work[1], work[2], work[3]
-    rhs = np.zeros(VP)
+    rhs = np.zeros(p)
     xtx[:] = 0.0
     xtwx[:] = 0.0
+    row = np.ones(p)
     for j in range(m):
         wj = state_factor(cands.part[j], params.h2)
-        z = (cands.x[j, 0], cands.x[j, 1], 1.0)
-        for r in range(VP):
-            rhs[r] += wj * z[r] * cands.q[j]
-            for c in range(VP):
-                xtx[r, c] += z[r] * z[c]
-                xtwx[r, c] += wj * z[r] * z[c]
+        for r in range(n_in):
+            row[r] = cands.x[j, r]
+        for r in range(p):
+            rhs[r] += wj * row[r] * cands.q[j]
+            for c in range(p):
+                xtx[r, c] += row[r] * row[c]
+                xtwx[r, c] += wj * row[r] * row[c]
     # Step 2: M = (X'X)⁻¹ = inv'·inv; singular when badly conditioned.
     if not _cholesky(xtx, low):
         return params.q_default, SINGULAR, cands
@@ -882,10 +886,14 @@ def predict_v(model, d, w, work):
         return params.q_default, SINGULAR, cands
     # Step 3: the hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
     if params.use_ivh:
-        lev = _lower_norm2_v(inv, d, w)
+        for r in range(n_in):
+            row[r] = z[r]
+        lev = _lower_norm2_low(inv, row)
         inside = False
         for j in range(m):
-            if _lower_norm2_v(inv, cands.x[j, 0], cands.x[j, 1]) >= lev:
+            for r in range(n_in):
+                row[r] = cands.x[j, r]
+            if _lower_norm2_low(inv, row) >= lev:
                 inside = True
                 break
         if not inside:
@@ -893,28 +901,33 @@ def predict_v(model, d, w, work):
     # Step 4: weighted least squares, by Cholesky of X'WX.
     if not _cholesky(xtwx, low):
         return params.q_default, SINGULAR, cands
-    beta = _solve_cholesky(low, rhs, np.empty(VP))
-    v = beta[2] + beta[0] * d + beta[1] * w
-    if not math.isfinite(v):
+    beta = _solve_cholesky(low, rhs, np.empty(p))
+    q = beta[n_in]
+    for r in range(n_in):
+        q += beta[r] * z[r]
+    if not math.isfinite(q):
         return params.q_default, SINGULAR, cands
     q_min, q_max = q_bounds(store, params)  # step 5
-    if params.use_bounds and (v < q_min or v > q_max):
+    if params.use_bounds and (q < q_min or q > q_max):
         return params.q_default, OUT_OF_BOUNDS, cands
-    return v, OK, cands
+    return q, OK, cands
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _lower_norm2_v(inv, z0, z1):
+def _lower_norm2_low(inv, row):
+    """‖inv·row‖² with row = (z, 1): x̃'Mx̃ when M = inv'inv."""
     total = 0.0
-    for r in range(VP):
-        s = inv[r, 2] + inv[r, 0] * z0 + inv[r, 1] * z1
+    for r in range(row.shape[0]):
+        s = 0.0
+        for c in range(row.shape[0]):
+            s += inv[r, c] * row[c]
         total += s * s
     return total
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _scratch_v():
-    return np.empty((4, VP, VP))
+def _scratch_low(p):
+    return np.empty((4, p, p))
 
 
 @njit(cache=True, error_model="numpy")
@@ -925,7 +938,7 @@ def lookahead(model, pose, task, reasons):
     geometry, params = task.geometry, model.params
     n = geometry.n_actions
     out = np.empty(n)
-    work = _scratch_v()
+    work = _scratch_low(3)
     for a in range(n):
         x, y, _, bumped = move(pose[0], pose[1], pose[2], a, geometry)
         if not bumped and y >= geometry.length - geometry.reward_depth:
@@ -933,7 +946,7 @@ def lookahead(model, pose, task, reasons):
             reasons[a] = OK
             continue
         d, w, _ = observe3(x, y, 0.0, geometry)
-        v, reasons[a], _ = predict_v(model, d, w, work)
+        v, reasons[a], _ = predict_low(model, (d, w, 0.0), 2, work)
         out[a] = params.gamma * v
     return out
 
@@ -957,7 +970,7 @@ def learn_v(model, pose, reward, task, made):
     for r in reasons:
         store.reason_counts[r] += 1
     d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
-    q_t, reason, cands = predict_v(model, d, w, _scratch_v())
+    q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
     store.reason_counts[reason] += 1
     ids, wts = np.empty(0, dtype=np.int64), np.empty(0)
     if reason == OK:
@@ -969,11 +982,66 @@ def learn_v(model, pose, reward, task, made):
     return q_t, reason
 
 
+# == Directions of motion (docs/design.md §6.5) ===================================================
+# Q(s, a) depends on the pose and the heading after the turn, not on (θ, a) apart: every (θ, a)
+# that leaves in the same direction makes the same move. With (d, w, θ′), θ′ = (θ − (i+1)/n) mod 1
+# the angle to the target after the turn (0.5: heading straight at it), in place of (θ, a), the
+# twelve pairs that move alike share their data, and the actions at one state are ranked by one
+# smooth function of θ′. Algorithms 1 and 2 are HEDGER's with three inputs (X = (d, w, θ′, 1)).
+
+DIRECTION = (0,)  # the `kind` of a direction-input episode (discrete actions)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def direction(state, a, n_actions):
+    """θ′: the angle to the target after turning by action a, as a fraction of a turn."""
+    return (state[2] - (a + 1.0) / n_actions) % 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def predict_directions(model, state, n_actions):
+    """Q of every action at `state` over (d, w, θ′): (q, reasons)."""
+    q = np.empty(n_actions)
+    reasons = np.empty(n_actions, dtype=np.int64)
+    work = _scratch_low(4)
+    for a in range(n_actions):
+        z = (state[0], state[1], direction(state, a, n_actions))
+        q[a], reasons[a], _ = predict_low(model, z, 3, work)
+    return q, reasons
+
+
+@njit(cache=True, error_model="numpy")
+def learn_direction(model, transition, n_actions):
+    """Algorithm 2 over (d, w, θ′): steps 1, 4 and 5 as HEDGER's; q' the max over the actions at
+    s' (step 2); q_t with its neighbours at (s, θ′ of a) (step 3). Returns (q_t, reason)."""
+    store, _, params = model
+    state, action, reward, next_state, terminal = transition
+    _see_reward(store, reward)  # step 1
+    q_next = 0.0
+    if not terminal:  # step 2
+        after, reasons = predict_directions(model, next_state, n_actions)
+        q_next = after.max()
+        for r in reasons:
+            store.reason_counts[r] += 1
+    z = (state[0], state[1], direction(state, action, n_actions))
+    q_t, reason, cands = predict_low(model, z, 3, _scratch_low(4))  # step 3
+    store.reason_counts[reason] += 1
+    ids, wts = np.empty(0, dtype=np.int64), np.empty(0)
+    if reason == OK:
+        ids = cands.ids
+        wts = np.empty(ids.shape[0])
+        for j in range(ids.shape[0]):
+            wts[j] = state_factor(cands.part[j], params.h2)
+    _update(model, (z[0], z[1], z[2], 0.0), reward + params.gamma * q_next, q_t, ids, wts)
+    return q_t, reason
+
+
 # == The episode loops ==========================================================================
 # One training or evaluation episode of the experiment (docs/design.md §2 and §4) for HEDGER, one
 # body each for discrete actions and real u. What differs between the two is chosen when numba
 # compiles the loop, by the type of its last argument `kind` (DISCRETE, an int, or CONTINUOUS, a
-# float, or AFTERSTATE, a bool: HEDGER over afterstates with discrete actions): each `_`-helper
+# float, AFTERSTATE, a bool, or DIRECTION, a 1-tuple: HEDGER over afterstates or over directions
+# of motion, with discrete actions): each `_`-helper
 # below is overloaded per kind, so the loop reads once and runs as fast
 # as two hand-written loops. The agents' Python loop (learn/agent.py) draws the same random
 # numbers in the same order, so both give the same bytes. The caller resets the environment
@@ -1075,8 +1143,8 @@ def _learn(kind, model, transition, made, where):
 
 
 def _discrete(kind) -> bool:
-    """Whether actions are indices (DISCRETE, AFTERSTATE) rather than real u (CONTINUOUS)."""
-    if isinstance(kind, types.Integer | types.Boolean):
+    """Whether actions are indices (DISCRETE, AFTERSTATE, DIRECTION) or real u (CONTINUOUS)."""
+    if isinstance(kind, types.Integer | types.Boolean | types.BaseTuple):
         return True
     if isinstance(kind, types.Float):
         return False
@@ -1085,6 +1153,10 @@ def _discrete(kind) -> bool:
 
 def _afterstate(kind) -> bool:
     return isinstance(kind, types.Boolean)
+
+
+def _direction(kind) -> bool:
+    return isinstance(kind, types.BaseTuple)
 
 
 @overload(_choose, jit_options=JIT)
@@ -1099,6 +1171,15 @@ def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
             return epsilon_greedy_action(q, epsilon, rng), (q, reasons)
 
         return afterstate
+    if _direction(kind):
+
+        def directions(kind, model, obs, pose, task, rng, supplied, epsilon):
+            if supplied:
+                return supplied_action(pose[2], task.geometry, rng), 0
+            q, _ = predict_directions(model, obs, task.geometry.n_actions)
+            return epsilon_greedy_action(q, epsilon, rng), 0
+
+        return directions
     if _discrete(kind):
 
         def discrete(kind, model, obs, pose, task, rng, supplied, epsilon):
@@ -1135,6 +1216,10 @@ def _greedy_kind(kind, model, obs, pose, task, rng):
             return greedy_action(lookahead(model, pose, task, reasons), rng)
 
         return afterstate
+    if _direction(kind):
+        return lambda kind, model, obs, pose, task, rng: greedy_action(
+            predict_directions(model, obs, task.geometry.n_actions)[0], rng
+        )
     if _discrete(kind):
         return lambda kind, model, obs, pose, task, rng: greedy_action(
             predict_actions(model, obs, model.params.action_inputs).q, rng
@@ -1165,6 +1250,10 @@ def _learn_kind(kind, model, transition, made, where):
     if _afterstate(kind):
         return lambda kind, model, transition, made, where: learn_v(
             model, where[0], transition[2], where[1], made
+        )
+    if _direction(kind):
+        return lambda kind, model, transition, made, where: learn_direction(
+            model, transition, where[1].geometry.n_actions
         )
     if _discrete(kind):
         return lambda kind, model, transition, made, where: learn(model, transition, made)

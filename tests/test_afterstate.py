@@ -35,7 +35,7 @@ def fill(h: Hedger, points, values) -> Hedger:
 
 
 def predict(h, d, w):
-    v, reason, _ = kernels.predict_v(h.model, d, w, kernels._scratch_v())
+    v, reason, _ = kernels.predict_low(h.model, (d, w, 0.0), 2, kernels._scratch_low(3))
     return v, int(reason)
 
 
@@ -154,3 +154,79 @@ def test_the_report_learner_is_unchanged_bit_for_bit(tmp_path, seed):
     run_cli("train", f"seed={seed}", "progress=false", f"hydra.run.dir={tmp_path}")
     digest = hashlib.sha256((tmp_path / "eval.csv").read_bytes()).hexdigest()
     assert digest == DEFAULT_EVAL_SHA256[seed]
+
+
+# -- the direction of motion as HEDGER's action input (agent.action_input=direction, §6.5) ------
+def dir_learner(**kw) -> Hedger:
+    return Hedger(HedgerConfig(action_input="direction", **kw), 12)
+
+
+def test_the_direction_after_the_turn_by_hand():
+    # Facing the target (θ = 0.5): straight on (action 11, 360°) keeps θ′ = 0.5; a quarter turn
+    # left (action 2, 90°) puts the target on the right, a quarter turn away: θ′ = 0.25.
+    state = (0.5, 0.5, 0.5)
+    assert kernels.direction(state, 11, 12) == pytest.approx(0.5)
+    assert kernels.direction(state, 2, 12) == pytest.approx(0.25)
+    assert kernels.direction((0.5, 0.5, 0.1), 5, 12) == pytest.approx(0.6)  # (0.1 − 0.5) mod 1
+    env = CorridorEnv()
+    env.reset(seed=0)
+    for a in range(12):  # against the observation after the turn, by the simulator
+        x, y, h = env.pose
+        g = env.geometry
+        turned = kernels.observe3(x, y, kernels.turn(h, a, 12), g)[2]
+        theta = kernels.observe3(x, y, h, g)[2]
+        assert kernels.direction((0, 0, theta), a, 12) == pytest.approx(turned % 1.0, abs=1e-12)
+
+
+def test_direction_predictions_are_least_squares_on_d_w_theta():
+    rng = np.random.default_rng(6)
+    h = dir_learner(bandwidth=0.3, ivh=False, q_bounds=False)
+    pts = rng.uniform(0.35, 0.65, (300, 3))
+    vals = rng.uniform(1, 5, 300)
+    for p, v in zip(pts, vals, strict=True):
+        h.add([*p, 0.0], float(v))
+    state = (0.5, 0.48, 0.9)
+    q, reasons = h.q_values_with_reasons(state)
+    for a in range(12):
+        z = np.array([0.5, 0.48, kernels.direction(state, a, 12)])
+        d2 = np.sum((pts - z) ** 2, axis=1)
+        near = d2 < h.index.radius2
+        if near.sum() < 5:
+            assert reasons[a] == kernels.TOO_FEW
+            continue
+        sw = np.sqrt(np.exp(-d2[near] / 0.3**2))
+        x = np.c_[pts[near], np.ones(near.sum())]
+        beta = np.linalg.lstsq(x * sw[:, None], vals[near] * sw, rcond=None)[0]
+        assert reasons[a] == kernels.OK
+        assert q[a] == pytest.approx(beta @ [*z, 1.0], rel=1e-9)
+
+
+def test_one_direction_learning_step_by_hand():
+    h = dir_learner()
+    # An empty set: q' and q_t fall back to 0, the reward is the goal's: q_new = α·10, stored at
+    # (d, w, θ′ of the action).
+    h.update((0.1, 0.5, 0.5), 11, 10.0, (0.05, 0.5, 0.5), True)
+    assert h.values[0] == pytest.approx(2.0)
+    assert np.allclose(h.points[0], [0.1, 0.5, 0.5, 0.0])
+    assert h.r_max == 10.0
+
+
+def test_direction_compiled_episodes_equal_the_python_loop():
+    twins = []
+    for python in (False, True):
+        env = CorridorEnv(max_steps=300)
+        env.reset(seed=7)
+        h = dir_learner(alpha=0.9, bandwidth=0.04)
+        rng = np.random.default_rng(8)
+        for k in range(6):
+            teacher = Supplied() if k < 3 else None
+            if python:
+                Agent.train_episode(h, env, teacher, 0.1, rng)
+            else:
+                h.train_episode(env, teacher, 0.1, rng)
+        run = Agent.eval_episode if python else type(h).eval_episode
+        poses = run(h, env, 0.05, rng, True).poses
+        twins.append((h.points.copy(), h.values.copy(), h.reason_counts.copy(), poses))
+    (p1, v1, r1, e1), (p2, v2, r2, e2) = twins
+    assert np.array_equal(p1, p2) and np.array_equal(v1, v2) and np.array_equal(r1, r2)
+    assert e1 == e2

@@ -14,6 +14,7 @@ from corridor_rl.learn.neighbors import INDEX_KINDS
 
 N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
 VALUES = ("action", "afterstate")
+ACTION_INPUTS = ("turn", "direction")
 
 
 @dataclass
@@ -35,9 +36,25 @@ class HedgerConfig:
     # move, with the action chosen by one-step lookahead through the robot's own motion
     # (docs/design.md §6.4, afterstates).
     values: str = "action"
+    # HEDGER's action input: the turn, a = (i+1)/n beside θ (the report's), or the direction of
+    # motion relative to the target, θ′ = (θ − (i+1)/n) mod 1 in place of θ and a
+    # (docs/design.md §6.5).
+    action_input: str = "turn"
 
     def __post_init__(self):
         require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
+        require(
+            self.action_input in ACTION_INPUTS,
+            "agent.action_input",
+            self.action_input,
+            f"must be one of {', '.join(ACTION_INPUTS)}",
+        )
+        require(
+            self.action_input == "turn" or self.values == "action",
+            "agent.action_input",
+            self.action_input,
+            "direction is an input of HEDGER's Q; afterstate values have no action input",
+        )
         require(
             self.values in VALUES,
             "agent.values",

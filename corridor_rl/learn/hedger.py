@@ -54,11 +54,13 @@ class Hedger(ValueAgent):
         self.n_actions = n_actions
         self.continuous = actions == "continuous"
         self.afterstate = config.values == "afterstate"
-        if self.afterstate and self.continuous:
-            raise ValueError("agent.values=afterstate: takes discrete actions (env.actions)")
-        self.kind = (  # which episode loops: real u, afterstates, or HEDGER's Q over (s, a)
+        self.directions = config.action_input == "direction"
+        if (self.afterstate or self.directions) and self.continuous:
+            raise ValueError("agent.values and agent.action_input: take discrete actions")
+        self.kind = (  # which episode loops: real u, afterstates, directions, or Q over (s, a)
             kernels.CONTINUOUS if self.continuous
             else kernels.AFTERSTATE if self.afterstate
+            else kernels.DIRECTION if self.directions
             else kernels.DISCRETE
         )  # fmt: skip
         self.task: kernels.Task | None = None  # the corridor of the last episode (lookahead)
@@ -185,12 +187,18 @@ class Hedger(ValueAgent):
             return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
 
     def q_values(self, obs) -> np.ndarray:
+        if self.directions:
+            with held():
+                return kernels.predict_directions(self.model, _state(obs), self.n_actions)[0]
         """Predicted Q of every action at one state, as one batched query (continuous: of the
         lattice points `lattice_u`, in ascending u)."""
         return self.batch(obs).q
 
     def q_values_with_reasons(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """The batched query, with each action's reason code (an index into REASONS)."""
+        if self.directions:
+            with held():
+                return kernels.predict_directions(self.model, _state(obs), self.n_actions)
         b = self.batch(obs)
         return b.q, b.reasons
 
@@ -230,6 +238,10 @@ class Hedger(ValueAgent):
             q_t, reason, ids, w = kernels.learn_u(self.model, transition, scope)
             return Prediction(float(q_t), ids, w, REASONS[reason])
         transition = (_state(obs), int(action), float(reward), _state(next_obs), bool(terminal))
+        if self.directions:
+            with held():
+                q_t, reason = kernels.learn_direction(self.model, transition, self.n_actions)
+            return Prediction(float(q_t), np.empty(0, dtype=np.int64), np.empty(0), REASONS[reason])
         with held():
             q_t, reason, ids, w = kernels.learn(
                 self.model, transition, kernels.no_batch() if batch is None else batch

@@ -138,6 +138,12 @@ class TrainConfig:
             getattr(self.agent, "values", None),
             "afterstate values take discrete actions (env.actions=discrete)",
         )
+        require(
+            self.env.actions == "discrete" or getattr(self.agent, "action_input", "turn") == "turn",
+            "agent.action_input",
+            getattr(self.agent, "action_input", None),
+            "direction input takes discrete actions (env.actions=discrete)",
+        )
 
 
 # Keys that say how a run is shown or resumed, not what it computes.
