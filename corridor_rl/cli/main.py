@@ -1,4 +1,4 @@
-"""The `corridor-rl` command: `train` (a Hydra app), `plot`, `drive`, `demos` and `animate`.
+"""The `corridor-rl` command: `train` (a Hydra app), `tune`, `plot`, `drive`, `demos`, `animate`.
 
 User mistakes end in one line on stderr and exit code 2, never a traceback; real bugs still show
 theirs.
@@ -14,6 +14,7 @@ import traceback
 
 USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--help: Hydra's help)
        corridor-rl train +sweep [OVERRIDES ...]    the 10-seed sweep, on every core
+       corridor-rl tune tune=NAME [tune.KEY=VALUE ...] [OVERRIDES ...]   a search with Optuna
        corridor-rl plot DIR [--out OUT] [--format png|pdf|svg]
        corridor-rl drive --out demos/NAME.npz      drive the robot yourself, with the keyboard
        corridor-rl demos record --teacher scripted|supplied --episodes N --out FILE
@@ -33,6 +34,10 @@ def main(argv: list[str] | None = None) -> int:
     command, rest = argv[0], argv[1:]
     if command == "train":
         return train_command(rest)
+    if command == "tune":
+        from corridor_rl.cli.tune import tune_command
+
+        return tune_command(rest)
     if command == "plot":
         from corridor_rl.cli.plot import plot_command
 
@@ -50,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return animate_command(rest)
     print(
-        f"corridor-rl: unknown command {command!r}; use train, plot, drive, demos or animate\n"
+        f"corridor-rl: unknown command {command!r}; use train, tune, plot, drive, demos or animate\n"
         f"{USAGE}",
         end="",
         file=sys.stderr,

@@ -1,5 +1,6 @@
-"""What a run writes, defined once: the CSV columns, HEDGER's fallback reasons and "final steps
-to goal", for the runner (experiment.py) and for `corridor-rl plot` (analysis.py) alike."""
+"""What a run writes, defined once: the CSV columns, HEDGER's fallback reasons, "final steps
+to goal" and "reached the goal late", for the runner (experiment.py), the search (run/tune/)
+and `corridor-rl plot` (analysis.py) alike."""
 
 from __future__ import annotations
 
@@ -44,3 +45,10 @@ def final_steps(rounds, steps) -> float:
     rounds, steps = np.asarray(rounds), np.asarray(steps, dtype=np.float64)
     last = np.unique(rounds)[-FINAL_EVALS:]
     return float(steps[np.isin(rounds, last)].mean())
+
+
+def reached_goal_late(rounds, success, total_rounds: int) -> bool:
+    """Whether every evaluation episode after the middle of training (round > total_rounds / 2)
+    reached the goal, from eval.csv's round and success: the study's late-goal test."""
+    rounds, success = np.asarray(rounds), np.asarray(success)
+    return bool(np.all(success[rounds > total_rounds / 2] != 0))

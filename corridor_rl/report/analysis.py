@@ -27,7 +27,7 @@ from scipy import stats
 
 from corridor_rl import kernels
 from corridor_rl.common.checks import ConfigError, is_number
-from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps
+from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps, reached_goal_late
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
 from corridor_rl.sim.env import observe, optimal_steps
@@ -519,9 +519,8 @@ def group_final_steps(group: Group) -> np.ndarray:
 
 def seeds_reaching_goal_late(group: Group) -> int:
     """Seeds whose every evaluation episode after the middle of training reached the goal."""
-    half = group.config.schedule.total / 2
-    late = [run.eval[run.eval["round"] > half]["success"].all() for run in group.runs]
-    return int(sum(late))
+    total = group.config.schedule.total
+    return sum(reached_goal_late(r.eval["round"], r.eval["success"], total) for r in group.runs)
 
 
 def improvements(groups: list[Group]) -> pd.DataFrame:

@@ -1,0 +1,426 @@
+"""What a search is: `TuneConfig` (the `tune/` group's schema), its composition with the
+experiment it tunes, and the search space read from YAML into Optuna's distributions.
+
+A space is a mapping from a key of the experiment's config to one parameter:
+
+    agent.alpha:     {type: float, low: 0.4, high: 1.0}          # uniform; `step: 0.001` to grid
+    agent.kappa:     {type: float, low: 0.003, high: 0.03, log: true}
+    agent.min_points: {type: int, low: 5, high: 8}                 # `step`, `log` as for floats
+    agent.gamma:     {type: categorical, choices: [0.95, 0.99]}
+    schedule:        {type: categorical, choices: [{phase1_rounds: 20, phase2_rounds: 60}, ...]}
+
+A categorical choice that is a mapping sets several keys under the parameter's key at once (the
+phase split above keeps 80 rounds in all); Optuna sees it as a label, `phase1_rounds=20
+phase2_rounds=60`. Every key must exist in the composed experiment and every bound and choice
+must pass the experiment's own checks, so a malformed space is refused before any trial runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from corridor_rl.common.checks import (
+    ConfigError,
+    config_error_from,
+    is_int,
+    is_number,
+    require,
+)
+from corridor_rl.learn.teachers import check_teacher
+from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
+
+SAMPLERS = ("tpe", "random", "cmaes")
+PRUNERS = ("successive_halving", "hyperband", "none")
+PARAM_TYPES = ("float", "int", "categorical")
+PARAM_FIELDS = {
+    "float": {"type", "low", "high", "log", "step"},
+    "int": {"type", "low", "high", "log", "step"},
+    "categorical": {"type", "choices"},
+}
+# Groups of the experiment: `G=V` on the command line chooses a file, which best.yaml can only
+# name in its defaults list.
+EXPERIMENT_GROUPS = ("env", "agent", "policy", "schedule", "eval", "teacher")
+
+
+@dataclass
+class TuneConfig:
+    """`tune=NAME`: one search. `corridor-rl tune tune=NAME tune.KEY=VALUE` sets any field."""
+
+    trials: int = 40  # the study's total (complete + pruned): rerunning finishes the study
+    stages: list[int] = field(default_factory=lambda: [4, 10, 20])  # seeds after each stage
+    first_seed: int = 0  # seeds first_seed .. first_seed + stages[-1] - 1
+    storage: str | None = None  # SQLAlchemy URL or a journal file; default OUT/study.db
+    study_name: str | None = None  # default: NAME
+    out: str | None = None  # trials.csv, runs.csv, best.yaml, plots; default outputs/tune/NAME
+    sampler: str = "tpe"
+    seed: int = 2026  # the sampler's seed (trial n draws with seed + n)
+    pruner: str = "successive_halving"
+    reduction_factor: int = 3  # the pruner's: the best 1/3 of a stage go on to the next
+    jobs: int = 0  # worker processes; 0: every core
+    timeout_s: float = 900.0  # a trial still running after this is pruned (timed_out=true)
+    late_penalty: float = 0.1  # added to the score per seed missing the goal late in training
+    grace_s: float = 300.0  # a running trial silent this long (its process gone) is rerun
+    baseline: bool = False  # the first trial is the experiment's own settings
+    enqueue: list[Any] = field(default_factory=list)  # trials to run first: {key: value}
+    overrides: list[str] = field(default_factory=list)  # the experiment, as `train` takes it
+    tasks: dict[str, list[str]] = field(default_factory=dict)  # several experiments: mean score
+    space: dict[str, Any] = field(default_factory=dict)
+    progress: bool = True  # a bar over trials
+
+    def __post_init__(self):
+        require(is_int(self.trials) and self.trials >= 1, "tune.trials", self.trials, "must be >= 1")
+        stages = list(self.stages)
+        require(
+            bool(stages)
+            and all(is_int(s) and s >= 1 for s in stages)
+            and all(a < b for a, b in zip(stages, stages[1:], strict=False)),
+            "tune.stages",
+            stages,
+            "must be a rising list of seed counts >= 1, e.g. [4,10,20]",
+        )
+        require(
+            is_int(self.first_seed) and self.first_seed >= 0,
+            "tune.first_seed",
+            self.first_seed,
+            "must be an integer >= 0",
+        )
+        require(self.sampler in SAMPLERS, "tune.sampler", self.sampler, f"one of {SAMPLERS}")
+        require(self.pruner in PRUNERS, "tune.pruner", self.pruner, f"one of {PRUNERS}")
+        require(
+            is_int(self.reduction_factor) and self.reduction_factor >= 2,
+            "tune.reduction_factor",
+            self.reduction_factor,
+            "must be an integer >= 2",
+        )
+        require(is_int(self.jobs) and self.jobs >= 0, "tune.jobs", self.jobs, "must be >= 0")
+        for key in ("timeout_s", "grace_s"):
+            value = getattr(self, key)
+            require(is_number(value) and value > 0, f"tune.{key}", value, "must be > 0")
+        require(
+            is_number(self.late_penalty) and self.late_penalty >= 0,
+            "tune.late_penalty",
+            self.late_penalty,
+            "must be >= 0",
+        )
+        require(bool(self.space), "tune.space", {}, "is empty: declare at least one parameter")
+
+    @property
+    def workers(self) -> int:
+        return self.jobs or os.cpu_count() or 1
+
+
+def register_tune_configs() -> None:
+    """The experiment's store (as `train` has it), `tune/base_tune`, and the search's primary
+    config `tune_root`, whose one group is `tune/`."""
+    register_configs()
+    cs = ConfigStore.instance()
+    cs.store(group="tune", name="base_tune", node=TuneConfig)
+    cs.store(name="tune_root", node={"defaults": [{"tune": "???"}, "_self_"]})
+
+
+@dataclass
+class Search:
+    """A composed search: its settings, and each task's experiment (plain, resolved)."""
+
+    name: str
+    settings: TuneConfig
+    tasks: dict[str, dict]  # task name -> the experiment's config, without seed/progress
+    space: dict[str, Param]
+    shared_overrides: list[str]  # the overrides every task shares (for best.yaml)
+
+    @property
+    def study_name(self) -> str:
+        return self.settings.study_name or self.name
+
+    @property
+    def out(self) -> Path:
+        return Path(self.settings.out or f"outputs/tune/{self.name}")
+
+    @property
+    def storage(self) -> str:
+        return self.settings.storage or f"sqlite:///{(self.out / 'study.db').as_posix()}"
+
+
+def compose_search(
+    name: str, tune_overrides: list[str], experiment_overrides: list[str], conf_dir: Path
+) -> Search:
+    """Compose `tune=NAME` with its overrides and the experiment(s) with theirs, as `train`
+    composes (Hydra's compose API over the same conf/); one ConfigError if anything is off."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_tune_configs()
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3", job_name="tune"):
+        overrides = [f"tune={name}", *tune_overrides]
+        try:
+            root = compose(config_name="tune_root", overrides=overrides)
+        except Exception as ex:
+            raise config_error_from(ex, overrides) from None
+        if "tune" not in root or not isinstance(root.tune, DictConfig):
+            raise ConfigError("tune", name, "not a search (conf/tune/NAME.yaml)")
+        try:
+            settings: TuneConfig = OmegaConf.to_object(root.tune)
+        except Exception as ex:
+            raise config_error_from(ex, overrides, root) from None
+        task_overrides = settings.tasks or {"default": []}
+        tasks = {}
+        for task, extra in task_overrides.items():
+            ovr = [*settings.overrides, *extra, *experiment_overrides]
+            check_overrides(ovr)
+            try:
+                cfg = compose(config_name="config", overrides=ovr)
+            except Exception as ex:
+                raise config_error_from(ex, ovr) from None
+            build(cfg)  # the experiment itself: unknown keys, types, ranges
+            tasks[task] = experiment_plain(cfg)
+    first = next(iter(tasks.values()))
+    space = parse_space(settings.space, first)
+    for plain in tasks.values():
+        check_space_against(space, plain)
+    shared = [*settings.overrides, *experiment_overrides]
+    return Search(name, settings, tasks, space, shared)
+
+
+def check_overrides(overrides: list[str]) -> None:
+    for text in overrides:
+        key = text.lstrip("~+").partition("=")[0]
+        if key == "seed":
+            raise ConfigError(
+                "seed", text.partition("=")[2], "set by the search (tune.first_seed, tune.stages)"
+            )
+        if key.startswith("hydra"):
+            raise ConfigError(
+                key,
+                text.partition("=")[2],
+                "tune runs its own workers (tune.jobs); on a cluster, start several `corridor-rl "
+                "tune` on one journal file (README, Tuning)",
+            )
+        if key == "sweep" or key.startswith("sweep/"):
+            raise ConfigError(key, text.partition("=")[2], "tune takes one experiment, no sweep")
+
+
+def experiment_plain(cfg: DictConfig) -> dict:
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    for key in (*PRESENTATION_KEYS, "seed"):
+        plain.pop(key, None)
+    return plain
+
+
+def train_config(plain: dict, values: dict[str, Any], seed: int) -> tuple[TrainConfig, dict]:
+    """The checked TrainConfig of one run of a trial, and its comparable config."""
+    from corridor_rl.run.config import structured
+
+    run = copy.deepcopy(plain)
+    for key, value in values.items():
+        set_key(run, key, value)
+    run["seed"] = seed
+    comparable = copy.deepcopy(run)
+    cfg = structured(OmegaConf.create({**run, "progress": False}))
+    return build(cfg), comparable
+
+
+def set_key(plain: dict, dotted: str, value) -> None:
+    *parents, last = dotted.split(".")
+    node = plain
+    for part in parents:
+        node = node[part]
+    node[last] = value
+
+
+def get_key(plain: dict, dotted: str, default=KeyError):
+    node = plain
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            if default is KeyError:
+                raise KeyError(dotted)
+            return default
+        node = node[part]
+    return node
+
+
+# -- the space ---------------------------------------------------------------------------------
+@dataclass
+class Param:
+    """One parameter of the space: its Optuna name and distribution, and the keys it sets."""
+
+    name: str
+    kind: str
+    distribution: Any  # optuna.distributions.BaseDistribution
+    labels: dict[str, dict] | None = None  # categorical mapping choices: label -> {key: value}
+
+    def suggest(self, trial):
+        d = self.distribution
+        if self.kind == "float":
+            return trial.suggest_float(self.name, d.low, d.high, step=d.step, log=d.log)
+        if self.kind == "int":
+            return trial.suggest_int(self.name, d.low, d.high, step=d.step, log=d.log)
+        return trial.suggest_categorical(self.name, list(d.choices))
+
+    def assignments(self, value) -> dict[str, Any]:
+        """The experiment keys this parameter's Optuna value sets."""
+        if self.labels is not None:
+            return {f"{self.name}.{k}": v for k, v in self.labels[value].items()}
+        return {self.name: value}
+
+    def value_of(self, plain: dict):
+        """The experiment's own setting as this parameter's Optuna value (for baseline)."""
+        if self.labels is None:
+            return get_key(plain, self.name)
+        for label, sets in self.labels.items():
+            if all(get_key(plain, f"{self.name}.{k}", None) == v for k, v in sets.items()):
+                return label
+        raise ConfigError(
+            "tune.baseline",
+            True,
+            f"the experiment's {self.name} is none of the choices of tune.space.{self.name}",
+        )
+
+    def corners(self) -> list[Any]:
+        """Values whose checks cover the whole range: the bounds, or every choice."""
+        d = self.distribution
+        return [d.low, d.high] if self.kind in ("float", "int") else list(d.choices)
+
+
+def label_of(choice: dict) -> str:
+    return " ".join(f"{k}={v}" for k, v in choice.items())
+
+
+def parse_space(space: dict, experiment: dict) -> dict[str, Param]:
+    """The YAML space as Params; a ConfigError naming the first malformed parameter."""
+    from optuna.distributions import (
+        CategoricalDistribution,
+        FloatDistribution,
+        IntDistribution,
+    )
+
+    params = {}
+    for name, spec in space.items():
+        where = f"tune.space.{name}"
+        if not isinstance(spec, dict):
+            raise ConfigError(where, spec, "must be a mapping with type: float, int or categorical")
+        kind = spec.get("type")
+        require(kind in PARAM_TYPES, f"{where}.type", kind, f"must be one of {PARAM_TYPES}")
+        extra = sorted(set(spec) - PARAM_FIELDS[kind])
+        if extra:
+            allowed = ", ".join(sorted(PARAM_FIELDS[kind]))
+            raise ConfigError(f"{where}.{extra[0]}", spec[extra[0]], f"unknown; allowed: {allowed}")
+        if kind == "categorical":
+            choices = spec.get("choices")
+            require(
+                isinstance(choices, list) and len(choices) >= 1,
+                f"{where}.choices",
+                choices,
+                "must be a non-empty list",
+            )
+            if all(isinstance(c, dict) for c in choices):
+                labels = {label_of(c): c for c in choices}
+                require(
+                    len(labels) == len(choices), f"{where}.choices", choices, "has duplicates"
+                )
+                params[name] = Param(name, kind, CategoricalDistribution(list(labels)), labels)
+                continue
+            require(
+                all(c is None or isinstance(c, bool | int | float | str) for c in choices),
+                f"{where}.choices",
+                choices,
+                "must be all scalars, or all mappings of keys to set together",
+            )
+            require(len(set(choices)) == len(choices), f"{where}.choices", choices, "has duplicates")
+            params[name] = Param(name, kind, CategoricalDistribution(choices))
+            continue
+        number = is_number if kind == "float" else is_int
+        low, high = spec.get("low"), spec.get("high")
+        require(number(low), f"{where}.low", low, f"must be {'a number' if kind == 'float' else 'an integer'}")
+        require(number(high), f"{where}.high", high, f"must be {'a number' if kind == 'float' else 'an integer'}")
+        require(low < high, f"{where}.high", high, f"must be > low ({low})")
+        log = spec.get("log", False)
+        require(isinstance(log, bool), f"{where}.log", log, "must be true or false")
+        require(not log or low > 0, f"{where}.low", low, "must be > 0 when log: true")
+        step = spec.get("step")
+        if step is not None:
+            require(number(step) and step > 0, f"{where}.step", step, "must be > 0")
+            require(not log, f"{where}.step", step, "cannot be combined with log: true")
+        if kind == "float":
+            require(
+                step is None or _divides(step, high - low),
+                f"{where}.step",
+                step,
+                f"must divide high - low ({high - low:g})",
+            )
+            dist = FloatDistribution(float(low), float(high), log=log, step=step)
+        else:
+            step = 1 if step is None else step
+            require((high - low) % step == 0, f"{where}.step", step, "must divide high - low")
+            dist = IntDistribution(low, high, log=log, step=step)
+        params[name] = Param(name, kind, dist)
+    check_space_against(params, experiment)
+    return params
+
+
+def _divides(step: float, span: float) -> bool:
+    n = span / step
+    return math.isclose(n, round(n), rel_tol=0, abs_tol=1e-6)
+
+
+def check_space_against(params: dict[str, Param], experiment: dict) -> None:
+    """Every key the space sets exists in the experiment, and every bound and choice passes
+    the experiment's checks (one run config built with each, the others left as they are)."""
+    for param in params.values():
+        where = f"tune.space.{param.name}"
+        for corner in param.corners():
+            for key in param.assignments(corner):
+                if get_key(experiment, key, None) is None and not _has_key(experiment, key):
+                    raise ConfigError(
+                        where,
+                        key,
+                        f"no key {key} in the experiment (agent {experiment['agent']['name']})",
+                    )
+            try:
+                train_config(experiment, param.assignments(corner), seed=0)
+            except ConfigError as ex:
+                raise ConfigError(where, corner, f"outside what the experiment takes: {ex}") from None
+            except Exception as ex:  # a wrong type, caught by OmegaConf
+                raise ConfigError(where, corner, f"{config_error_from(ex)}") from None
+
+
+def _has_key(plain: dict, dotted: str) -> bool:
+    sentinel = object()
+    return get_key(plain, dotted, sentinel) is not sentinel
+
+
+def baseline_params(search: Search) -> dict[str, Any]:
+    first = next(iter(search.tasks.values()))
+    return {name: p.value_of(first) for name, p in search.space.items()}
+
+
+def check_enqueued(search: Search) -> list[dict]:
+    """tune.enqueue's trials as Optuna params (each key a parameter of the space)."""
+    out = []
+    for i, trial in enumerate(search.settings.enqueue):
+        if not isinstance(trial, dict):
+            raise ConfigError(f"tune.enqueue[{i}]", trial, "must be a mapping of parameter: value")
+        unknown = [k for k in trial if k not in search.space]
+        if unknown:
+            raise ConfigError(
+                f"tune.enqueue[{i}]", unknown[0], f"not a parameter of tune.space ({', '.join(search.space)})"
+            )
+        params = {}
+        for k, v in trial.items():
+            p = search.space[k]
+            if p.labels is not None and isinstance(v, dict):
+                v = label_of(v)
+            if p.kind == "categorical" and v not in p.distribution.choices:
+                raise ConfigError(f"tune.enqueue[{i}].{k}", v, "not one of its choices")
+            params[k] = v
+        out.append(params)
+    return out

@@ -1,0 +1,161 @@
+"""What a search leaves in tune.out, rewritten from the whole study after every command:
+trials.csv (one row per trial), runs.csv (one row per seed run), best.yaml (the best complete
+trial as a preset in the form of conf/experiment/ files) and Optuna's matplotlib plots."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from corridor_rl.common.checks import first_line, override_values
+from corridor_rl.run.tune.config import EXPERIMENT_GROUPS, Search
+
+PLOTS = ("optimization_history", "intermediate_values", "param_importances", "slice")
+
+
+def stopped_by(trial) -> str:
+    if trial.state.name != "PRUNED":
+        return ""
+    return "time limit" if trial.user_attrs.get("timed_out") else "pruner"
+
+
+def trials_table(search: Search, study) -> pd.DataFrame:
+    rows = []
+    steps = {search.settings.reduction_factor**i: n for i, n in enumerate(search.settings.stages)}
+    for t in study.get_trials(deepcopy=False):
+        if t.state.name == "WAITING":
+            continue
+        runs = t.user_attrs.get("runs", [])
+        row = {
+            "number": t.number,
+            "state": t.state.name,
+            "score": t.value,
+            "seeds": len({r["seed"] for r in runs}),
+            "stopped_by": stopped_by(t),
+            "retry_of": t.user_attrs.get("retry_of", ""),
+            "wall_s": t.user_attrs.get("wall_s", ""),
+        }
+        for step, seeds in steps.items():
+            row[f"score_{seeds}_seeds"] = t.intermediate_values.get(step, math.nan)
+        row.update(t.params)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def runs_table(study) -> pd.DataFrame:
+    rows = [
+        {"trial": t.number, **r}
+        for t in study.get_trials(deepcopy=False)
+        for r in t.user_attrs.get("runs", [])
+    ]
+    return pd.DataFrame(rows)
+
+
+def write_csv(table: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_suffix(".csv.tmp")
+    table.to_csv(tmp, index=False)
+    tmp.replace(path)
+
+
+def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> str:
+    """best.yaml: the trial's settings on top of the plain overrides every task shares, the
+    shared group choices in its defaults list."""
+    defaults, body, other = [], {}, []
+    values = override_values(search.shared_overrides)
+    for text in search.shared_overrides:
+        key = text.lstrip("+").partition("=")[0]
+        if text.startswith("~"):
+            other.append(text)
+        elif key == "experiment":
+            defaults.append(values[key])
+        elif key in EXPERIMENT_GROUPS:
+            defaults.append(f"override /{key}: {values[key]}")
+        else:
+            nested_set(body, key, values[key])
+    for name, value in trial.params.items():
+        for key, v in search.space[name].assignments(value).items():
+            nested_set(body, key, v)
+    s = search.settings
+    seeds = f"{s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
+    tasks = "" if list(search.tasks) == ["default"] else f" over the tasks {', '.join(search.tasks)}"
+    header = [
+        "@package _global_",
+        f"Written by `{command}`:",
+        f"trial {trial.number} of study '{search.study_name}' ({search.storage}), the best of",
+        f"{counts['COMPLETE']} complete trials ({counts['PRUNED']} pruned) on seeds {seeds}{tasks}:",
+        f"score {trial.value:.4f} = median final steps / optimum + {s.late_penalty} per seed",
+        "missing the goal after the middle of training.",
+    ]
+    if other:
+        header.append(f"Also tuned with: {' '.join(other)}")
+    text = "".join(f"# {line}\n" for line in header)
+    if defaults:
+        text += OmegaConf.to_yaml({"defaults": [*defaults, "_self_"]})
+    return text + OmegaConf.to_yaml(body)
+
+
+def nested_set(body: dict, dotted: str, value) -> None:
+    node = body
+    *parents, last = dotted.split(".")
+    for part in parents:
+        node = node.setdefault(part, {})
+    node[last] = value
+
+
+def plot(study, out: Path) -> tuple[list[Path], list[str]]:
+    """Optuna's matplotlib plots as PNGs; a plot that cannot be drawn yet (e.g. importances
+    with fewer than two complete trials) is skipped with the reason."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from optuna.visualization import matplotlib as ov
+
+    written, skipped = [], []
+    for name in PLOTS:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ax = getattr(ov, f"plot_{name}")(study)
+            ax = ax.flat[0] if isinstance(ax, np.ndarray) else ax
+            path = out / f"{name}.png"
+            ax.figure.savefig(path, dpi=110, bbox_inches="tight")
+            plt.close(ax.figure)
+            written.append(path)
+        except Exception as ex:
+            skipped.append(f"{name}: {first_line(ex)}")
+            plt.close("all")
+    return written, skipped
+
+
+def write_outputs(search: Search, study, command: str) -> dict:
+    """Everything in tune.out; returns what was written and the study's counts."""
+    out = search.out
+    out.mkdir(parents=True, exist_ok=True)
+    trials = trials_table(search, study)
+    counts = {k: int((trials["state"] == k).sum()) if len(trials) else 0 for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
+    counts["timed_out"] = int((trials["stopped_by"] == "time limit").sum()) if len(trials) else 0
+    written = []
+    write_csv(trials, out / "trials.csv")
+    write_csv(runs_table(study), out / "runs.csv")
+    written += [out / "trials.csv", out / "runs.csv"]
+    best = None
+    if counts["COMPLETE"]:
+        best = study.best_trial
+        tmp = out / "best.yaml.tmp"
+        tmp.write_text(best_preset(search, best, command, counts))
+        tmp.replace(out / "best.yaml")
+        written.append(out / "best.yaml")
+    plots, skipped = plot(study, out)
+    return {
+        "counts": counts,
+        "best": best,
+        "written": written + plots,
+        "skipped": skipped,
+    }
+

@@ -1,0 +1,469 @@
+"""The study: storage, the trials' loop in every worker, and one trial's seeds in stages.
+
+A trial draws its settings, then runs seeds first_seed.. in stages (tune.stages, e.g. 4, 10 and
+20 seeds in all), each seed a full `run_experiment` in tune.out/trials/<n>/seed<k>/ (with
+summary.json written last, so a finished seed is never run again). After each stage it reports
+its score so far to the pruner at step reduction_factor**stage, which makes every stage one rung
+of successive halving (the best 1/reduction_factor of a rung go on).
+
+Workers (tune.jobs processes here, or other commands on the same storage, on other machines)
+share one study. Under a lock file in tune.out each worker counts the study's trials and asks
+for a new one only while complete + pruned + running < tune.trials, so the study ends with
+exactly tune.trials. A trial whose process is gone (a dead pid on this host, or no heartbeat for
+tune.grace_s) is marked failed and put back in the queue with the same settings and the same
+trial directory, so an interrupted study resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from corridor_rl.common.checks import ConfigError, first_line
+from corridor_rl.common.schema import reached_goal_late
+from corridor_rl.run.files import write_summary
+from corridor_rl.run.tune.config import Search, baseline_params, check_enqueued, train_config
+
+SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
+MARKER = "study.json"  # in tune.out: which study its trial directories belong to
+LOCK = ".ask.lock"
+
+
+class TrialTimeout(Exception):
+    """A trial ran past tune.timeout_s."""
+
+
+def finished_states():
+    from optuna.trial import TrialState
+
+    return (TrialState.COMPLETE, TrialState.PRUNED)
+
+
+# -- storage and study --------------------------------------------------------------------------
+def open_storage(where: str):
+    """An SQLAlchemy URL (anything with ://), else a journal file (several processes, NFS)."""
+    import optuna
+
+    try:
+        if "://" in where:
+            kwargs = {"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {}
+            if where.startswith("sqlite:///"):
+                parent = Path(where[len("sqlite:///") :]).parent
+                if not parent.is_dir():
+                    raise ConfigError("tune.storage", where, f"no directory {parent}")
+            return optuna.storages.RDBStorage(where, engine_kwargs=kwargs)
+        path = Path(where)
+        if not path.parent.is_dir():
+            raise ConfigError("tune.storage", where, f"no directory {path.parent}")
+        from optuna.storages.journal import JournalFileBackend
+
+        return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
+    except ConfigError:
+        raise
+    except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
+        raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
+
+
+def signature(search: Search) -> dict:
+    """What a study's numbers depend on; resuming with any of it changed is refused."""
+    s = search.settings
+    return json.loads(
+        json.dumps(
+            {
+                "space": s.space,
+                "experiment": search.tasks,
+                "stages": list(s.stages),
+                "first_seed": s.first_seed,
+                "late_penalty": s.late_penalty,
+                "reduction_factor": s.reduction_factor,
+            },
+            sort_keys=True,
+        )
+    )
+
+
+SIGNATURE_NAMES = {
+    "space": "another search space (tune.space)",
+    "experiment": "another experiment (its overrides or tune.tasks)",
+    "stages": "other stages (tune.stages)",
+    "first_seed": "other seeds (tune.first_seed)",
+    "late_penalty": "another late-goal penalty (tune.late_penalty)",
+    "reduction_factor": "another tune.reduction_factor",
+}
+
+
+def make_sampler(search: Search, seed: int):
+    import optuna
+
+    kind = search.settings.sampler
+    if kind == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    if kind == "cmaes":
+        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+    return optuna.samplers.TPESampler(seed=seed)
+
+
+def make_pruner(search: Search):
+    import optuna
+
+    s = search.settings
+    if s.pruner == "none" or len(s.stages) == 1:
+        return optuna.pruners.NopPruner()
+    if s.pruner == "hyperband":
+        return optuna.pruners.HyperbandPruner(
+            min_resource=1,
+            max_resource=s.reduction_factor ** (len(s.stages) - 1),
+            reduction_factor=s.reduction_factor,
+        )
+    return optuna.pruners.SuccessiveHalvingPruner(
+        min_resource=1, reduction_factor=s.reduction_factor, min_early_stopping_rate=0
+    )
+
+
+def load(search: Search, storage=None):
+    import optuna
+
+    storage = storage if storage is not None else open_storage(search.storage)
+    return optuna.load_study(
+        study_name=search.study_name,
+        storage=storage,
+        sampler=make_sampler(search, search.settings.seed),
+        pruner=make_pruner(search),
+    )
+
+
+def check_out_dir(search: Search) -> None:
+    """tune.out holds one study's trial directories: refuse one that holds another's."""
+    marker = search.out / MARKER
+    if not marker.is_file():
+        if search.out.exists() and not search.out.is_dir():
+            raise ConfigError("tune.out", str(search.out), "exists and is not a directory")
+        return
+    try:
+        owner = json.loads(marker.read_text())
+    except ValueError:
+        owner = None
+    if owner != {"storage": search.storage, "study_name": search.study_name}:
+        raise ConfigError(
+            "tune.out",
+            str(search.out),
+            f"holds the trials of another study ({marker}: {owner}); choose another tune.out",
+        )
+
+
+def open_study(search: Search):
+    """The study, created with its first trials queued, or loaded and checked against this
+    search. Every refusal comes before anything is written (the storage aside, when new)."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    queued = check_enqueued(search)
+    if search.settings.baseline:
+        queued.insert(0, baseline_params(search))
+    check_out_dir(search)
+    if search.settings.storage is None:
+        search.out.mkdir(parents=True, exist_ok=True)
+    storage = open_storage(search.storage)
+    try:
+        study = optuna.create_study(
+            study_name=search.study_name, storage=storage, direction="minimize"
+        )
+    except optuna.exceptions.DuplicatedStudyError:
+        study = load(search, storage)
+        check_signature(search, study)
+    except Exception as ex:
+        raise ConfigError("tune.storage", search.storage, f"cannot open: {first_line(ex)}") from None
+    else:
+        study.set_user_attr(SIGNATURE, signature(search))
+        for params in queued:
+            study.enqueue_trial(params, user_attrs={"queued": True})
+    search.out.mkdir(parents=True, exist_ok=True)
+    marker = search.out / MARKER
+    if not marker.is_file():
+        owner = {"storage": search.storage, "study_name": search.study_name}
+        marker.write_text(json.dumps(owner, indent=2) + "\n")
+    return study
+
+
+def check_signature(search: Search, study) -> None:
+    theirs = study.user_attrs.get(SIGNATURE)
+    ours = signature(search)
+    if theirs is None:
+        raise ConfigError(
+            "tune.study_name",
+            search.study_name,
+            f"exists in {search.storage} but was not made by corridor-rl tune; choose another",
+        )
+    for key, what in SIGNATURE_NAMES.items():
+        if theirs.get(key) != ours.get(key):
+            raise ConfigError(
+                "tune.study_name",
+                search.study_name,
+                f"exists in {search.storage} with {what}; choose another tune.study_name or "
+                "tune.storage to start a new study",
+            )
+
+
+# -- the workers --------------------------------------------------------------------------------
+@contextlib.contextmanager
+def ask_lock(out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / LOCK, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def requeue(study, trial) -> None:
+    """Mark a lost trial failed and queue its settings again, for the same directory."""
+    from optuna.trial import TrialState
+
+    study.tell(trial.number, state=TrialState.FAIL, skip_if_finished=True)
+    study.enqueue_trial(
+        trial.params, user_attrs={"retry_of": trial.user_attrs.get("retry_of", trial.number)}
+    )
+
+
+def requeue_lost(study, search: Search) -> int:
+    """Running trials whose process is gone: on this host a dead pid, anywhere a heartbeat
+    older than tune.grace_s."""
+    from optuna.trial import TrialState
+
+    host, now, lost = socket.gethostname(), time.time(), 0
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        owner = trial.user_attrs.get("owner") or {}
+        start = trial.datetime_start.timestamp() if trial.datetime_start else now
+        beat = trial.user_attrs.get("heartbeat", start)
+        gone = owner.get("host") == host and not pid_alive(int(owner.get("pid", -1)))
+        if gone or now - beat > search.settings.grace_s:
+            requeue(study, trial)
+            lost += 1
+    return lost
+
+
+def next_trial(study, search: Search):
+    """A new trial, or None when the study has its tune.trials (counted under the lock)."""
+    from optuna.trial import TrialState
+
+    with ask_lock(search.out):
+        requeue_lost(study, search)
+        trials = study.get_trials(deepcopy=False)
+        taken = sum(t.state in (*finished_states(), TrialState.RUNNING) for t in trials)
+        if taken >= search.settings.trials:
+            return None, None
+        # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
+        study.sampler = make_sampler(search, search.settings.seed + len(trials))
+        trial = study.ask()
+        trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid()})
+        trial.set_user_attr("heartbeat", time.time())
+        values = {}
+        for name, param in search.space.items():
+            values.update(param.assignments(param.suggest(trial)))
+    return trial, values
+
+
+def work(search: Search, worker: int = 0) -> int:
+    """One worker: trials until the study has its total. Returns how many it ran."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = load(search)
+    ran = 0
+    while True:
+        trial, values = next_trial(study, search)
+        if trial is None:
+            return ran
+        run_trial(study, trial, values, search)
+        ran += 1
+
+
+class Heartbeat:
+    """Writes the time to the trial every few seconds while it runs, from a thread."""
+
+    def __init__(self, trial, every: float):
+        self.trial, self.every = trial, every
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.beat, daemon=True)
+
+    def beat(self) -> None:
+        while not self.stop.wait(self.every):
+            try:
+                self.trial.set_user_attr("heartbeat", time.time())
+            except Exception:  # finished meanwhile, or the storage is busy: try again later
+                pass
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join()
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float):
+    """TrialTimeout after `seconds` (SIGALRM; only on a main thread, as workers run)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if seconds <= 0:
+        raise TrialTimeout
+
+    def expire(signum, frame):
+        raise TrialTimeout
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def timed_out(ex: BaseException | None) -> bool:
+    """Whether `ex` is, or was raised from, a TrialTimeout (numba wraps it in a SystemError
+    when the alarm fires while a kernel calls back into Python)."""
+    seen = set()
+    while ex is not None and id(ex) not in seen:
+        if isinstance(ex, TrialTimeout):
+            return True
+        seen.add(id(ex))
+        ex = ex.__cause__ or ex.__context__
+    return False
+
+
+def trial_dir(search: Search, trial) -> Path:
+    return search.out / "trials" / str(trial.user_attrs.get("retry_of", trial.number))
+
+
+def run_trial(study, trial, values: dict, search: Search) -> None:
+    """The trial's seeds, stage by stage, each stage reported to the pruner; it ends complete,
+    pruned (by the pruner or the time limit), or queued again when interrupted."""
+    from optuna.trial import TrialState
+
+    from corridor_rl.run.app import interruption
+
+    s = search.settings
+    deadline = time.monotonic() + s.timeout_s
+    where = trial_dir(search, trial)
+    rows: list[dict] = []
+    state, score = TrialState.COMPLETE, None
+    try:
+        with Heartbeat(trial, every=min(30.0, s.grace_s / 5)):
+            for stage, seeds in enumerate(s.stages):
+                for seed in range(s.first_seed + len(rows) // len(search.tasks), s.first_seed + seeds):
+                    for task, plain in search.tasks.items():
+                        run_dir = where / f"seed{seed}" if len(search.tasks) == 1 else where / task / f"seed{seed}"
+                        with time_limit(deadline - time.monotonic()):
+                            rows.append(run_seed(plain, values, seed, run_dir, task))
+                score = objective(rows, s.late_penalty)
+                trial.set_user_attr("runs", rows)
+                trial.report(score, step=s.reduction_factor**stage)
+                if stage < len(s.stages) - 1 and trial.should_prune():
+                    state = TrialState.PRUNED
+                    break
+    except BaseException as ex:
+        if timed_out(ex):
+            trial.set_user_attr("runs", rows)
+            trial.set_user_attr("timed_out", True)
+            state = TrialState.PRUNED
+        elif interruption(ex) is not None:
+            requeue(study, trial)
+            raise
+        else:
+            study.tell(trial, state=TrialState.FAIL)
+            raise
+    trial.set_user_attr("wall_s", round(s.timeout_s - (deadline - time.monotonic()), 3))
+    if state == TrialState.PRUNED:
+        study.tell(trial, state=TrialState.PRUNED)
+    else:
+        study.tell(trial, score)
+
+
+def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> dict:
+    """One run of the trial, or the finished one already in run_dir with the same config."""
+    from omegaconf import OmegaConf
+
+    from corridor_rl.run.experiment import run_experiment
+
+    config, comparable = train_config(plain, values, seed)
+    summary_path = run_dir / "summary.json"
+    summary = None
+    if summary_path.is_file():
+        try:
+            summary = json.loads(summary_path.read_text())
+        except ValueError:
+            summary = None
+        if not isinstance(summary, dict) or summary.get("config") != comparable:
+            summary = None
+    if summary is None:
+        (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+        summary_path.unlink(missing_ok=True)
+        (run_dir / ".hydra" / "config.yaml").write_text(
+            OmegaConf.to_yaml({**comparable, "progress": False, "resume": False})
+        )
+        summary = run_experiment(config, run_dir)
+        summary["config"] = comparable
+        write_summary(summary_path, summary)
+    evals = pd.read_csv(run_dir / "eval.csv", usecols=["round", "success"])
+    return {
+        "task": task,
+        "seed": seed,
+        "final_steps": summary["final_steps"],
+        "optimal_steps": summary["optimal_steps"],
+        "ratio": summary["final_steps"] / summary["optimal_steps"],
+        "goal_late": reached_goal_late(evals["round"], evals["success"], config.schedule.total),
+        "wall_s": round(summary["wall_s"], 3),
+    }
+
+
+def objective(rows: list[dict], late_penalty: float) -> float:
+    """Per task: the median over seeds of final steps / optimum, plus late_penalty per seed
+    that misses the goal in an evaluation after the middle of training; then the mean over
+    tasks. Lower is better."""
+    scores = []
+    for task in dict.fromkeys(r["task"] for r in rows):
+        mine = [r for r in rows if r["task"] == task]
+        ratio = float(np.median([r["ratio"] for r in mine]))
+        scores.append(ratio + late_penalty * sum(not r["goal_late"] for r in mine))
+    return float(np.mean(scores))
+
+
+def run_workers(search: Search) -> int:
+    """tune.jobs workers on the study (this process alone when one is enough); returns how
+    many trials they ran."""
+    study = load(search)
+    left = search.settings.trials - len(study.get_trials(deepcopy=False, states=finished_states()))
+    workers = max(1, min(search.settings.workers, left))
+    if workers == 1:
+        return work(search)
+    from joblib import Parallel, delayed
+
+    ran = Parallel(n_jobs=workers, backend="loky")(
+        delayed(work)(search, i) for i in range(workers)
+    )
+    return int(sum(ran))
