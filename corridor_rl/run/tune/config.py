@@ -165,7 +165,16 @@ def compose_search(
         try:
             root = compose(config_name="tune_root", overrides=overrides)
         except Exception as ex:
-            raise config_error_from(ex, overrides) from None
+            error = config_error_from(ex, overrides)
+            for free in ("tune.space.", "tune.tasks.", "tune.enqueue."):
+                if (error.key or "").startswith(free) and "unknown key" in error.allowed:
+                    raise ConfigError(
+                        error.key,
+                        error.value,
+                        f"new keys under {free[:-1]} need ++ on the command line, e.g. "
+                        "++tune.space={agent.alpha:{type:float,low:0.1,high:1}}",
+                    ) from None
+            raise error from None
         if "tune" not in root or not isinstance(root.tune, DictConfig):
             raise ConfigError("tune", name, "not a search (conf/tune/NAME.yaml)")
         try:
@@ -270,6 +279,8 @@ class Param:
         """The experiment keys this parameter's Optuna value sets."""
         if self.labels is not None:
             return {f"{self.name}.{k}": v for k, v in self.labels[value].items()}
+        if self.kind == "float" and self.distribution.step is not None:
+            value = float(f"{value:.12g}")  # on its grid: 0.974, not 0.9740000000000001
         return {self.name: value}
 
     def value_of(self, plain: dict):
@@ -380,10 +391,9 @@ def check_space_against(params: dict[str, Param], experiment: dict) -> None:
         for corner in param.corners():
             for key in param.assignments(corner):
                 if get_key(experiment, key, None) is None and not _has_key(experiment, key):
+                    agent = experiment["agent"]["name"]
                     raise ConfigError(
-                        where,
-                        key,
-                        f"no key {key} in the experiment (agent {experiment['agent']['name']})",
+                        None, None, f"{where}: no key {key} in the experiment (agent={agent})"
                     )
             try:
                 train_config(experiment, param.assignments(corner), seed=0)

@@ -1,0 +1,310 @@
+"""`corridor-rl tune`: a tiny search end to end, resume, two processes on one journal file,
+pruning, the YAML space as Optuna's distributions, and every refusal (one line, exit 2,
+nothing written or overwritten). Every search here is the smoke experiment, 1-4 trials of
+1-2 seeds, so each command takes seconds."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+from conftest import CLI, run_cli
+from omegaconf import OmegaConf
+
+from corridor_rl.cli.main import main
+from corridor_rl.common.checks import ConfigError
+from corridor_rl.run.app import find_conf_dir
+from corridor_rl.run.tune.config import compose_search, parse_space
+
+QUIET = ("tune.progress=false",)
+# A space whose two settings score apart whatever the learner does: the smoke experiment
+# never reaches the goal, so its steps are the step limit.
+CUTOFF_SPACE = "++tune.space={env.max_steps:{type:categorical,choices:[150,300]}}"
+
+
+def tune(out: Path, *args: str, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
+    return run_cli("tune", "tune=smoke", f"tune.out={out}", *QUIET, *args, check=check, **kwargs)
+
+
+def study_of(out: Path, name: str = "smoke", storage: str | None = None):
+    return optuna.load_study(study_name=name, storage=storage or f"sqlite:///{out}/study.db")
+
+
+def snapshot(root: Path) -> dict[str, bytes]:
+    if not root.exists():
+        return {}
+    return {str(p.relative_to(root)): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def summaries(out: Path) -> dict[str, int]:
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("trials/*/*/summary.json")}
+
+
+# -- the space ----------------------------------------------------------------------------------
+def smoke_experiment() -> dict:
+    return next(iter(compose_search("smoke", [], [], find_conf_dir()).tasks.values()))
+
+
+def test_yaml_space_maps_to_optunas_distributions():
+    space = {
+        "agent.alpha": {"type": "float", "low": 0.4, "high": 1.0},
+        "agent.kappa": {"type": "float", "low": 0.003, "high": 0.03, "log": True},
+        "policy.epsilon": {"type": "float", "low": 0.0, "high": 0.12, "step": 0.01},
+        "agent.min_points": {"type": "int", "low": 5, "high": 9, "step": 2},
+        "agent.gamma": {"type": "categorical", "choices": [0.95, 0.99]},
+        "schedule": {
+            "type": "categorical",
+            "choices": [
+                {"phase1_rounds": 2, "phase2_rounds": 6},
+                {"phase1_rounds": 4, "phase2_rounds": 4},
+            ],
+        },
+    }
+    params = parse_space(space, smoke_experiment())
+    d = {name: p.distribution for name, p in params.items()}
+    assert d["agent.alpha"] == optuna.distributions.FloatDistribution(0.4, 1.0)
+    assert d["agent.kappa"] == optuna.distributions.FloatDistribution(0.003, 0.03, log=True)
+    assert d["policy.epsilon"] == optuna.distributions.FloatDistribution(0.0, 0.12, step=0.01)
+    assert d["agent.min_points"] == optuna.distributions.IntDistribution(5, 9, step=2)
+    assert d["agent.gamma"] == optuna.distributions.CategoricalDistribution([0.95, 0.99])
+    labels = ["phase1_rounds=2 phase2_rounds=6", "phase1_rounds=4 phase2_rounds=4"]
+    assert d["schedule"] == optuna.distributions.CategoricalDistribution(labels)
+    assert params["schedule"].assignments(labels[1]) == {
+        "schedule.phase1_rounds": 4,
+        "schedule.phase2_rounds": 4,
+    }
+    assert params["agent.alpha"].assignments(0.5) == {"agent.alpha": 0.5}
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ({"agent.alpha": {"type": "uniform"}}, "tune.space.agent.alpha.type='uniform'"),
+        ({"agent.alpha": {"type": "float", "low": 1.0, "high": 0.5}}, "must be > low"),
+        ({"agent.alpha": {"type": "float", "low": 0.1, "high": 2.0}}, "must be in (0, 1]"),
+        ({"agent.kappa": {"type": "float", "low": 0.0, "high": 0.1, "log": True}}, "log: true"),
+        ({"agent.alpha": {"type": "float", "low": 0.1, "high": 1.0, "lo": 0}}, "unknown"),
+        ({"agent.min_points": {"type": "int", "low": 5.5, "high": 8}}, "an integer"),
+        ({"agent.gamma": {"type": "categorical", "choices": []}}, "non-empty"),
+        ({"agent.nope": {"type": "float", "low": 0.1, "high": 1.0}}, "no key agent.nope"),
+        ({"agent.alpha": 0.5}, "must be a mapping"),
+    ],
+)
+def test_a_malformed_space_is_one_config_error(spec, message):
+    with pytest.raises(ConfigError) as err:
+        parse_space(spec, smoke_experiment())
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+# -- searches -----------------------------------------------------------------------------------
+def test_tiny_search_end_to_end(tmp_path):
+    out = tmp_path / "tune"
+    proc = tune(out)
+    trials = pd.read_csv(out / "trials.csv")
+    assert len(trials) == 3
+    assert set(trials["state"]) <= {"COMPLETE", "PRUNED"}
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs.columns) >= {"trial", "seed", "final_steps", "ratio", "goal_late"}
+    for _, run in runs.iterrows():
+        assert (out / "trials" / str(run["trial"]) / f"seed{run['seed']}" / "summary.json").is_file()
+    # the score is the median ratio plus 0.1 per seed missing the goal late, as in the study
+    for number, group in runs.groupby("trial"):
+        row = trials[trials["number"] == number].iloc[0]
+        if row["state"] == "COMPLETE":
+            want = group["ratio"].median() + 0.1 * (~group["goal_late"]).sum()
+            assert row["score"] == pytest.approx(want)
+    best = trials[trials["state"] == "COMPLETE"].sort_values("score").iloc[0]
+    preset = OmegaConf.load(out / "best.yaml")
+    assert preset.agent.alpha == pytest.approx(best["agent.alpha"])
+    assert preset.agent.min_points == best["agent.min_points"]
+    assert list(preset.defaults) == ["smoke", "_self_"]  # the tuned experiment, +experiment=smoke
+    assert "@package _global_" in (out / "best.yaml").read_text().splitlines()[0]
+    for name in ("optimization_history", "intermediate_values", "param_importances", "slice"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    assert f"best: trial {int(best['number'])}" in proc.stdout
+    # each seed is a run `corridor-rl plot` reads
+    run_cli("plot", str(out / "trials" / "0"), "--out", str(tmp_path / "plots"))
+
+
+def test_rerun_finishes_the_study_without_rerunning_a_trial(tmp_path):
+    out = tmp_path / "tune"
+    tune(out, "tune.trials=2")
+    before = summaries(out)
+    assert before
+    proc = tune(out, "tune.trials=3")
+    assert "this command ran 1 trials" in proc.stdout
+    after = summaries(out)
+    assert {k: after[k] for k in before} == before  # no finished seed ran again
+    assert len(study_of(out).get_trials(states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED))) == 3
+    proc = tune(out, "tune.trials=3")  # finished: nothing to do
+    assert "this command ran 0 trials" in proc.stdout
+    assert summaries(out) == after
+
+
+def test_killed_search_resumes_where_it_stopped(tmp_path):
+    """SIGKILL in the middle of a trial's second seed: the rerun queues that trial again in
+    the same directory, keeps its finished first seed, and finishes the study."""
+    out = tmp_path / "tune"
+    slow = ("tune.trials=1", "tune.stages=[2]", "schedule.phase2_rounds=60", "tune.jobs=1")
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    args = [*CLI, "tune", "tune=smoke", f"tune.out={out}", *QUIET, *slow]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = out / "trials" / "0" / "seed0" / "summary.json"
+    second = out / "trials" / "0" / "seed1" / "eval.csv"
+    deadline = time.monotonic() + 240
+    while not second.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert first.is_file() and not (second.parent / "summary.json").exists(), "killed too late"
+    kept = first.stat().st_mtime_ns
+    tune(out, *slow)
+    assert first.stat().st_mtime_ns == kept  # the finished seed did not run again
+    assert (second.parent / "summary.json").is_file()
+    trials = pd.read_csv(out / "trials.csv")
+    assert list(trials["state"]) == ["FAIL", "COMPLETE"]  # the lost one, then its retry
+    assert trials["retry_of"].iloc[1] == 0
+    assert sorted(p.name for p in (out / "trials").iterdir()) == ["0"]
+
+
+def test_sigterm_queues_the_running_trial_again(tmp_path):
+    out = tmp_path / "tune"
+    slow = ("tune.trials=1", "tune.stages=[2]", "schedule.phase2_rounds=60", "tune.jobs=1")
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    args = [*CLI, "tune", "tune=smoke", f"tune.out={out}", *QUIET, *slow]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    started = out / "trials" / "0" / "seed0" / "eval.csv"
+    deadline = time.monotonic() + 240
+    while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "rerun the same command" in err.strip().splitlines()[-1]
+    states = [t.state.name for t in study_of(out).get_trials()]
+    assert states == ["FAIL", "WAITING"]
+
+
+def test_two_processes_on_one_journal_file_finish_one_study(tmp_path):
+    out = tmp_path / "tune"
+    journal = tmp_path / "study.log"
+    args = [*CLI, "tune", "tune=smoke", f"tune.out={out}", f"tune.storage={journal}", *QUIET]
+    args += ["tune.trials=4", "tune.jobs=1"]
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    procs = [
+        subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outputs = [p.communicate(timeout=300) for p in procs]
+    for p, (stdout, stderr) in zip(procs, outputs, strict=True):
+        assert p.returncode == 0, stderr
+    ran = [int(s.split("this command ran ")[1].split()[0]) for s, _ in outputs]
+    assert sum(ran) == 4
+    storage = optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(journal))
+    )
+    trials = optuna.load_study(study_name="smoke", storage=storage).get_trials()
+    assert [t.number for t in trials] == [0, 1, 2, 3]
+    assert all(t.state.name in ("COMPLETE", "PRUNED") for t in trials)
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 4  # no two alike
+    assert sorted(int(p.name) for p in (out / "trials").iterdir()) == [0, 1, 2, 3]
+
+
+def test_pruner_stops_a_weak_trial_after_its_first_stage(tmp_path):
+    out = tmp_path / "tune"
+    enqueue = "tune.enqueue=[{env.max_steps:150},{env.max_steps:300}]"
+    tune(out, CUTOFF_SPACE, enqueue, "tune.trials=2")
+    trials = pd.read_csv(out / "trials.csv")
+    assert list(trials["state"]) == ["COMPLETE", "PRUNED"]
+    assert list(trials["seeds"]) == [2, 1]
+    assert trials["stopped_by"].iloc[1] == "pruner"
+    assert not (out / "trials" / "1" / "seed1").exists()
+
+
+def test_a_trial_over_its_time_limit_is_pruned_and_recorded(tmp_path):
+    out = tmp_path / "tune"
+    proc = tune(out, "tune.trials=1", "tune.timeout_s=0.05", "schedule.phase2_rounds=60", check=False)
+    assert proc.returncode == 1 and "no trial has completed yet" in proc.stderr
+    trials = pd.read_csv(out / "trials.csv")
+    assert list(trials["state"]) == ["PRUNED"]
+    assert trials["stopped_by"].iloc[0] == "time limit"
+    assert not (out / "best.yaml").exists()
+
+
+# -- refusals -----------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("tune.trails=3",), "tune.trails=3: unknown key"),
+        (("agent.nope=1",), "agent.nope=1: unknown key"),
+        (("tune.stages=[3,2]",), "tune.stages"),
+        (("++tune.space={agent.gamma:{type:float,low:0.1}}",), "tune.space.agent.gamma.high"),
+        (("++tune.space={agent.nope:{type:float,low:0,high:1}}",), "no key agent.nope"),
+        (("tune.storage=postgresql://nobody@127.0.0.1:1/none",), "tune.storage="),
+        (("tune.storage=sqlite:////nonexistent/dir/study.db",), "no directory /nonexistent"),
+        (("tune.storage=/nonexistent/dir/study.log",), "no directory /nonexistent"),
+        (("seed=3",), "set by the search"),
+    ],
+)
+def test_refusals_are_one_line_and_write_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "tune"
+    code = main(["tune", "tune=smoke", f"tune.out={out}", *QUIET, *args])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
+    assert not out.exists()
+
+
+def test_no_search_named_or_an_unknown_one_is_refused(capsys):
+    assert main(["tune", "agent.alpha=0.5"]) == 2
+    assert "tune=NAME; available: " in capsys.readouterr().err
+    assert main(["tune", "tune=nope"]) == 2
+    err = capsys.readouterr().err
+    assert "no such config in tune/" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_study_name_with_another_space_is_refused_and_nothing_overwritten(tmp_path):
+    out = tmp_path / "tune"
+    tune(out, "tune.trials=1")
+    before = snapshot(out)
+    proc = tune(out, "tune.trials=2", CUTOFF_SPACE, check=False)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "exists in" in lines[0] and "another search space" in lines[0]
+    assert snapshot(out) == before
+    # another experiment is refused too, and another tune.out for the same study is fine
+    proc = tune(out, "tune.trials=2", "eval.episodes=3", check=False)
+    assert proc.returncode == 2 and "another experiment" in proc.stderr
+    other = tmp_path / "other"
+    proc = tune(other, "tune.trials=2", f"tune.storage=sqlite:///{out}/study.db", check=False)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_an_output_folder_of_another_study_is_refused(tmp_path):
+    out = tmp_path / "tune"
+    tune(out, "tune.trials=1")
+    before = snapshot(out)
+    proc = tune(out, "tune.study_name=another", check=False)
+    assert proc.returncode == 2 and "holds the trials of another study" in proc.stderr
+    assert snapshot(out) == before
+
+
+def test_every_shipped_search_composes():
+    for path in sorted((find_conf_dir() / "tune").glob("*.yaml")):
+        search = compose_search(path.stem, [], [], find_conf_dir())
+        assert search.space, path
+    default = compose_search("default", [], ["env=pillar"], find_conf_dir())
+    assert default.tasks["default"]["env"]["obstacles"], "env=pillar reaches the experiment"
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
