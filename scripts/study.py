@@ -29,12 +29,12 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import plateau  # noqa: E402
-import tune  # noqa: E402
 
 from corridor_rl.report import analysis as an
 from corridor_rl.report import figures as pl
 
 ROOT = Path(__file__).resolve().parent.parent
+TUNE_COMMAND = "corridor-rl tune tune=default"  # the search behind conf/experiment/tuned.yaml
 RUNS = ROOT / "outputs" / "study"
 DOCS = ROOT / "docs"
 FIGURES = DOCS / "study"
@@ -429,11 +429,12 @@ def section_obstacles(groups) -> str:
 
 `{SWEEP["obstacles"].command}` (then plotted as above): `env=pillar` (one disc of radius 50 on
 the straight line) and `env=slalom` (two buttresses of radius 100 from opposite walls), the
-report's settings and `+experiment=tuned_obstacles` (α = 0.5, searched on seeds 0-19 by
-`scripts/obstacles_search.py`), two-phase, on seeds 20-39. Ratios are to each task's exact
-shortest collision-free path (72 steps on both). Learning from scratch on these tasks
-(`+sweep=obstacles_scratch`) is left out of `make study`: a run takes minutes, and on seeds
-20-22 only 1 of 12 such runs learned (README, Harder tasks).
+report's settings and `+experiment=tuned_obstacles` (α = 0.5, searched on seeds 0-19 by the
+former scripts/obstacles_search.py, whose space `corridor-rl tune tune=obstacles` now searches),
+two-phase, on seeds 20-39. Ratios are to each task's exact shortest collision-free path (72
+steps on both). Learning from scratch on these tasks (`+sweep=obstacles_scratch`) is left out
+of `make study`: a run takes minutes, and on seeds 20-22 only 1 of 12 such runs learned
+(README, Harder tasks).
 
 {table}
 
@@ -481,22 +482,25 @@ the action range, an about-turn) and run for minutes.
 """
 
 
-def section_tuned(tuned, trials: pd.DataFrame | None) -> str:
+def section_tuned(tuned, trials: pd.DataFrame | None, runs: int | None) -> str:
     summary = an.summarize([tuned]).iloc[0]
     preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
     search = ""
     if trials is not None:
-        n_candidates = trials["candidate"].nunique()
+        states = trials["state"].value_counts()
+        by_seeds = trials[trials["state"] == "PRUNED"]["seeds"].value_counts().sort_index()
+        stopped = ", ".join(f"{n} after {k} seeds" for k, n in by_seeds.items())
         search = (
-            f"The search (`.venv/bin/python scripts/tune.py`, every trial in "
-            f"[tuning/trials.csv](study/tuning/trials.csv), the finalists in "
-            f"[tuning/finalists.csv](study/tuning/finalists.csv)) drew {n_candidates} candidate "
-            f"settings from a seeded generator (the report's settings among them) and ran "
-            f"{len(trials)} experiments on seeds 0-19 only, by successive halving: every "
-            f"candidate on {len(tune.STAGES[0][1])} seeds, the best {tune.STAGES[1][0]} on "
-            f"{len(tune.STAGES[1][1])}, the best {tune.STAGES[2][0]} on all "
-            f"{len(tune.STAGES[2][1])}; the score is the median final ratio plus 0.1 per seed "
-            "that misses the goal after round 40."
+            f"The search (`{TUNE_COMMAND}`, conf/tune/default.yaml; every trial in "
+            f"[tuning/trials.csv](study/tuning/trials.csv), every run in "
+            f"[tuning/runs.csv](study/tuning/runs.csv)) ran {len(trials)} Optuna trials on "
+            f"seeds 0-19 only (the TPE sampler, seeded; trial 0 the report's settings), "
+            f"{runs} experiments in all: each trial 4 seeds, then 10, then 20, and successive "
+            f"halving stopped {states.get('PRUNED', 0)} of them early ({stopped}); "
+            f"{states.get('COMPLETE', 0)} ran all 20. The score is the median final ratio plus "
+            "0.1 per seed that misses the goal after round 40. The other presets' searches are "
+            "`corridor-rl tune tune=obstacles` (tuned_obstacles) and `corridor-rl tune "
+            "tune=continuous` (tuned_continuous)."
         )
     return f"""## 4. The tuned preset
 
@@ -603,20 +607,21 @@ def write_report(walls: dict[str, float]) -> None:
     ablation, phases = by["ablation"], by["phases"]
     report = by["report"][0]
     tuned = by["tuned"][0]
-    trials_path = ROOT / "outputs" / "tune" / "trials.csv"
-    trials = None
+    trials_path = ROOT / "outputs" / "tune" / "default" / "trials.csv"  # `corridor-rl tune`
+    trials, runs = None, None
     if trials_path.is_file():
         trials = pd.read_csv(trials_path)
         (FIGURES / "tuning").mkdir(parents=True, exist_ok=True)
-        shutil.copy(trials_path, FIGURES / "tuning" / "trials.csv")
-        finalists = trials_path.with_name("finalists.csv")
-        if finalists.is_file():
-            shutil.copy(finalists, FIGURES / "tuning" / "finalists.csv")
+        for name in ("trials.csv", "runs.csv", "best.yaml", "optimization_history.png"):
+            if trials_path.with_name(name).is_file():
+                shutil.copy(trials_path.with_name(name), FIGURES / "tuning" / name)
+        if trials_path.with_name("runs.csv").is_file():
+            runs = len(pd.read_csv(trials_path.with_name("runs.csv")))
     sections = [
         section_ablation(ablation),
         section_phases(phases),
         section_baselines(report, tuned, by["controllers"], by["tabular"]),
-        section_tuned(tuned, trials),
+        section_tuned(tuned, trials, runs),
         section_diagnosis(report, tuned),
         section_teachers(by["teachers"], by["controllers"]),
         section_obstacles(by["obstacles"]),

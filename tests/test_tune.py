@@ -44,7 +44,9 @@ def snapshot(root: Path) -> dict[str, bytes]:
 
 
 def summaries(out: Path) -> dict[str, int]:
-    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("trials/*/*/summary.json")}
+    return {
+        str(p.relative_to(out)): p.stat().st_mtime_ns for p in out.glob("trials/*/*/summary.json")
+    }
 
 
 # -- the space ----------------------------------------------------------------------------------
@@ -114,7 +116,9 @@ def test_tiny_search_end_to_end(tmp_path):
     runs = pd.read_csv(out / "runs.csv")
     assert set(runs.columns) >= {"trial", "seed", "final_steps", "ratio", "goal_late"}
     for _, run in runs.iterrows():
-        assert (out / "trials" / str(run["trial"]) / f"seed{run['seed']}" / "summary.json").is_file()
+        assert (
+            out / "trials" / str(run["trial"]) / f"seed{run['seed']}" / "summary.json"
+        ).is_file()
     # the score is the median ratio plus 0.1 per seed missing the goal late, as in the study
     for number, group in runs.groupby("trial"):
         row = trials[trials["number"] == number].iloc[0]
@@ -143,7 +147,14 @@ def test_rerun_finishes_the_study_without_rerunning_a_trial(tmp_path):
     assert "this command ran 1 trials" in proc.stdout
     after = summaries(out)
     assert {k: after[k] for k in before} == before  # no finished seed ran again
-    assert len(study_of(out).get_trials(states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED))) == 3
+    assert (
+        len(
+            study_of(out).get_trials(
+                states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+            )
+        )
+        == 3
+    )
     proc = tune(out, "tune.trials=3")  # finished: nothing to do
     assert "this command ran 0 trials" in proc.stdout
     assert summaries(out) == after
@@ -180,7 +191,9 @@ def test_sigterm_queues_the_running_trial_again(tmp_path):
     slow = ("tune.trials=1", "tune.stages=[2]", "schedule.phase2_rounds=60", "tune.jobs=1")
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     args = [*CLI, "tune", "tune=smoke", f"tune.out={out}", *QUIET, *slow]
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     started = out / "trials" / "0" / "seed0" / "eval.csv"
     deadline = time.monotonic() + 240
     while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -204,7 +217,7 @@ def test_two_processes_on_one_journal_file_finish_one_study(tmp_path):
         for _ in range(2)
     ]
     outputs = [p.communicate(timeout=300) for p in procs]
-    for p, (stdout, stderr) in zip(procs, outputs, strict=True):
+    for p, (_, stderr) in zip(procs, outputs, strict=True):
         assert p.returncode == 0, stderr
     ran = [int(s.split("this command ran ")[1].split()[0]) for s, _ in outputs]
     assert sum(ran) == 4
@@ -231,7 +244,9 @@ def test_pruner_stops_a_weak_trial_after_its_first_stage(tmp_path):
 
 def test_a_trial_over_its_time_limit_is_pruned_and_recorded(tmp_path):
     out = tmp_path / "tune"
-    proc = tune(out, "tune.trials=1", "tune.timeout_s=0.05", "schedule.phase2_rounds=60", check=False)
+    proc = tune(
+        out, "tune.trials=1", "tune.timeout_s=0.05", "schedule.phase2_rounds=60", check=False
+    )
     assert proc.returncode == 1 and "no trial has completed yet" in proc.stderr
     trials = pd.read_csv(out / "trials.csv")
     assert list(trials["state"]) == ["PRUNED"]

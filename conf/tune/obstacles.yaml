@@ -1,7 +1,7 @@
 # The search behind conf/experiment/tuned_obstacles.yaml (it replaces scripts/obstacles_search.py):
 # one setting for both obstacle tasks, scored by the mean over env=pillar and env=slalom of each
 # task's score, over the values that search tried (bandwidth 0.04 and 0.08, gamma 0.9 and 0.95,
-# epsilon 0.02, alpha 0.5, beside the report's), 5 seeds then 20 (seeds 0-19).
+# epsilon 0.02, alpha 0.5 and 0.8, beside the report's), 5 seeds then 20 (seeds 0-19).
 #
 #   corridor-rl tune tune=obstacles
 defaults:
@@ -18,7 +18,7 @@ tasks:
   pillar: [env=pillar]
   slalom: [env=slalom]
 space:
-  agent.alpha: {type: categorical, choices: [0.2, 0.5]}
+  agent.alpha: {type: categorical, choices: [0.2, 0.5, 0.8]}
   agent.bandwidth: {type: categorical, choices: [0.04, 0.06, 0.08]}
   agent.gamma: {type: categorical, choices: [0.9, 0.95, 0.99]}
   policy.epsilon: {type: categorical, choices: [0.02, 0.1]}

@@ -55,8 +55,8 @@ def main(argv: list[str] | None = None) -> int:
 
         return animate_command(rest)
     print(
-        f"corridor-rl: unknown command {command!r}; use train, tune, plot, drive, demos or animate\n"
-        f"{USAGE}",
+        f"corridor-rl: unknown command {command!r}; use train, tune, plot, drive, demos or "
+        f"animate\n{USAGE}",
         end="",
         file=sys.stderr,
     )

@@ -59,12 +59,12 @@ def tune_command(argv: list[str]) -> int:
         p.stem for p in (app.find_conf_dir() / "tune").glob("*.yaml") if not p.stem.startswith("_")
     )
     if not name:
-        return fail(f"config error: tune: choose a search, tune=NAME; available: {', '.join(available)}")
+        return fail(
+            f"config error: tune: choose a search, tune=NAME; available: {', '.join(available)}"
+        )
     previous = signal.signal(signal.SIGTERM, app.raise_interrupted)
     try:
-        search = compose_search(
-            name, search_overrides, experiment_overrides, app.find_conf_dir()
-        )
+        search = compose_search(name, search_overrides, experiment_overrides, app.find_conf_dir())
         from corridor_rl.run.tune.search import run_search
 
         command = "corridor-rl tune " + " ".join(shlex.quote(a) for a in argv)

@@ -34,7 +34,6 @@ from corridor_rl.common.checks import (
     is_number,
     require,
 )
-from corridor_rl.learn.teachers import check_teacher
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 
 SAMPLERS = ("tpe", "random", "cmaes")
@@ -76,7 +75,9 @@ class TuneConfig:
     progress: bool = True  # a bar over trials
 
     def __post_init__(self):
-        require(is_int(self.trials) and self.trials >= 1, "tune.trials", self.trials, "must be >= 1")
+        require(
+            is_int(self.trials) and self.trials >= 1, "tune.trials", self.trials, "must be >= 1"
+        )
         stages = list(self.stages)
         require(
             bool(stages)
@@ -335,9 +336,7 @@ def parse_space(space: dict, experiment: dict) -> dict[str, Param]:
             )
             if all(isinstance(c, dict) for c in choices):
                 labels = {label_of(c): c for c in choices}
-                require(
-                    len(labels) == len(choices), f"{where}.choices", choices, "has duplicates"
-                )
+                require(len(labels) == len(choices), f"{where}.choices", choices, "has duplicates")
                 params[name] = Param(name, kind, CategoricalDistribution(list(labels)), labels)
                 continue
             require(
@@ -346,13 +345,25 @@ def parse_space(space: dict, experiment: dict) -> dict[str, Param]:
                 choices,
                 "must be all scalars, or all mappings of keys to set together",
             )
-            require(len(set(choices)) == len(choices), f"{where}.choices", choices, "has duplicates")
+            require(
+                len(set(choices)) == len(choices), f"{where}.choices", choices, "has duplicates"
+            )
             params[name] = Param(name, kind, CategoricalDistribution(choices))
             continue
         number = is_number if kind == "float" else is_int
         low, high = spec.get("low"), spec.get("high")
-        require(number(low), f"{where}.low", low, f"must be {'a number' if kind == 'float' else 'an integer'}")
-        require(number(high), f"{where}.high", high, f"must be {'a number' if kind == 'float' else 'an integer'}")
+        require(
+            number(low),
+            f"{where}.low",
+            low,
+            f"must be {'a number' if kind == 'float' else 'an integer'}",
+        )
+        require(
+            number(high),
+            f"{where}.high",
+            high,
+            f"must be {'a number' if kind == 'float' else 'an integer'}",
+        )
         require(low < high, f"{where}.high", high, f"must be > low ({low})")
         log = spec.get("log", False)
         require(isinstance(log, bool), f"{where}.log", log, "must be true or false")
@@ -398,7 +409,9 @@ def check_space_against(params: dict[str, Param], experiment: dict) -> None:
             try:
                 train_config(experiment, param.assignments(corner), seed=0)
             except ConfigError as ex:
-                raise ConfigError(where, corner, f"outside what the experiment takes: {ex}") from None
+                raise ConfigError(
+                    where, corner, f"outside what the experiment takes: {ex}"
+                ) from None
             except Exception as ex:  # a wrong type, caught by OmegaConf
                 raise ConfigError(where, corner, f"{config_error_from(ex)}") from None
 
@@ -422,7 +435,9 @@ def check_enqueued(search: Search) -> list[dict]:
         unknown = [k for k in trial if k not in search.space]
         if unknown:
             raise ConfigError(
-                f"tune.enqueue[{i}]", unknown[0], f"not a parameter of tune.space ({', '.join(search.space)})"
+                f"tune.enqueue[{i}]",
+                unknown[0],
+                f"not a parameter of tune.space ({', '.join(search.space)})",
             )
         params = {}
         for k, v in trial.items():

@@ -81,12 +81,15 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
             nested_set(body, key, v)
     s = search.settings
     seeds = f"{s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
-    tasks = "" if list(search.tasks) == ["default"] else f" over the tasks {', '.join(search.tasks)}"
+    tasks = (
+        "" if list(search.tasks) == ["default"] else f" over the tasks {', '.join(search.tasks)}"
+    )
     header = [
         "@package _global_",
         f"Written by `{command}`:",
         f"trial {trial.number} of study '{search.study_name}' ({search.storage}), the best of",
-        f"{counts['COMPLETE']} complete trials ({counts['PRUNED']} pruned) on seeds {seeds}{tasks}:",
+        f"{counts['COMPLETE']} complete trials ({counts['PRUNED']} pruned) on seeds "
+        f"{seeds}{tasks}:",
         f"score {trial.value:.4f} = median final steps / optimum + {s.late_penalty} per seed",
         "missing the goal after the middle of training.",
     ]
@@ -138,7 +141,10 @@ def write_outputs(search: Search, study, command: str) -> dict:
     out = search.out
     out.mkdir(parents=True, exist_ok=True)
     trials = trials_table(search, study)
-    counts = {k: int((trials["state"] == k).sum()) if len(trials) else 0 for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
+    counts = {
+        k: int((trials["state"] == k).sum()) if len(trials) else 0
+        for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")
+    }
     counts["timed_out"] = int((trials["stopped_by"] == "time limit").sum()) if len(trials) else 0
     written = []
     write_csv(trials, out / "trials.csv")
@@ -158,4 +164,3 @@ def write_outputs(search: Search, study, command: str) -> dict:
         "written": written + plots,
         "skipped": skipped,
     }
-

@@ -182,7 +182,9 @@ def open_study(search: Search):
         study = load(search, storage)
         check_signature(search, study)
     except Exception as ex:
-        raise ConfigError("tune.storage", search.storage, f"cannot open: {first_line(ex)}") from None
+        raise ConfigError(
+            "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
+        ) from None
     else:
         study.set_user_attr(SIGNATURE, signature(search))
         for params in queued:
@@ -279,7 +281,7 @@ def next_trial(study, search: Search):
         trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid()})
         trial.set_user_attr("heartbeat", time.time())
         values = {}
-        for name, param in search.space.items():
+        for param in search.space.values():
             values.update(param.assignments(param.suggest(trial)))
     return trial, values
 
@@ -375,9 +377,15 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
     try:
         with Heartbeat(trial, every=min(30.0, s.grace_s / 5)):
             for stage, seeds in enumerate(s.stages):
-                for seed in range(s.first_seed + len(rows) // len(search.tasks), s.first_seed + seeds):
+                for seed in range(
+                    s.first_seed + len(rows) // len(search.tasks), s.first_seed + seeds
+                ):
                     for task, plain in search.tasks.items():
-                        run_dir = where / f"seed{seed}" if len(search.tasks) == 1 else where / task / f"seed{seed}"
+                        run_dir = (
+                            where / f"seed{seed}"
+                            if len(search.tasks) == 1
+                            else where / task / f"seed{seed}"
+                        )
                         with time_limit(deadline - time.monotonic()):
                             rows.append(run_seed(plain, values, seed, run_dir, task))
                 score = objective(rows, s.late_penalty)
@@ -392,7 +400,8 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
             trial.set_user_attr("timed_out", True)
             state = TrialState.PRUNED
         elif interruption(ex) is not None:
-            requeue(study, trial)
+            with ask_lock(search.out):  # so no worker counts the study between the two steps
+                requeue(study, trial)
             raise
         else:
             study.tell(trial, state=TrialState.FAIL)
@@ -463,7 +472,5 @@ def run_workers(search: Search) -> int:
         return work(search)
     from joblib import Parallel, delayed
 
-    ran = Parallel(n_jobs=workers, backend="loky")(
-        delayed(work)(search, i) for i in range(workers)
-    )
+    ran = Parallel(n_jobs=workers, backend="loky")(delayed(work)(search, i) for i in range(workers))
     return int(sum(ran))
