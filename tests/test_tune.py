@@ -29,8 +29,20 @@ QUIET = ("tune.progress=false",)
 CUTOFF_SPACE = "++tune.space={env.max_steps:{type:categorical,choices:[150,300]}}"
 
 
-def tune(out: Path, *args: str, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
-    return run_cli("tune", "tune=smoke", f"tune.out={out}", *QUIET, *args, check=check, **kwargs)
+def tune(out: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    """`corridor-rl tune tune=smoke ...` in this process (the command's own entry point, without
+    a new interpreter's start-up), as a CompletedProcess."""
+    import contextlib
+    import io
+
+    argv = ["tune", "tune=smoke", f"tune.out={out}", *QUIET, *args]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main(argv)
+    proc = subprocess.CompletedProcess(argv, code, stdout.getvalue(), stderr.getvalue())
+    if check and code != 0:
+        raise AssertionError(f"corridor-rl {' '.join(argv)} exited {code}:\n{proc.stderr}")
+    return proc
 
 
 def study_of(out: Path, name: str = "smoke", storage: str | None = None):
@@ -229,6 +241,22 @@ def test_two_processes_on_one_journal_file_finish_one_study(tmp_path):
     assert all(t.state.name in ("COMPLETE", "PRUNED") for t in trials)
     assert len({tuple(sorted(t.params.items())) for t in trials}) == 4  # no two alike
     assert sorted(int(p.name) for p in (out / "trials").iterdir()) == [0, 1, 2, 3]
+
+
+def test_submitted_jobs_share_the_study(tmp_path):
+    """tune.submit through submitit's local cluster: the same jobs a SLURM array would run."""
+    out = tmp_path / "tune"
+    journal = tmp_path / "study.journal"
+    args = ("tune.trials=2", "tune.submit.jobs=2", "tune.submit.cluster=local")
+    proc = tune(out, *args, f"tune.storage={journal}")
+    assert "this command ran 2 trials" in proc.stdout
+    assert len(list((out / ".submitit").glob("*_log.out"))) == 2
+    assert sorted(p.name for p in (out / "trials").iterdir()) == ["0", "1"]
+    # on SLURM the default SQLite file is refused before anything is written
+    other = tmp_path / "other"
+    proc = tune(other, "tune.submit.jobs=2", check=False)
+    assert proc.returncode == 2 and "SQLite does not take jobs" in proc.stderr
+    assert not other.exists()
 
 
 def test_pruner_stops_a_weak_trial_after_its_first_stage(tmp_path):

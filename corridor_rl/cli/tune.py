@@ -23,6 +23,8 @@ USAGE = """usage: corridor-rl tune tune=NAME [tune.KEY=VALUE ...] [KEY=VALUE ...
   tune.study_name=NAME  tune.out=DIR  tune.jobs=N (0: every core)  tune.timeout_s=S
   tune.sampler=tpe|random|cmaes  tune.pruner=successive_halving|hyperband|none
   tune.progress=false
+  tune.submit.jobs=N    run the workers as N cluster jobs (submitit): tune.submit.partition=P
+                   tune.submit.cpus_per_task=C tune.submit.timeout_min=M tune.submit.cluster=local
   KEY=VALUE        the experiment being tuned, as for `corridor-rl train`
 """
 
@@ -54,6 +56,7 @@ def tune_command(argv: list[str]) -> int:
     from corridor_rl.common.checks import ConfigError, config_error_from
     from corridor_rl.run import app
     from corridor_rl.run.tune.config import compose_search
+    from corridor_rl.run.tune.study import SubmittedJobFailed
 
     available = sorted(
         p.stem for p in (app.find_conf_dir() / "tune").glob("*.yaml") if not p.stem.startswith("_")
@@ -71,6 +74,9 @@ def tune_command(argv: list[str]) -> int:
         result = run_search(search, command)
     except ConfigError as ex:
         return fail(f"config error: {ex}")
+    except SubmittedJobFailed as ex:
+        fail(f"{ex}; rerun the same command to finish the study")
+        return 1
     except (HydraException, OmegaConfBaseException) as ex:
         return fail(f"config error: {config_error_from(ex, argv)}")
     except BaseException as ex:

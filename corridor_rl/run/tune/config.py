@@ -49,6 +49,32 @@ PARAM_FIELDS = {
 EXPERIMENT_GROUPS = ("env", "agent", "policy", "schedule", "eval", "teacher")
 
 
+CLUSTERS = ("slurm", "local")
+
+
+@dataclass
+class SubmitConfig:
+    """`tune.submit.jobs=N`: run the workers as N cluster jobs through submitit (the library
+    behind Hydra's submitit launcher), each with tune.submit.cpus_per_task workers."""
+
+    jobs: int = 0  # 0: run the workers here
+    cluster: str = "slurm"  # or local: the same jobs as processes on this machine
+    partition: str | None = None
+    timeout_min: int = 120
+    cpus_per_task: int = 1
+    mem_gb: float = 2.0
+
+    def __post_init__(self):
+        require(is_int(self.jobs) and self.jobs >= 0, "tune.submit.jobs", self.jobs, "must be >= 0")
+        require(self.cluster in CLUSTERS, "tune.submit.cluster", self.cluster, f"one of {CLUSTERS}")
+        for key in ("timeout_min", "cpus_per_task"):
+            value = getattr(self, key)
+            require(is_int(value) and value >= 1, f"tune.submit.{key}", value, "must be >= 1")
+        require(
+            is_number(self.mem_gb) and self.mem_gb > 0, "tune.submit.mem_gb", self.mem_gb, "> 0"
+        )
+
+
 @dataclass
 class TuneConfig:
     """`tune=NAME`: one search. `corridor-rl tune tune=NAME tune.KEY=VALUE` sets any field."""
@@ -73,6 +99,7 @@ class TuneConfig:
     tasks: dict[str, list[str]] = field(default_factory=dict)  # several experiments: mean score
     space: dict[str, Any] = field(default_factory=dict)
     progress: bool = True  # a bar over trials
+    submit: SubmitConfig = field(default_factory=SubmitConfig)
 
     def __post_init__(self):
         require(

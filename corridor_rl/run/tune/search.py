@@ -8,7 +8,13 @@ import time
 
 from corridor_rl.run.tune.config import Search
 from corridor_rl.run.tune.output import write_outputs
-from corridor_rl.run.tune.study import finished_states, load, open_study, run_workers
+from corridor_rl.run.tune.study import (
+    finished_states,
+    load,
+    open_study,
+    run_workers,
+    submit_workers,
+)
 
 
 class ProgressBar:
@@ -48,7 +54,7 @@ def run_search(search: Search, command: str) -> dict:
     open_study(search)  # every refusal happens here, before a trial runs
     try:
         with ProgressBar(search, search.settings.progress):
-            ran = run_workers(search)
+            ran = submit_workers(search) if search.settings.submit.jobs else run_workers(search)
     finally:
         # Also after an interruption: the files then show the study as far as it got.
         result = write_outputs(search, load(search), command)

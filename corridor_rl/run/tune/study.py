@@ -167,6 +167,14 @@ def open_study(search: Search):
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sub = search.settings.submit
+    if sub.jobs and sub.cluster == "slurm" and search.storage.startswith("sqlite"):
+        raise ConfigError(
+            "tune.storage",
+            search.storage,
+            "SQLite does not take jobs on several nodes: give a journal file on a shared file "
+            "system (or a database URL) with tune.submit",
+        )
     queued = check_enqueued(search)
     if search.settings.baseline:
         queued.insert(0, baseline_params(search))
@@ -474,3 +482,39 @@ def run_workers(search: Search) -> int:
 
     ran = Parallel(n_jobs=workers, backend="loky")(delayed(work)(search, i) for i in range(workers))
     return int(sum(ran))
+
+
+class SubmittedJobFailed(RuntimeError):
+    """A cluster job of the search ended without its result; the message names its log."""
+
+
+def submit_workers(search: Search) -> int:
+    """tune.submit.jobs cluster jobs through submitit, each running tune.submit.cpus_per_task
+    workers on the study; waits for them all and returns how many trials they ran."""
+    import dataclasses
+
+    import submitit
+
+    sub = search.settings.submit
+    executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
+    params = {"timeout_min": sub.timeout_min, "cpus_per_task": sub.cpus_per_task}
+    params["name"] = f"tune-{search.study_name}"
+    if sub.cluster == "slurm":
+        params["mem_gb"] = sub.mem_gb
+        if sub.partition:
+            params["slurm_partition"] = sub.partition
+    executor.update_parameters(**params)
+    job_search = dataclasses.replace(
+        search,
+        settings=dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False),
+    )
+    jobs = executor.map_array(run_workers, [job_search] * sub.jobs)
+    ran = 0
+    for job in jobs:
+        try:
+            ran += job.result()
+        except Exception as ex:
+            raise SubmittedJobFailed(
+                f"job {job.job_id} failed ({first_line(ex)}); log: {job.paths.stderr}"
+            ) from None
+    return ran
