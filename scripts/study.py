@@ -488,19 +488,21 @@ def section_tuned(tuned, trials: pd.DataFrame | None, runs: int | None) -> str:
     search = ""
     if trials is not None:
         states = trials["state"].value_counts()
-        by_seeds = trials[trials["state"] == "PRUNED"]["seeds"].value_counts().sort_index()
-        stopped = ", ".join(f"{n} after {k} seeds" for k, n in by_seeds.items())
+        pruner = trials[trials["stopped_by"] == "pruner"]["seeds"].value_counts().sort_index()
+        stopped = ", ".join(f"{n} after {k} seeds" for k, n in pruner.items())
+        timed_out = int((trials["stopped_by"] == "time limit").sum())
         search = (
             f"The search (`{TUNE_COMMAND}`, conf/tune/default.yaml; every trial in "
             f"[tuning/trials.csv](study/tuning/trials.csv), every run in "
             f"[tuning/runs.csv](study/tuning/runs.csv)) ran {len(trials)} Optuna trials on "
-            f"seeds 0-19 only (the TPE sampler, seeded; trial 0 the report's settings), "
-            f"{runs} experiments in all: each trial 4 seeds, then 10, then 20, and successive "
-            f"halving stopped {states.get('PRUNED', 0)} of them early ({stopped}); "
-            f"{states.get('COMPLETE', 0)} ran all 20. The score is the median final ratio plus "
-            "0.1 per seed that misses the goal after round 40. The other presets' searches are "
-            "`corridor-rl tune tune=obstacles` (tuned_obstacles) and `corridor-rl tune "
-            "tune=continuous` (tuned_continuous)."
+            "seeds 0-19 only: trial 0 the report's settings, trial 1 the best of the earlier "
+            "random search (scripts/tune.py), the rest drawn by the seeded TPE sampler; "
+            f"{runs} experiments in all. Each trial runs 4 seeds, then 10, then 20; successive "
+            f"halving stopped {int(pruner.sum())} trials early ({stopped}), the time limit "
+            f"{timed_out}, and {states.get('COMPLETE', 0)} ran all 20. The score is the median "
+            "final ratio plus 0.1 per seed that misses the goal after round 40. The other "
+            "presets' searches are `corridor-rl tune tune=obstacles` (tuned_obstacles) and "
+            "`corridor-rl tune tune=continuous` (tuned_continuous)."
         )
     return f"""## 4. The tuned preset
 

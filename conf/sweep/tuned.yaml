@@ -1,6 +1,6 @@
 # @package _global_
-# The tuned preset (conf/experiment/tuned.yaml, found by scripts/tune.py on seeds 0-19) on
-# seeds 20-39, which the search never saw.
+# The tuned preset (conf/experiment/tuned.yaml, written by `corridor-rl tune tune=default` from
+# seeds 0-19) on seeds 20-39, which the search never saw.
 hydra:
   mode: MULTIRUN
   sweeper:

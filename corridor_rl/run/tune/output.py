@@ -84,12 +84,14 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
     tasks = (
         "" if list(search.tasks) == ["default"] else f" over the tasks {', '.join(search.tasks)}"
     )
+    queued = " (queued: tune.baseline or tune.enqueue)" if trial.user_attrs.get("queued") else ""
+    complete, pruned = counts["COMPLETE"], counts["PRUNED"]
     header = [
         "@package _global_",
         f"Written by `{command}`:",
-        f"trial {trial.number} of study '{search.study_name}' ({search.storage}), the best of",
-        f"{counts['COMPLETE']} complete trials ({counts['PRUNED']} pruned) on seeds "
-        f"{seeds}{tasks}:",
+        f"trial {trial.number}{queued} of study '{search.study_name}' in",
+        f"{search.storage}, the best of {complete} complete trial{'s' if complete != 1 else ''}",
+        f"({pruned} pruned) on seeds {seeds}{tasks}:",
         f"score {trial.value:.4f} = median final steps / optimum + {s.late_penalty} per seed",
         "missing the goal after the middle of training.",
     ]
