@@ -203,7 +203,31 @@ PRESETS = {
         30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
                        "+experiment": "no_supplied,tuned_obstacles_scratch"},
     ),
+    ("+experiment=best",): (30, 50, 2000, None),
+    ("+experiment=best_continuous",): (30, 50, 2000, None),
+    ("+experiment=direction",): (20, 60, 2000, None),
+    ("+sweep=best",): (30, 50, 2000, {"+experiment": "best", "seed": "range(20,40)"}),
+    ("+sweep=direction",): (30, 50, 2000, {"+experiment": "direction", "seed": "range(20,40)"}),
+    ("+sweep=best_obstacles",): (
+        30, 50, 2000, {"+experiment": "best", "env": "pillar,slalom", "seed": "range(20,40)"},
+    ),
+    ("+sweep=best_scripted",): (
+        30, 50, 2000, {"+experiment": "best", "teacher": "scripted", "seed": "range(20,40)"},
+    ),
 }  # fmt: skip
+
+
+def test_the_best_presets_select_the_learners_they_name():
+    with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
+        best = OmegaConf.to_object(compose(config_name="config", overrides=["+experiment=best"]))
+        cont = OmegaConf.to_object(
+            compose(config_name="config", overrides=["+experiment=best_continuous"])
+        )
+        tuned = OmegaConf.to_object(
+            compose(config_name="config", overrides=["+experiment=tuned_continuous"])
+        )
+    assert (best.agent.values, best.agent.alpha, best.agent.bandwidth) == ("afterstate", 0.9, 0.04)
+    assert cont == tuned  # no option of the search takes real actions
 
 
 @pytest.mark.parametrize("overrides", list(PRESETS), ids=lambda o: " ".join(o) or "default")
