@@ -72,6 +72,10 @@ SWEEPS = [
     Sweep("teachers", "phase one's teachers"),
     Sweep("obstacles", "the obstacle tasks"),
     Sweep("continuous_study", "continuous actions against discrete"),
+    Sweep("best", "the best learner on unseen seeds"),
+    Sweep("direction", "the direction-input learner on unseen seeds"),
+    Sweep("best_obstacles", "the best learner on the obstacle tasks"),
+    Sweep("best_scripted", "the best learner taught by the scripted controller"),
 ]
 SWEEP = {s.name: s for s in SWEEPS}
 
@@ -233,12 +237,13 @@ the same way, does as well (the tabular lines above); a finer table never learns
 HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline -->"
 
 
-def headline(report, tuned, controllers, tabular) -> str:
+def headline(report, tuned, controllers, tabular, best) -> str:
     """README's headline table: each arm's final steps as a ratio to the optimum."""
     best_tabular = min(tabular, key=lambda g: float(np.median(an.group_final_steps(g))))
     arms = [
         ("HEDGER, the report's settings", report),
         ("HEDGER, tuned (`+experiment=tuned`, unseen seeds 20-39)", tuned),
+        ("HEDGER over afterstates (`+experiment=best`, unseen seeds 20-39)", best),
         *[(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in controllers],
         (f"{tb.arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular),
     ]
@@ -517,6 +522,121 @@ it are not a contraction, and the max over its predictions picks the ones that o
 """
 
 
+LAB = ROOT / "scripts" / "lab" / "results.jsonl"  # the learning-rule lab's sweeps
+LAB_COMMAND = ".venv/bin/python scripts/lab/lab_run.py SEEDS key=value ..."
+SEARCH = DOCS / "study" / "best_search" / "summary.csv"  # the afterstate grid, seeds 0-19
+SEARCH_COMMAND = (
+    "corridor-rl train -m agent.values=afterstate agent.alpha=0.5,0.7,0.9 "
+    "agent.bandwidth=0.04,0.05,0.06 'seed=range(0,10)' hydra.sweep.dir=outputs/best_search "
+    "(then the chosen α 0.9, h 0.04 on seeds 10-19), plotted with `corridor-rl plot "
+    "outputs/best_search --out docs/study/best_search`"
+)
+LAB_OPTIONS = {  # the lab's flags, in words
+    "mode": {1: "direction input"},
+    "ep_replay": {1: "reverse episode replay"},
+    "ep_alg2": {True: "(Algorithm 2 form)"},
+    "cap_target": {True: "targets ≤ G"},
+    "lower": {True: "values ≥ observed return"},
+    "double": {True: "double estimator"},
+    "tval": {True: "steps-to-go values"},
+}
+
+
+def lab_rows() -> str:
+    """The lab's sweeps as a table (scripts/lab/results.jsonl, one line per sweep)."""
+    if not LAB.is_file():
+        return "(scripts/lab/results.jsonl is not there)"
+    lines = ["| options (tuned settings unless noted) | seeds | median × optimum | range "
+             "| failed late evaluations |", "|---|---|---:|---:|---:|"]  # fmt: skip
+    for line in LAB.read_text().splitlines():
+        row = json.loads(line)
+        opts = row["opts"]
+        words = [LAB_OPTIONS[k][v] for k, v in opts.items() if k in LAB_OPTIONS and
+                 v in LAB_OPTIONS[k]]  # fmt: skip
+        extra = [f"{k} {v}" for k, v in opts.items() if k in ("bandwidth", "gamma", "env")]
+        tuned = "report settings" if "alpha" not in opts else ""
+        name = ", ".join([*words, *extra, tuned] if [*words, *extra, tuned] != [] else [])
+        lines.append(
+            f"| {name.strip(', ') or 'none'} | {row['seeds']} | {row['median']:.2f} "
+            f"| {row['lo']:.2f}-{row['hi']:.2f} | {row['late_fail']} |"
+        )
+    return "\n".join(lines)
+
+
+def task_or_teacher(group: an.Group) -> str:
+    if group.config.env.obstacles:
+        return tb.task_name(group)
+    return f"teacher {group.config.teacher.name}"
+
+
+def section_learner(best, direction, tuned, tasks, continuous) -> str:
+    """Section 9: the learner the ladder calls for, on unseen seeds, and what did not work."""
+    arms = [best, direction, tuned, *tasks, *continuous]
+    names = [
+        "best: afterstates (`+experiment=best`)",
+        "direction input (`+experiment=direction`)",
+        "tuned (`+experiment=tuned`)",
+        *[f"best, {task_or_teacher(g)}" for g in tasks],
+        *["best continuous (`+experiment=best_continuous`)" for _ in continuous],
+    ]  # fmt: skip
+    table, summary = tb.results_table(arms, names)
+    row = summary.set_index("arm")
+    b = row.loc[names[0]]
+    steps = {n: tb.env_steps_to(g, 1.2) for n, g in zip(names[:3], arms[:3], strict=True)}
+    steps_line = "; ".join(
+        f"{n.split(' (')[0]}: {v:,.0f} (median of the {k} of 20 seeds that get there)"
+        if k
+        else f"{n.split(' (')[0]}: never"
+        for n, (v, k) in steps.items()
+    )
+    search = "[the grid's table](study/best_search/summary.csv)" if SEARCH.is_file() else ""
+    late_b = int(b["seeds_goal_late"])
+    better = int(sum(1 for g in [best] for f in an.group_final_steps(g) / g.optimal_steps
+                     if f < 1.68))  # fmt: skip
+    return f"""## 9. A learner near the optimum
+
+The ladder (section 5) puts the loss in how the learned values rank the actions, not in what
+the approximator can represent. Two changes of what HEDGER learns attack that, both options of
+the same algorithm, off by default (docs/design.md §6.4-6.5): **afterstates**
+(`agent.values=afterstate`: V over the position after the move, chosen by one-step lookahead
+through the robot's own motion, so the twelve candidates of one choice share their neighbours)
+and the **direction of motion** as the action input (`agent.action_input=direction`: Q over
+(d, w, θ′), so every (θ, a) that moves alike shares its data). The best preset was searched on
+seeds 0-19 only (`{SEARCH_COMMAND}`; {search}); the rows below are seeds 20-39, which no search
+saw: `{SWEEP["best"].command}`, `{SWEEP["direction"].command}`,
+`{SWEEP["best_obstacles"].command}`, `{SWEEP["best_scripted"].command}`.
+
+{table}
+
+Against the targets (seeds 20-39): the best learner's median is {b["median_ratio"]:.2f}× the
+optimum (target ≤ 1.20×), its worst seed {b["worst_ratio"]:.2f}×; {better} of {int(b["seeds"])}
+seeds do better than the supplied controller alone (1.68×) and {late_b} of {int(b["seeds"])}
+reach the goal in every evaluation after round 40 (target 20). The direction input has the lower
+median but the heavier tail (worst seed {row.loc[names[1], "worst_ratio"]:.2f}×). Training steps
+until an evaluation first averages within 1.2× the optimum: {steps_line}.
+
+Continuous actions: neither option takes real actions (the lookahead and the direction input
+are over the lattice of turns), so `+experiment=best_continuous` is the tuned continuous preset
+(target ≤ 1.15×: missed; section 8).
+
+What did not work: the learning-rule lab (`{LAB_COMMAND}`, scripts/lab/: HEDGER re-implemented
+with each option as a flag, through the package's seed streams and evaluation; with the report's
+settings it reproduces the package's learner bit for bit on seeds 0 and 2) tried replay of
+each episode's transitions in reverse after its round, optimality-tightening bounds (targets
+capped at the goal reward, values raised to the return the episode achieved), van Hasselt's
+double estimator, steps-to-go values and γ = 0.9, on top of the tuned settings:
+
+{lab_rows()}
+
+Replay and bounds raise the values' level but not how they rank the actions (the max over LWR
+predictions still picks the ones that overshoot, and LWR is not a non-expansion: one seed's
+replay diverged); the double estimator halves the data behind each estimate, which costs more
+than removing the max's bias gains; steps-to-go values are poisoned by the fallback value
+where HEDGER refuses. Changing the inputs is what worked: what the learner has to rank must be
+predicted from shared data.
+"""
+
+
 def bullets(lines: list[str]) -> str:
     return "\n".join(f"- {line}" for line in lines)
 
@@ -529,6 +649,10 @@ def write_report(walls: dict[str, float]) -> None:
     tuned = by["tuned"][0]
     trials_path = ROOT / "outputs" / "tune" / "default" / "trials.csv"  # `corridor-rl tune`
     trials, runs = None, None
+    kept = FIGURES / "tuning" / "trials.csv"  # the search's own files, as the last study kept them
+    if not trials_path.is_file() and kept.is_file():
+        trials = pd.read_csv(kept)
+        runs = len(pd.read_csv(kept.with_name("runs.csv")))
     if trials_path.is_file():
         trials = pd.read_csv(trials_path)
         (FIGURES / "tuning").mkdir(parents=True, exist_ok=True)
@@ -546,6 +670,13 @@ def write_report(walls: dict[str, float]) -> None:
         section_teachers(by["teachers"], by["controllers"]),
         section_obstacles(by["obstacles"]),
         section_continuous(by["continuous_study"]),
+        section_learner(
+            best=by["best"][0],
+            direction=by["direction"][0],
+            tuned=tuned,
+            tasks=by["best_obstacles"] + by["best_scripted"],
+            continuous=[g for g in by["continuous_study"] if g.config.env.actions == "continuous"],
+        ),
     ]
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
     timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())
@@ -564,7 +695,7 @@ bootstrap interval. The optimum is the straight-line 71 steps.
 
 Wall time of this `make study` on this machine: {timing}.
 """
-    table = headline(report, tuned, by["controllers"], by["tabular"])
+    table = headline(report, tuned, by["controllers"], by["tabular"], by["best"][0])
     REPORT.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
     update_readme(table)
 

@@ -66,3 +66,18 @@ def test_the_results_table_rows_hold_each_seeds_final_steps(sweep):
     line = text.splitlines()[2]
     assert line.startswith(f"| smoke | 3 | {finals.mean():.1f} [")
     assert f"| {np.median(ratios):.2f} | {ratios.max():.2f} |" in line
+
+
+def test_env_steps_to_a_ratio_is_the_training_points_at_the_first_round_within(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    pd.DataFrame({"round": [1, 2, 3, 4, 5], "training_points": [100, 250, 300, 420, 500]}).to_csv(
+        run / "train.csv", index=False
+    )
+    # Evaluations at rounds 0, 2, 4 with mean steps 200, 100 and 80 against an optimum of 71.
+    evals = pd.DataFrame({"round": [0, 0, 2, 2, 4, 4], "steps": [200, 200, 90, 110, 80, 80]})
+    runs = [an.Run(run, TrainConfig(), {}, {"optimal_steps": 71}, evals)]
+    group = an.Group("test", runs)
+    assert tb.env_steps_to(group, 1.5) == (250.0, 1)  # 100/71 = 1.41 at round 2
+    assert tb.env_steps_to(group, 1.2) == (420.0, 1)  # 80/71 = 1.13 at round 4
+    assert tb.env_steps_to(group, 1.1)[1] == 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from corridor_rl.report import analysis as an
@@ -99,3 +100,20 @@ def task_name(group: an.Group) -> str:
 def late_success(group: an.Group, after: int = 40) -> float:
     episodes = pd.concat([r.eval[r.eval["round"] > after] for r in group.runs])
     return float(episodes["success"].mean())
+
+
+def env_steps_to(group: an.Group, ratio: float) -> tuple[float, int]:
+    """(median, seeds): the training steps each seed took until an evaluation first averaged
+    within `ratio` × the optimum (its training_points at that round, 0 at round 0), the median
+    over the seeds that got there, and how many did."""
+    steps = []
+    for run in group.runs:
+        by_round = run.eval.groupby("round")["steps"].mean() / run.optimal_steps
+        within = by_round[by_round <= ratio]
+        if within.empty:
+            continue
+        first = int(within.index[0])
+        train = pd.read_csv(run.path / "train.csv")
+        steps.append(0 if first == 0 else int(train.loc[train["round"] == first,
+                                                         "training_points"].iloc[0]))  # fmt: skip
+    return (float(np.median(steps)) if steps else math.nan), len(steps)
