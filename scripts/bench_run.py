@@ -165,6 +165,26 @@ def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
     rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
 
 
+def compare_best(tmp: Path, repeats: int, add, rows) -> None:
+    """The best learner (conf/experiment/best.yaml: HEDGER over afterstates) against the default
+    experiment, side by side and alternating, in process (target: at most 5x)."""
+    settings = {"default": experiment_config("grid"), "best": preset("best"),
+                "direction": preset("direction")}  # fmt: skip
+    walls = {name: [] for name in settings}
+    infos = {}
+    for _ in tqdm(range(repeats), desc="default vs best", leave=False):
+        for name, cfg in settings.items():
+            (tmp / f"cmp_{name}").mkdir(exist_ok=True)
+            wall, _, infos[name] = timed_experiment(cfg, tmp / f"cmp_{name}")
+            walls[name].append(wall)
+    for name, w in walls.items():
+        add(f"default (80 rounds), {name} preset, in process", "grid", statistics.median(w),
+            infos[name]["steps"], final_steps=infos[name]["final_steps"])  # fmt: skip
+    default = rows[-3]
+    for row in rows[-2:]:
+        row["vs_default"] = row["wall_s"] / default["wall_s"]
+
+
 def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows = []
 
@@ -188,6 +208,7 @@ def run(out_dir: Path, repeats: int = 3) -> tuple[pd.DataFrame, pd.DataFrame]:
                 cpu_s=statistics.median(cpus[index]), final_steps=info["final_steps"])  # fmt: skip
         rows[-2]["speedup_grid_vs_brute"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
         compare_continuous(tmp, repeats, add, rows)
+        compare_best(tmp, repeats, add, rows)
         process_s, process_cpu, peak_mb = whole_process(["progress=false"], repeats)
         add("default (80 rounds), whole process", "grid", process_s, info["steps"],
             cpu_s=process_cpu, peak_rss_mb=peak_mb)  # fmt: skip
