@@ -20,7 +20,7 @@ from corridor_rl.learn.config import ControllerConfig, TabularConfig
 from corridor_rl.learn.controllers import FixedController
 from corridor_rl.learn.tabular import TabularQ
 from corridor_rl.learn.teachers import scripted_action
-from corridor_rl.sim.env import CorridorEnv, Geometry, turn
+from corridor_rl.sim.env import CorridorEnv, turn
 
 DEG = math.pi / 180.0
 
@@ -40,22 +40,22 @@ DEG = math.pi / 180.0
     ],
 )
 def test_scripted_action_by_hand(x, y, heading_deg, expected):
-    assert scripted_action((x, y, heading_deg * DEG), Geometry()) == expected
+    assert scripted_action((x, y, heading_deg * DEG), CorridorEnv().geometry) == expected
 
 
 def test_scripted_action_ties_go_to_the_smaller_turn():
     # Bearing 90; from heading 75 the closest lattice headings are 105 (action 0, a 30-degree
     # turn) and 75 (action 11, straight on), both 15 off: straight on is the smaller turn.
-    assert scripted_action((150.0, 40.0, 75.0 * DEG), Geometry()) == 11
+    assert scripted_action((150.0, 40.0, 75.0 * DEG), CorridorEnv().geometry) == 11
     # From heading 105: 75 (turn -30, action 10) and 105 (straight, action 11) tie; straight wins.
-    assert scripted_action((150.0, 40.0, 105.0 * DEG), Geometry()) == 11
+    assert scripted_action((150.0, 40.0, 105.0 * DEG), CorridorEnv().geometry) == 11
     # From 60: 90 exactly (action 0).
-    assert scripted_action((150.0, 40.0, 60.0 * DEG), Geometry()) == 0
+    assert scripted_action((150.0, 40.0, 60.0 * DEG), CorridorEnv().geometry) == 0
 
 
 def test_scripted_action_is_closest_to_the_bearing_everywhere():
     rng = np.random.default_rng(3)
-    g = Geometry()
+    g = CorridorEnv().geometry
     for _ in range(500):
         x, y, h = rng.uniform(10, 290), rng.uniform(10, 750), rng.uniform(0, 2 * math.pi)
         a = scripted_action((x, y, h), g)

@@ -18,7 +18,6 @@ from scipy.optimize import minimize_scalar
 
 from corridor_rl import kernels
 from corridor_rl.common.schema import REASONS
-from corridor_rl.kernels import Geometry
 from corridor_rl.learn.config import HedgerConfig
 from corridor_rl.learn.hedger import Hedger
 from corridor_rl.run import experiment as ex
@@ -29,7 +28,7 @@ from corridor_rl.sim.config import EnvConfig
 from corridor_rl.sim.env import CorridorEnv, lattice_u, move_u, observe
 
 N = 12
-GEOMETRY = Geometry()
+GEOMETRY = CorridorEnv().geometry
 
 
 # -- the environment ------------------------------------------------------------------------------
@@ -178,7 +177,9 @@ def test_bump_avoidance_fallback_in_a_corridor_with_a_narrow_free_arc():
     # A corridor 1 px wider than the robot: only headings within 0.05 rad of straight ahead or
     # back are free (about 3% of u), so the 64 redraws often all miss and the fallback lattice
     # decides; it too returns only unblocked actions.
-    g = Geometry(width=21.0, length=800.0, robot_radius=10.0, speed=10.0, reward_depth=50.0)
+    g = CorridorEnv().geometry._replace(
+        width=21.0, length=800.0, robot_radius=10.0, speed=10.0, reward_depth=50.0
+    )
     rng = np.random.default_rng(11)
     for _ in range(500):
         pose = (10.5, float(rng.uniform(10, 700)), float(rng.uniform(0, 2 * math.pi)))

@@ -20,7 +20,7 @@ from corridor_rl.kernels import hits_obstacle as hits_obstacle_jit
 from corridor_rl.learn.teachers import Scripted, scripted_action, waypoint
 from corridor_rl.sim.actions import avoid_bump, supplied_action
 from corridor_rl.sim.config import EnvConfig
-from corridor_rl.sim.env import CorridorEnv, Geometry, blocked_actions, move, optimal_steps
+from corridor_rl.sim.env import CorridorEnv, blocked_actions, move, optimal_steps
 from corridor_rl.sim.obstacles import as_array, hits_obstacle, optimum
 
 PILLAR = [[150.0, 400.0, 50.0]]
@@ -84,7 +84,7 @@ def test_a_tangent_pass_is_never_blocked():
 
 
 def test_a_buttress_blocks_inside_its_wall_too():
-    g = Geometry(obstacles=as_array(SLALOM))
+    g = CorridorEnv().geometry._replace(obstacles=as_array(SLALOM))
     # (15, 300) is 45 from the centre (60, 300): inside the disc that reaches into the left wall
     assert move(25.0, 300.0, math.pi, STRAIGHT, g)[3]
     # (171, 300) is 111 > 110 from it: beside the buttress, free
@@ -92,7 +92,7 @@ def test_a_buttress_blocks_inside_its_wall_too():
 
 
 def test_blocked_actions_mark_exactly_the_moves_into_the_pillar():
-    g = Geometry(obstacles=as_array(PILLAR))
+    g = CorridorEnv().geometry._replace(obstacles=as_array(PILLAR))
     x, y, heading = 150.0, 335.0, 0.0
     mask = blocked_actions(x, y, heading, g)
     for a in range(12):
@@ -118,7 +118,7 @@ def test_the_compiled_blocking_test_equals_the_python_one():
 
 
 def test_supplied_control_treats_an_obstacle_as_a_wall():
-    g = Geometry(obstacles=as_array(PILLAR))
+    g = CorridorEnv().geometry._replace(obstacles=as_array(PILLAR))
     pose = (150.0, 335.0, math.pi / 2)  # facing the pillar, 5 px short of touching it
     rng = np.random.default_rng(0)
     free = ~blocked_actions(*pose, g)
@@ -220,7 +220,7 @@ def test_an_off_centre_pillar_is_passed_on_its_shorter_side(cx):
 
 
 def test_without_obstacles_or_out_of_the_way_the_optimum_is_the_straight_line():
-    assert optimal_steps(Geometry(), 40.0) == 71
+    assert optimal_steps(CorridorEnv().geometry, 40.0) == 71
     env = CorridorEnv(obstacles=[[30, 400, 15]])
     assert path_length(env) == pytest.approx(710.0)
     assert optimal_steps(env.geometry, 40.0, 150.0) == 71
@@ -383,7 +383,7 @@ def test_random_walks_never_enter_an_obstacle(obstacles, seed, actions):
 
 
 def test_the_scripted_waypoint_is_the_tangent_point_of_the_pillar():
-    g = Geometry(obstacles=as_array(PILLAR))
+    g = CorridorEnv().geometry._replace(obstacles=as_array(PILLAR))
     # From (150, 40) the tangents to the pillar grown to 60 touch it at 390, 10·sqrt(35) aside.
     x, y = waypoint(150.0, 40.0, g)
     assert abs(x - 150.0) == pytest.approx(10 * math.sqrt(35), abs=1e-9)
@@ -417,10 +417,11 @@ def test_the_scripted_controller_reaches_the_goal_round_obstacles(obstacles):
 
 def test_heading_for_the_far_end_would_hit_the_pillar():
     """Why the waypoint: the goal-bearing controller of an empty corridor walks into it."""
-    g = Geometry(obstacles=as_array(PILLAR))
+    g = CorridorEnv().geometry._replace(obstacles=as_array(PILLAR))
     x, y, heading = 150.0, 40.0, math.pi / 2
+    empty = CorridorEnv().geometry
     for _ in range(40):
-        x, y, heading, bumped = move(x, y, heading, scripted_action((x, y, heading), Geometry()), g)
+        x, y, heading, bumped = move(x, y, heading, scripted_action((x, y, heading), empty), g)
         if bumped:
             break
     assert bumped and y == pytest.approx(340.0)

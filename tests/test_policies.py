@@ -14,7 +14,7 @@ from corridor_rl.sim.actions import (
     greedy_action,
     supplied_action,
 )
-from corridor_rl.sim.env import Geometry, blocked_actions, is_blocked
+from corridor_rl.sim.env import CorridorEnv, blocked_actions, is_blocked
 
 DEG = math.pi / 180.0
 N_DRAWS = 6000
@@ -59,13 +59,13 @@ def forward_by_hand(heading_deg: float, n_actions: int = 12) -> list[int]:
 def test_supplied_action_picks_forward_actions_uniformly(heading_deg, expected):
     assert forward_by_hand(heading_deg) == expected
     rng = np.random.default_rng(0)
-    g = Geometry()
+    g = CorridorEnv().geometry
     draws = [supplied_action(heading_deg * DEG, g, rng) for _ in range(N_DRAWS)]
     assert_uniform(Counter(draws), expected, N_DRAWS)
 
 
 def test_supplied_action_is_always_forward_from_random_headings():
-    g = Geometry()
+    g = CorridorEnv().geometry
     rng = np.random.default_rng(1)
     for _ in range(2000):
         heading = float(rng.uniform(0, 2 * math.pi))
@@ -74,7 +74,7 @@ def test_supplied_action_is_always_forward_from_random_headings():
 
 
 def test_supplied_action_with_eight_actions():
-    g = Geometry(n_actions=8)
+    g = CorridorEnv().geometry._replace(n_actions=8)
     rng = np.random.default_rng(2)
     heading_deg = 20.0
     expected = forward_by_hand(heading_deg, 8)  # 65, 110, 155, 380=20 -> actions 0, 1, 2, 7
@@ -125,7 +125,7 @@ def test_epsilon_greedy_extremes_and_rate():
 
 def test_avoid_bump_next_to_the_left_wall():
     # At x = 12 facing +y, actions 0-4 are blocked (see test_env); the other seven are free.
-    g = Geometry()
+    g = CorridorEnv().geometry
     pose = (12.0, 400.0, math.pi / 2)
     blocked = [0, 1, 2, 3, 4]
     free = [a for a in range(12) if a not in blocked]
@@ -139,7 +139,7 @@ def test_avoid_bump_next_to_the_left_wall():
 
 
 def test_avoid_bump_never_returns_a_blocked_action_when_a_free_one_exists():
-    g = Geometry()
+    g = CorridorEnv().geometry
     rng = np.random.default_rng(7)
     for _ in range(400):
         pose = (
@@ -159,7 +159,7 @@ def test_avoid_bump_never_returns_a_blocked_action_when_a_free_one_exists():
 def test_avoid_bump_keeps_the_action_when_every_move_is_blocked():
     # A corridor one pixel wider than the robot, against the start wall: every heading either
     # leaves by more than half a pixel sideways or goes backwards, so nothing can move.
-    g = Geometry(width=21.0, robot_radius=10.0, speed=10.0)
+    g = CorridorEnv().geometry._replace(width=21.0, robot_radius=10.0, speed=10.0)
     pose = (10.5, 10.0, 0.1)
     assert blocked_actions(*pose, g).all()
     rng = np.random.default_rng(8)
