@@ -112,9 +112,23 @@ def run_sweep(sweep: Sweep, extra: list[str]) -> float:
 
 
 def groups_of(sweep: Sweep) -> list[an.Group]:
-    runs, _ = an.load_runs(sweep.runs)
+    """The sweep's groups of completed runs; none when it has not run yet."""
+    try:
+        runs, _ = an.load_runs(sweep.runs)
+    except an.PlotError:
+        return []
     groups, _ = an.group_runs(runs)
     return groups
+
+
+def guarded(by: dict, title: str, needs: tuple[str, ...], make) -> str:
+    """A section, or, when a sweep it needs has no completed run yet, a line that says so."""
+    missing = [name for name in needs if not by[name]]
+    if missing:
+        where = ", ".join(f"outputs/study/{name}" for name in missing)
+        return (f"## {title}\n\nNot in this report: no completed runs in {where} when it was "
+                f"written (`make study` runs them; they resume where they stopped).\n")  # fmt: skip
+    return make()
 
 
 # -- sections ---------------------------------------------------------------------------------
@@ -238,15 +252,17 @@ HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline 
 
 
 def headline(report, tuned, controllers, tabular, best) -> str:
-    """README's headline table: each arm's final steps as a ratio to the optimum."""
-    best_tabular = min(tabular, key=lambda g: float(np.median(an.group_final_steps(g))))
+    """README's headline table: each arm's final steps as a ratio to the optimum (the arms
+    whose sweeps have completed runs)."""
     arms = [
         ("HEDGER, the report's settings", report),
         ("HEDGER, tuned (`+experiment=tuned`, unseen seeds 20-39)", tuned),
-        ("HEDGER over afterstates (`+experiment=best`, unseen seeds 20-39)", best),
+        *[("HEDGER over afterstates (`+experiment=best`, unseen seeds 20-39)", g) for g in best],
         *[(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in controllers],
-        (f"{tb.arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular),
     ]
+    if tabular:
+        best_tabular = min(tabular, key=lambda g: float(np.median(an.group_final_steps(g))))
+        arms.append((f"{tb.arm_name(best_tabular)} (`agent=tabular`), the best grid", best_tabular))
     lines = [
         "| arm (20 seeds each) | median × optimum | mean × optimum [95% CI] | IQM × optimum |",
         "|---|---:|---:|---:|",
@@ -661,23 +677,28 @@ def write_report(walls: dict[str, float]) -> None:
                 shutil.copy(trials_path.with_name(name), FIGURES / "tuning" / name)
         if trials_path.with_name("runs.csv").is_file():
             runs = len(pd.read_csv(trials_path.with_name("runs.csv")))
+    guard = guarded
     sections = [
-        section_ablation(ablation),
-        section_phases(phases),
-        section_baselines(report, tuned, by["controllers"], by["tabular"]),
+        guard(by, "1. Safe approximation works", ("ablation",), lambda: section_ablation(ablation)),
+        guard(by, "2. Two-phase learning", ("phases",), lambda: section_phases(phases)),
+        guard(by, "3. Close to optimal, and better than its teacher?", ("controllers", "tabular"),
+          lambda: section_baselines(report, tuned, by["controllers"], by["tabular"])),
         section_tuned(tuned, trials, runs),
         section_ladder({"the report's settings": report, "tuned": tuned}),
-        section_teachers(by["teachers"], by["controllers"]),
-        section_obstacles(by["obstacles"]),
-        section_continuous(by["continuous_study"]),
-        section_learner(
+        guard(by, "6. Teachers: does a better teacher make a better learner?",
+          ("teachers", "controllers"), lambda: section_teachers(by["teachers"], by["controllers"])),
+        guard(by, "7. Harder tasks: obstacles", ("obstacles",),
+          lambda: section_obstacles(by["obstacles"])),
+        guard(by, "8. Continuous actions", ("continuous_study",),
+          lambda: section_continuous(by["continuous_study"])),
+        guard(by, "9. A learner near the optimum", ("best", "direction"), lambda: section_learner(
             best=by["best"][0],
             direction=by["direction"][0],
             tuned=tuned,
             tasks=by["best_obstacles"] + by["best_scripted"],
             continuous=[g for g in by["continuous_study"] if g.config.env.actions == "continuous"],
-        ),
-    ]
+        )),
+    ]  # fmt: skip
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
     timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())
     timing += (
@@ -695,7 +716,7 @@ bootstrap interval. The optimum is the straight-line 71 steps.
 
 Wall time of this `make study` on this machine: {timing}.
 """
-    table = headline(report, tuned, by["controllers"], by["tabular"], by["best"][0])
+    table = headline(report, tuned, by["controllers"], by["tabular"], by["best"])
     REPORT.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
     update_readme(table)
 
