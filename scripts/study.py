@@ -492,6 +492,12 @@ def ladder_summary(group: an.Group) -> pd.DataFrame:
 def section_ladder(arms: dict[str, an.Group]) -> str:
     """The value ladder over the arms' seeds: where the steps between the planner and the
     learner are lost."""
+    missing = [n for n, g in arms.items() if not all((r.path / ld.LADDER_FILE).is_file()
+                                                      for r in g.runs)]  # fmt: skip
+    if missing:
+        return ("## 5. Where the steps are lost: the value ladder\n\nNot in this report: the "
+                f"ladder of {', '.join(missing)} has not been climbed yet (`make study` runs "
+                "`corridor-rl ladder` on those sweeps).\n")  # fmt: skip
     blocks, lost = [], []
     for name, group in arms.items():
         summary = ladder_summary(group)
@@ -607,6 +613,19 @@ def section_learner(best, direction, tuned, tasks, continuous) -> str:
     )
     search = "[the grid's table](study/best_search/summary.csv)" if SEARCH.is_file() else ""
     late_b = int(b["seeds_goal_late"])
+    d = row.loc[names[1]]
+    if d["median_ratio"] > b["median_ratio"]:
+        direction_line = (
+            f"The direction input, the lab's best on the search seeds (median 1.10× on seeds "
+            f"0-19), does not hold up on unseen ones: median {d['median_ratio']:.2f}×, worst seed "
+            f"{d['worst_ratio']:.2f}×, {int(d['seeds_goal_late'])} of 20 seeds without a failed "
+            "late evaluation; its narrow bandwidth fits the seeds it was chosen on."
+        )
+    else:
+        direction_line = (
+            f"The direction input has the lower median ({d['median_ratio']:.2f}×) but the "
+            f"heavier tail (worst seed {d['worst_ratio']:.2f}×)."
+        )
     better = int(sum(1 for g in [best] for f in an.group_final_steps(g) / g.optimal_steps
                      if f < 1.68))  # fmt: skip
     return f"""## 9. A learner near the optimum
@@ -627,9 +646,8 @@ saw: `{SWEEP["best"].command}`, `{SWEEP["direction"].command}`,
 Against the targets (seeds 20-39): the best learner's median is {b["median_ratio"]:.2f}× the
 optimum (target ≤ 1.20×), its worst seed {b["worst_ratio"]:.2f}×; {better} of {int(b["seeds"])}
 seeds do better than the supplied controller alone (1.68×) and {late_b} of {int(b["seeds"])}
-reach the goal in every evaluation after round 40 (target 20). The direction input has the lower
-median but the heavier tail (worst seed {row.loc[names[1], "worst_ratio"]:.2f}×). Training steps
-until an evaluation first averages within 1.2× the optimum: {steps_line}.
+reach the goal in every evaluation after round 40 (target 20). {direction_line} Training
+steps until an evaluation first averages within 1.2× the optimum: {steps_line}.
 
 Continuous actions: neither option takes real actions (the lookahead and the direction input
 are over the lattice of turns), so `+experiment=best_continuous` is the tuned continuous preset
