@@ -23,7 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from corridor_rl.common.schema import REASONS
-from corridor_rl.sim.actions import avoid_bump, epsilon_greedy_action, greedy_action
+from corridor_rl.sim.actions import (
+    ActionModule,
+    avoid_bump,
+    epsilon_greedy_action,
+    greedy_action,
+)
 
 
 @dataclass
@@ -69,7 +74,10 @@ class Agent:
     # -- the one Python episode loop --------------------------------------------------------------
     def train_episode(self, env, teacher, epsilon: float, rng: np.random.Generator, k: int = 0):
         """One training round from the start pose, learning from every transition. `teacher`
-        drives in phase one (its k-th round); None: the agent drives, `explore` choosing."""
+        drives in phase one (its k-th round); None: the agent drives, `explore` choosing. The
+        environment's action space decides, once (`ActionModule`), whether actions are indices
+        or real u; the discrete path draws exactly what it always drew."""
+        actions = ActionModule.of(env)
         obs, info = env.reset() if teacher is None else teacher.start(env, k)
         ret, steps = 0.0, 0
         while True:
@@ -77,10 +85,10 @@ class Agent:
             if teacher is None:
                 action = self.explore(obs, pose, env.geometry, epsilon, rng)
             else:
-                action = teacher.action(pose, env.geometry, rng)  # bump avoidance included
+                action = teacher.act(actions, pose, env.geometry, rng)  # bump avoidance included
                 if action is None:  # a demonstration that ended short of the goal
                     return Episode(steps, False, ret)
-            next_obs, reward, terminated, truncated, info = env.step(action)
+            next_obs, reward, terminated, truncated, info = env.step(actions.for_env(action))
             self.learn(obs, action, reward, next_obs, terminated)
             ret += reward
             steps += 1
@@ -91,17 +99,18 @@ class Agent:
     def eval_episode(self, env, noise: float, rng: np.random.Generator, record: bool) -> Episode:
         """Greedy control with action noise (a uniform action with probability `noise`), then
         bump avoidance; nothing is learned. `record` keeps every pose, for Figure 5."""
+        actions = ActionModule.of(env)
         obs, info = env.reset()
         ret, steps = 0.0, 0
         poses = [info["pose"]] if record else None
         while True:
             pose = info["pose"]
             if rng.random() < noise:
-                action = int(rng.integers(env.n_actions))
+                action = actions.random(rng)
             else:
                 action = self.greedy(obs, pose, env.geometry, rng)
-            action = avoid_bump(action, pose, env.geometry, rng)
-            obs, reward, terminated, truncated, info = env.step(action)
+            action = actions.avoid_bump(action, pose, env.geometry, rng)
+            obs, reward, terminated, truncated, info = env.step(actions.for_env(action))
             ret += reward
             steps += 1
             if record:

@@ -7,7 +7,7 @@ Each agent kind's dataclass is registered as `agent/base_<name>` (see `run.confi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from corridor_rl.common.checks import is_int, is_number, require
 from corridor_rl.learn.neighbors import INDEX_KINDS
@@ -154,4 +154,103 @@ class TeacherConfig:
             self.path,
             "required with teacher=demos: a demonstration file or folder of them "
             "(corridor-rl drive or corridor-rl demos record writes one)",
+        )
+
+
+def _check_peer(c, kind: str) -> None:
+    """The checks DQNConfig and SACConfig share."""
+    require(c.name == kind, "agent.name", c.name, f"must be {kind} for this agent")
+    require(
+        is_number(c.learning_rate) and c.learning_rate > 0,
+        "agent.learning_rate",
+        c.learning_rate,
+        "must be > 0",
+    )
+    for key in ("buffer_size", "batch_size", "train_freq"):
+        value = getattr(c, key)
+        require(is_int(value) and value >= 1, f"agent.{key}", value, "must be an integer >= 1")
+    require(
+        is_int(c.learning_starts) and c.learning_starts >= 0,
+        "agent.learning_starts",
+        c.learning_starts,
+        "must be an integer >= 0",
+    )
+    require(
+        is_int(c.gradient_steps) and c.gradient_steps >= -1,
+        "agent.gradient_steps",
+        c.gradient_steps,
+        "must be an integer >= -1 (-1: as many as transitions since the last training)",
+    )
+    require(is_number(c.tau) and 0 < c.tau <= 1, "agent.tau", c.tau, "must be in (0, 1]")
+    require(
+        is_number(c.gamma) and 0 <= c.gamma < 1, "agent.gamma", c.gamma, "must be in [0, 1)"
+    )
+    require(
+        len(c.net_arch) >= 1 and all(is_int(n) and n >= 1 for n in c.net_arch),
+        "agent.net_arch",
+        list(c.net_arch),
+        "must be a list of layer widths, each an integer >= 1",
+    )
+
+
+@dataclass
+class DQNConfig:
+    """`agent=dqn`: Stable-Baselines3's DQN (needs the `peers` extra; learn/peers.py).
+
+    RL Zoo's tuned MountainCar-v0 settings (a sparse-reward task of reaching a goal, like this
+    one), except: `gamma` 0.99, the project's γ (RL Zoo: 0.98); `target_update_interval` 500
+    transitions (RL Zoo: 5000, which an 80-round run of about 10,000 transitions would reach
+    twice). Exploration is the project's ε (`policy.epsilon`) in phase two: SB3's ε decaying
+    from 1 is a random start that the teacher's phase one stands in for."""
+
+    name: str = "dqn"
+    learning_rate: float = 4e-3
+    buffer_size: int = 10_000
+    learning_starts: int = 1000
+    batch_size: int = 128
+    tau: float = 1.0
+    gamma: float = 0.99
+    train_freq: int = 16
+    gradient_steps: int = 8
+    target_update_interval: int = 500
+    net_arch: list = field(default_factory=lambda: [256, 256])
+
+    def __post_init__(self):
+        _check_peer(self, "dqn")
+        require(
+            is_int(self.target_update_interval) and self.target_update_interval >= 1,
+            "agent.target_update_interval",
+            self.target_update_interval,
+            "must be an integer >= 1",
+        )
+
+
+@dataclass
+class SACConfig:
+    """`agent=sac`: Stable-Baselines3's SAC on real actions (`env.actions=continuous`; needs the
+    `peers` extra; learn/peers.py). SB3's defaults, 256×256 networks, the automatic entropy
+    coefficient; no change."""
+
+    name: str = "sac"
+    learning_rate: float = 3e-4
+    buffer_size: int = 1_000_000
+    learning_starts: int = 100
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = 1
+    ent_coef: str = "auto"
+    net_arch: list = field(default_factory=lambda: [256, 256])
+
+    def __post_init__(self):
+        _check_peer(self, "sac")
+        ok = self.ent_coef == "auto" or self.ent_coef.startswith("auto_")
+        if not ok:
+            try:
+                ok = float(self.ent_coef) > 0
+            except ValueError:
+                ok = False
+        require(
+            ok, "agent.ent_coef", self.ent_coef, "must be auto, auto_<init> or a number > 0"
         )

@@ -8,9 +8,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from corridor_rl.learn.agent import Agent
-from corridor_rl.learn.config import ControllerConfig, HedgerConfig, TabularConfig
+from corridor_rl.learn.config import (
+    ControllerConfig,
+    DQNConfig,
+    HedgerConfig,
+    SACConfig,
+    TabularConfig,
+)
 from corridor_rl.learn.controllers import FixedController
 from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.peers import PEERS, DQNPeer, SACPeer, require_peers
 from corridor_rl.learn.tabular import TabularQ
 from corridor_rl.sim.config import EnvConfig
 
@@ -18,18 +25,29 @@ from corridor_rl.sim.config import EnvConfig
 @dataclass(frozen=True)
 class AgentKind:
     config: type
-    build: Callable[[object, EnvConfig], Agent]  # (agent config, env config) -> the agent
+    # (agent config, env config, seed) -> the agent; the seed is the run's own agent stream
+    # (run.experiment.Streams), used by the agents that draw outside the project's generators
+    build: Callable[[object, EnvConfig, int], Agent]
 
 
 # tabular Q-learning and the fixed controllers are the study's baselines (docs/study.md).
 AGENTS: dict[str, AgentKind] = {
-    "hedger": AgentKind(HedgerConfig, lambda c, env: Hedger(c, env.n_actions, env.actions)),
-    "tabular": AgentKind(TabularConfig, lambda c, env: TabularQ(c, env.n_actions)),
-    "controller": AgentKind(ControllerConfig, lambda c, env: FixedController(c, env.n_actions)),
+    "hedger": AgentKind(HedgerConfig, lambda c, env, s: Hedger(c, env.n_actions, env.actions)),
+    "tabular": AgentKind(TabularConfig, lambda c, env, s: TabularQ(c, env.n_actions)),
+    "controller": AgentKind(ControllerConfig, lambda c, env, s: FixedController(c, env.n_actions)),
+    # the peers (docs/design.md §8): Stable-Baselines3, from the `peers` extra
+    "dqn": AgentKind(DQNConfig, DQNPeer),
+    "sac": AgentKind(SACConfig, SACPeer),
 }
 AGENT_CONFIGS: dict[str, type] = {name: kind.config for name, kind in AGENTS.items()}
 
 
-def make_agent(agent_config, env_config: EnvConfig) -> Agent:
+def make_agent(agent_config, env_config: EnvConfig, seed: int = 0) -> Agent:
     """The agent that `agent_config` describes, for the corridor of `env_config`."""
-    return AGENTS[agent_config.name].build(agent_config, env_config)
+    return AGENTS[agent_config.name].build(agent_config, env_config, seed)
+
+
+def check_agent(cfg) -> None:
+    """What can be refused about the agent before a run starts: a peer without its extra."""
+    if cfg.agent.name in PEERS:
+        require_peers(cfg.agent.name)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from corridor_rl.common.checks import ConfigError
-from corridor_rl.sim.actions import avoid_bump, supplied_action
+from corridor_rl.sim.actions import ActionModule, avoid_bump, supplied_action
 from corridor_rl.sim.env import TWO_PI, CorridorEnv, Geometry, turn
 from corridor_rl.sim.obstacles import optimum
 
@@ -69,6 +69,13 @@ class Teacher:
         """The action to take (None: nothing left to show, the round ends here)."""
         raise NotImplementedError
 
+    def act(self, actions: ActionModule, pose, geometry: Geometry, rng: np.random.Generator):
+        """The action in the environment's own kind (`actions`): a teacher of discrete actions
+        only, unless it says otherwise (docs/design.md §6.1 defines the supplied one's u)."""
+        if actions.continuous:
+            raise ValueError(f"teacher {self.name}: discrete actions only")
+        return self.action(pose, geometry, rng)
+
 
 class Supplied(Teacher):
     """The report's random forward controller (docs/design.md §2)."""
@@ -77,6 +84,10 @@ class Supplied(Teacher):
 
     def action(self, pose, geometry, rng):
         return avoid_bump(supplied_action(pose[2], geometry, rng), pose, geometry, rng)
+
+    def act(self, actions, pose, geometry, rng):
+        """Discrete: `action`, draw for draw; real u: a forward heading uniform on (0, π)."""
+        return actions.supplied(pose, geometry, rng)
 
 
 class Scripted(Teacher):

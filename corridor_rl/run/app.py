@@ -23,6 +23,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from corridor_rl.common.checks import ConfigError, config_error_from
+from corridor_rl.learn.registry import check_agent
 from corridor_rl.learn.teachers import check_teacher
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 from corridor_rl.run.experiment import run_experiment
@@ -155,6 +156,7 @@ def check_job(cfg: DictConfig, run_dir: Path) -> None:
     task = task_config(cfg)
     config = build(task)
     check_teacher(config)  # demonstrations: missing, malformed, another corridor, diverging
+    check_agent(config)  # a peer without the `peers` extra
     summary = read_summary(run_dir)
     if summary is not None:
         check_completed_run(run_dir, summary, task, config.resume)

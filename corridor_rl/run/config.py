@@ -125,12 +125,15 @@ class TrainConfig:
             type(self.agent).__name__,
             f"must be one of the agent configs: {', '.join(AGENT_CONFIGS)}",
         )
+        continuous = self.env.actions == "continuous"
         require(
-            self.env.actions == "discrete"
-            or (self.agent.name == "hedger" and self.teacher.name == "supplied"),
+            (self.agent.name in ("hedger", "sac") and self.teacher.name == "supplied")
+            if continuous
+            else self.agent.name != "sac",
             "env.actions",
             self.env.actions,
-            "continuous actions work with agent=hedger and teacher=supplied only",
+            "continuous actions work with agent=hedger or agent=sac and teacher=supplied only, "
+            "and agent=sac needs them (agent=dqn for discrete ones)",
         )
 
 

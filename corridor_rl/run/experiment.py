@@ -29,15 +29,18 @@ class Streams:
     policy: np.random.Generator
     eval_env_seed: int
     evaluation: np.random.Generator
+    agent_seed: int  # for what an agent draws outside these generators (a peer's torch)
 
     @classmethod
     def from_seed(cls, seed: int) -> Streams:
-        train_ss, policy_ss, eval_env_ss, eval_ss = np.random.SeedSequence(seed).spawn(4)
+        # The fifth child leaves the first four as they were before it was added.
+        train_ss, policy_ss, eval_env_ss, eval_ss, agent_ss = np.random.SeedSequence(seed).spawn(5)
         return cls(
             train_env_seed=int(train_ss.generate_state(1)[0]),
             policy=np.random.default_rng(policy_ss),
             eval_env_seed=int(eval_env_ss.generate_state(1)[0]),
             evaluation=np.random.default_rng(eval_ss),
+            agent_seed=int(agent_ss.generate_state(1)[0]),
         )
 
 
@@ -50,7 +53,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env, eval_env = cfg.env.make(), cfg.env.make()
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
-    agent = make_agent(cfg.agent, cfg.env)
+    agent = make_agent(cfg.agent, cfg.env, streams.agent_seed)
     teacher = make_teacher(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(

@@ -8,6 +8,7 @@ draw the same random numbers in the same order; these wrappers return plain ints
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 
 from corridor_rl import kernels
 from corridor_rl.common.signals import held
@@ -15,6 +16,7 @@ from corridor_rl.kernels import FORWARD_TOL, Geometry
 
 __all__ = [
     "FORWARD_TOL",
+    "ActionModule",
     "avoid_bump",
     "avoid_bump_u",
     "epsilon_greedy_action",
@@ -69,3 +71,38 @@ def avoid_bump_u(u: float, pose, geometry: Geometry, rng: np.random.Generator) -
     return float(
         kernels.avoid_bump_u(float(u), (float(x), float(y), float(heading)), geometry, rng)
     )
+
+
+# -- the one place that tells discrete from real actions ---------------------------------------
+class ActionModule:
+    """The action module of one environment: its random action, its bump avoidance and the
+    action `env.step` takes, chosen once from the action space (Box: real u, Discrete: an index),
+    as Stable-Baselines3's `_sample_action` decides. The discrete path draws exactly what the
+    module-level functions above draw (`rng.integers(n_actions)`, `avoid_bump`)."""
+
+    def __init__(self, action_space, n_actions: int):
+        self.continuous = isinstance(action_space, spaces.Box)
+        self.n_actions = int(n_actions)
+
+    @classmethod
+    def of(cls, env) -> ActionModule:
+        return cls(env.action_space, env.n_actions)
+
+    def random(self, rng: np.random.Generator):
+        """A uniform action: ε-exploration and evaluation noise."""
+        return random_u(rng) if self.continuous else int(rng.integers(self.n_actions))
+
+    def avoid_bump(self, action, pose, geometry: Geometry, rng: np.random.Generator):
+        if self.continuous:
+            return avoid_bump_u(action, pose, geometry, rng)
+        return avoid_bump(action, pose, geometry, rng)
+
+    def supplied(self, pose, geometry: Geometry, rng: np.random.Generator):
+        """Phase one's random forward controller, bump avoidance included."""
+        if self.continuous:
+            return avoid_bump_u(supplied_u(pose[2], rng), pose, geometry, rng)
+        return avoid_bump(supplied_action(pose[2], geometry, rng), pose, geometry, rng)
+
+    def for_env(self, action):
+        """What `env.step` takes: the index itself, or u as a one-element array."""
+        return np.array([action]) if self.continuous else action
