@@ -220,7 +220,9 @@ def read_eval(path: Path, config: TrainConfig) -> pd.DataFrame:
         raise RunError(path, "malformed: steps must be >= 1 and success 0 or 1")
     per_round = df.groupby("round")["episode"].count()
     total, episodes = config.schedule.total, config.eval.episodes
-    if per_round.index.max() != total or (per_round != episodes).any():
+    last = per_round.index.max()
+    early = config.schedule.stops_early and last < total  # a budget that ended early
+    if (last != total and not early) or (per_round != episodes).any():
         raise RunError(
             path,
             f"truncated: {len(df)} rows up to round {per_round.index.max()}, expected "

@@ -50,13 +50,31 @@ class ScheduleConfig:
 
     phase1_rounds: int = 30
     phase2_rounds: int = 50
+    # A budget that ends early (the peers' long budget, docs/design.md §8): stop at the first
+    # evaluation from round `stop_after` on whose mean steps is within `stop_within` × the
+    # optimum, or at the first evaluation once training has taken `max_env_steps` steps.
+    stop_within: float | None = None
+    stop_after: int = 0
+    max_env_steps: int | None = None
 
     def __post_init__(self):
-        for key in ("phase1_rounds", "phase2_rounds"):
+        for key in ("phase1_rounds", "phase2_rounds", "stop_after"):
             value = getattr(self, key)
             require(
                 is_int(value) and value >= 0, f"schedule.{key}", value, "must be an integer >= 0"
             )
+        require(
+            self.stop_within is None or (is_number(self.stop_within) and self.stop_within >= 1),
+            "schedule.stop_within",
+            self.stop_within,
+            "must be null or a multiple of the optimum >= 1",
+        )
+        require(
+            self.max_env_steps is None or (is_int(self.max_env_steps) and self.max_env_steps >= 1),
+            "schedule.max_env_steps",
+            self.max_env_steps,
+            "must be null or an integer >= 1",
+        )
         require(
             self.total >= 1,
             "schedule.phase2_rounds",
@@ -68,6 +86,16 @@ class ScheduleConfig:
     @property
     def total(self) -> int:
         return self.phase1_rounds + self.phase2_rounds
+
+    @property
+    def stops_early(self) -> bool:
+        return self.stop_within is not None or self.max_env_steps is not None
+
+    def stop(self, round_: int, mean_steps: float, env_steps: int, optimum: int) -> bool:
+        """Whether the run ends after the evaluation of `round_` (see stop_within)."""
+        within = self.stop_within is not None and mean_steps <= self.stop_within * optimum
+        spent = self.max_env_steps is not None and env_steps >= self.max_env_steps
+        return (within and round_ >= self.stop_after) or spent
 
     def phase(self, round_: int) -> int:
         """1 for supplied control (and the evaluation before training), 2 for learned."""

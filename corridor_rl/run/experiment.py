@@ -70,8 +70,12 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         CsvLog(out_dir / "paths.csv", PATH_COLUMNS) as path_log,
     ):
 
-        def evaluate(round_: int) -> None:
+        optimum = optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x)
+
+        def evaluate(round_: int) -> float:
+            """The evaluation of `round_`; returns its mean steps."""
             record = round_ in (0, schedule.total)  # Figure 5's early and late paths
+            first = len(eval_rows)
             for episode in range(cfg.eval.episodes):
                 ep = agent.eval_episode(eval_env, cfg.eval.noise, streams.evaluation, record)
                 eval_log.write(
@@ -82,8 +86,10 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                         (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
                     )
                 eval_rows.append((round_, ep.steps))
+            return float(np.mean([steps for _, steps in eval_rows[first:]]))
 
         evaluate(0)
+        env_steps, rounds = 0, 0
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
             reasons_before = agent.reason_counts.copy()
@@ -109,19 +115,23 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     round(time.perf_counter() - start, 6),
                 )
             )
-            if round_ in eval_rounds:
-                evaluate(round_)
+            env_steps, rounds = env_steps + ep.steps, round_
             bar.set_postfix(phase=phase, steps=ep.steps, points=agent.n)
             bar.update()
+            if round_ in eval_rounds:
+                mean = evaluate(round_)
+                if schedule.stops_early and schedule.stop(round_, mean, env_steps, optimum):
+                    break
     bar.close()
 
     save_agent(agent, out_dir)
     summary = {
         "agent": cfg.agent.name,
-        "rounds": schedule.total,
+        "rounds": rounds,
+        "env_steps": env_steps,
         "seed": cfg.seed,
         "final_steps": final_steps(*zip(*eval_rows, strict=True)),
-        "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x),
+        "optimal_steps": optimum,
         "training_points": agent.n,
         "fallbacks": agent.fallbacks,
         "predictions": int(agent.reason_counts.sum()),
