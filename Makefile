@@ -3,7 +3,7 @@ PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: setup run smoke test test-slurm soak lint bench study clean
+.PHONY: setup peers run smoke test test-slurm test-peers soak lint bench study study-peers clean
 
 setup: $(VENV_STAMP)
 
@@ -12,6 +12,18 @@ $(VENV_STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(VENV_STAMP)
+
+# The `peers` extra (Stable-Baselines3 and torch) in the same venv. torch==2.13.0 first: pip's
+# find-links (/opt/wheels) holds its CPU build, which it prefers (2.13.0+cpu) over PyPI's CUDA
+# one; Stable-Baselines3 then takes the torch it finds.
+PEERS_STAMP := .venv/.peers-installed
+
+peers: $(PEERS_STAMP)
+
+$(PEERS_STAMP): $(VENV_STAMP)
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev,peers]'
+	touch $(PEERS_STAMP)
 
 # The same layout Hydra uses for a plain `corridor-rl train`, fixed here so the plot finds the run.
 RUN_DIR := outputs/runs/$(shell date +%Y-%m-%d)/$(shell date +%H-%M-%S)
@@ -31,6 +43,10 @@ test: setup
 test-slurm: setup
 	scripts/slurm_cluster.sh $(PY) -m pytest -q -m slurm
 
+# The tests marked peers: a smoke run of each peer, determinism, the buffer, the files.
+test-peers: peers
+	$(PY) -m pytest -q -m peers
+
 soak: setup
 	$(PY) -m pytest -q -m slow
 
@@ -44,6 +60,10 @@ bench: setup
 # The study (docs/study.md): every sweep of conf/sweep/ it names, 20 seeds each, then the report.
 study: setup
 	$(PY) scripts/study.py
+
+# The study's peers section (docs/study.md): DQN and SAC sweeps, on one core each.
+study-peers: peers
+	$(PY) scripts/study.py --only peers
 
 clean:
 	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache

@@ -44,6 +44,12 @@ CASES = {
     "env actions": (["env.n_actions=1"], ["env.n_actions=1", ">= 2"]),
     "env max steps": (["env.max_steps=0"], ["env.max_steps=0", ">= 1"]),
     "seed": (["seed=-1"], ["seed=-1", ">= 0"]),
+    "sac on discrete actions": (["agent=sac"], ["env.actions='discrete'", "agent=sac needs"]),
+    "dqn on continuous actions": (
+        ["agent=dqn", "env.actions=continuous"],
+        ["env.actions='continuous'", "agent=hedger or agent=sac"],
+    ),
+    "peer learning rate": (["agent=dqn", "agent.learning_rate=0"], ["agent.learning_rate=0"]),
     "unknown preset": (["+experiment=nope"], ["experiment='nope'", "report, smoke"]),
     "unknown launcher": (["hydra/launcher=nope"], ["hydra/launcher='nope'", "basic"]),
     "bad syntax": (["seed=[1"], ["seed=[1", "override syntax"]),

@@ -182,9 +182,7 @@ def _check_peer(c, kind: str) -> None:
         "must be an integer >= -1 (-1: as many as transitions since the last training)",
     )
     require(is_number(c.tau) and 0 < c.tau <= 1, "agent.tau", c.tau, "must be in (0, 1]")
-    require(
-        is_number(c.gamma) and 0 <= c.gamma < 1, "agent.gamma", c.gamma, "must be in [0, 1)"
-    )
+    require(is_number(c.gamma) and 0 <= c.gamma < 1, "agent.gamma", c.gamma, "must be in [0, 1)")
     require(
         len(c.net_arch) >= 1 and all(is_int(n) and n >= 1 for n in c.net_arch),
         "agent.net_arch",
@@ -251,6 +249,4 @@ class SACConfig:
                 ok = float(self.ent_coef) > 0
             except ValueError:
                 ok = False
-        require(
-            ok, "agent.ent_coef", self.ent_coef, "must be auto, auto_<init> or a number > 0"
-        )
+        require(ok, "agent.ent_coef", self.ent_coef, "must be auto, auto_<init> or a number > 0")

@@ -90,8 +90,8 @@ class Peer:
         `handle_timeout_termination` does with a TimeLimit)."""
         m = self.model
         m.replay_buffer.add(
-            np.asarray(obs, dtype=np.float32).reshape(1, -1),
-            np.asarray(next_obs, dtype=np.float32).reshape(1, -1),
+            np.asarray(obs).reshape(1, -1),  # the observation space's dtype (float64)
+            np.asarray(next_obs).reshape(1, -1),
             np.asarray([action], dtype=self._action_dtype).reshape(1, -1),
             np.array([reward], dtype=np.float32),
             np.array([bool(terminal)]),

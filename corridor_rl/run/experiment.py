@@ -69,7 +69,6 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
         CsvLog(out_dir / "paths.csv", PATH_COLUMNS) as path_log,
     ):
-
         optimum = optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x)
 
         def evaluate(round_: int) -> float:
