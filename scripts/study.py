@@ -7,12 +7,14 @@ its figures and the commands behind them. Runs already complete with the same co
 (resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
 
     .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
+    .venv/bin/python scripts/study.py --only peers  # `make study-peers`: the peers' section
     .venv/bin/python scripts/study.py --runs R --docs D --set +experiment=smoke ...  # a check
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import shutil
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import NullFormatter, ScalarFormatter
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -31,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import plateau  # noqa: E402
 import tune  # noqa: E402
 
+from corridor_rl.common.schema import final_steps
 from corridor_rl.report import analysis as an
 from corridor_rl.report import figures as pl
 
@@ -597,6 +601,271 @@ def bullets(lines: list[str]) -> str:
     return "\n".join(f"- {line}" for line in lines)
 
 
+# -- the peers (docs/design.md §8): Stable-Baselines3's DQN and SAC, `make study-peers` ----------
+PEER_SWEEPS = [
+    Sweep("peers_dqn", "Stable-Baselines3's DQN"),
+    Sweep("peers_sac", "Stable-Baselines3's SAC, continuous actions"),
+]
+PEER_SWEEP = {s.name: s for s in PEER_SWEEPS}
+PEERS_START, PEERS_END = "<!-- study:peers -->", "<!-- /study:peers -->"
+REPORT_ROUNDS = 80  # the report's budget: the peers' first 80 rounds are their 80-round row
+NEAR = 1.5  # the long budget's goal, × the optimum
+
+
+def peer_name(group: an.Group) -> str:
+    kind = group.config.agent.name
+    if kind == "dqn":
+        return "Stable-Baselines3 DQN"
+    if kind == "sac":
+        return "Stable-Baselines3 SAC (real u)"
+    return arm_name(group) if group.config.env.actions == "discrete" else "HEDGER, real u"
+
+
+def truncated(group: an.Group, rounds: int) -> an.Group:
+    """The group as it stood after `rounds` rounds (eval.csv rows up to that round): what a run
+    of that many rounds would have written, since nothing before it depends on the budget."""
+    runs = [dataclasses.replace(r, eval=r.eval[r.eval["round"] <= rounds]) for r in group.runs]
+    return an.Group(group.label, runs)
+
+
+def env_steps_by_round(run: an.Run) -> pd.Series:
+    """Training's environment steps used up to each round (round 0: none), from train.csv."""
+    train = pd.read_csv(run.path / "train.csv")
+    steps = train.set_index("round")["steps"].cumsum()
+    return pd.concat([pd.Series({0: 0}), steps])
+
+
+def seed_facts(run: an.Run) -> dict:
+    """One seed's numbers for the peers' tables."""
+    optimum = run.optimal_steps
+    per_eval = run.eval.groupby("round")["steps"].mean()
+    used = env_steps_by_round(run)
+    upto = run.eval[run.eval["round"] <= REPORT_ROUNDS]
+    within = per_eval.index[per_eval.to_numpy() <= NEAR * optimum]
+    first = int(within[0]) if len(within) else None
+    last = int(per_eval.index.max())
+    return {
+        "final80": final_steps(upto["round"], upto["steps"]),
+        "steps80": int(used[min(REPORT_ROUNDS, last)]),
+        "first": first,
+        "steps_first": int(used[first]) if first is not None else None,
+        "last": last,
+        "steps_last": int(used[last]),
+        "final_end": final_steps(run.eval["round"], run.eval["steps"]),
+    }
+
+
+def group_rounds(group: an.Group) -> int:
+    return group.config.schedule.total
+
+
+def wall_minutes(group: an.Group) -> str:
+    walls = [r.summary["wall_s"] / 60 for r in group.runs]
+    return f"{np.median(walls):.0f} min a seed (median; {min(walls):.0f}-{max(walls):.0f})"
+
+
+def short_row(name: str, facts: list[dict], opt: float) -> str:
+    """A row of the 80-round table, over the seeds that reached round 80."""
+    if not facts:
+        return f"| {name} | 0 | – | – | – | – |"
+    final = np.array([f["final80"] for f in facts])
+    low, high = an.bootstrap_ci(final)
+    s80 = np.array([f["steps80"] for f in facts])
+    return (
+        f"| {name} | {len(facts)} | {final.mean():.1f} [{fmt(float(low))}, "
+        f"{fmt(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
+        f"| {np.median(s80):,.0f} [{s80.min():,}, {s80.max():,}] |"
+    )
+
+
+def peer_rows(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
+    """The 80-round table and the long-budget table."""
+    short = [
+        "| arm | seeds | final steps at round 80, mean [95% CI] | median × optimum "
+        "| IQM × optimum | environment steps by round 80, median [min, max] |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    long = [
+        "| arm | seeds | seeds within 1.5× | first round within 1.5× (each seed) "
+        "| environment steps to it (each seed) | rounds run (each seed) "
+        "| environment steps run, median | final steps at the end × optimum, median |",
+        "|---|---:|---:|---|---|---|---:|---:|",
+    ]
+    for name, group in arms:
+        facts = [seed_facts(r) for r in group.runs]
+        opt = group.optimal_steps
+        full = [f for f in facts if f["last"] >= REPORT_ROUNDS or f["last"] == group_rounds(group)]
+        if len(full) < len(facts):  # the step cap ended a seed before round 80
+            name_80 = f"{name} ({len(facts) - len(full)} seed(s) stopped by the cap before 80)"
+        else:
+            name_80 = name
+        short.append(short_row(name_80, full, opt))
+        firsts = ", ".join("never" if f["first"] is None else str(f["first"]) for f in facts)
+        to_first = ", ".join(
+            "–" if f["steps_first"] is None else f"{f['steps_first']:,}" for f in facts
+        )
+        lasts = ", ".join(str(f["last"]) for f in facts)
+        reached = sum(f["first"] is not None for f in facts)
+        ran = np.median([f["steps_last"] for f in facts])
+        end = np.median([f["final_end"] for f in facts]) / opt
+        long.append(
+            f"| {name} | {len(facts)} | {reached} | {firsts} | {to_first} | {lasts} "
+            f"| {ran:,.0f} | {end:.2f} |"
+        )
+    return "\n".join(short), "\n".join(long)
+
+
+def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path) -> Path:
+    """Steps to goal against the environment steps training used: a thin line per seed, and
+    the mean over seeds (at each evaluation round that every seed reached) as a thick one."""
+    ax = pl.new_figure(7.5, 4.6).add_subplot()
+    for i, (name, group) in enumerate(arms):
+        color = f"C{i % 10}"
+        xs, ys = [], []
+        for run in group.runs:
+            per_eval = run.eval.groupby("round")["steps"].mean().drop(index=0)  # none used yet
+            used = env_steps_by_round(run).reindex(per_eval.index)
+            ax.plot(used, per_eval, color=color, alpha=0.25, linewidth=0.8)
+            xs.append(used)
+            ys.append(per_eval)
+        x, y = pd.concat(xs, axis=1).dropna(), pd.concat(ys, axis=1).dropna()
+        common = x.index.intersection(y.index)
+        seeds = len(group.runs)
+        ax.plot(
+            x.loc[common].mean(axis=1),
+            y.loc[common].mean(axis=1),
+            color=color,
+            linewidth=2,
+            marker="o",
+            markersize=3,
+            label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})",
+        )
+    opt = arms[0][1].optimal_steps
+    ax.axhline(opt, color="black", linestyle="--", linewidth=1, label=f"optimum ({opt:g} steps)")
+    ax.axhline(NEAR * opt, color="0.5", linestyle=":", linewidth=1, label="1.5× the optimum")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_yticks([opt, 100, 200, 500, 1000, 2000])
+    ax.set_xlabel("environment steps used by training (both phases)")
+    ax.set_ylabel("steps to goal (mean of 5 evaluation episodes)")
+    ax.set_title("Steps to goal against the environment steps each learner used")
+    ax.legend(fontsize=8)
+    return pl.save(ax.figure, path)
+
+
+def section_peers(report, tuned, dqn, sac, walls: dict[str, float]) -> str:
+    learners = [(arm_name(report), report), ("HEDGER, tuned", tuned)]
+    peers = [(peer_name(g), g) for g in (dqn, sac)]
+    short, long = peer_rows(learners + peers)
+    curves_figure(
+        [report, tuned, truncated(dqn, REPORT_ROUNDS), truncated(sac, REPORT_ROUNDS)],
+        [name for name, _ in learners + peers],
+        FIGURES / "peers_curves.png",
+        "Figure 4 with the peers: the first 80 rounds",
+    )
+    env_steps_figure(learners + peers, FIGURES / "peers_env_steps.png")
+    d, s = dqn.config.agent, sac.config.agent
+    timing = ", ".join(f"{name} {walls[name] / 60:.0f} min" for name in PEER_SWEEP if name in walls)
+    return f"""{PEERS_START}
+## 9. Peers: Stable-Baselines3's DQN and SAC through the same experiment
+
+`make study-peers` (`{PEER_SWEEP["peers_dqn"].command}`, and the same for `peers_sac`): what a
+user would pick instead of HEDGER, run through this project's experiment (docs/design.md §8):
+the same seed streams, the supplied teacher for 30 rounds (every transition into the peer's
+replay buffer, the peer training as it watches), then the peer driving; the same evaluations
+(greedy Q for DQN, SAC's deterministic action; 5% noise; the project's bump avoidance). Each
+peer run is one long budget: up to 1,000 rounds, stopped at the first evaluation from round 80
+on within 1.5× the optimum, or once training has taken {dqn.config.schedule.max_env_steps:,}
+(DQN) or {sac.config.schedule.max_env_steps:,} (SAC) environment steps. Its first 80 rounds
+are its 80-round row: nothing in them depends on the budget. HEDGER's rows are the report's
+sweep (seeds 0-19) and the tuned preset (seeds 20-39), 80 rounds each.
+
+Settings (corridor_rl/learn/config.py): DQN: RL Zoo's tuned MountainCar-v0 (learning rate
+{d.learning_rate:g}, buffer {d.buffer_size:,}, learning starts {d.learning_starts:,}, batch
+{d.batch_size}, train every {d.train_freq} transitions with {d.gradient_steps} gradient steps,
+networks {"×".join(map(str, d.net_arch))}), except γ = {d.gamma:g} (the project's; RL Zoo
+0.98), the target network every {d.target_update_interval} transitions (RL Zoo 5,000, which an
+80-round run would reach about twice), and ε = 0.1 in phase two, the project's (SB3's ε decays
+from 1, a random start that phase one's teacher stands in for). SAC: SB3's defaults, unchanged
+(learning rate {s.learning_rate:g}, batch {s.batch_size}, one gradient step per transition,
+networks {"×".join(map(str, s.net_arch))}, entropy coefficient {s.ent_coef}), exploring with
+its own stochastic policy. torch runs on one thread, seeded from the run's seed.
+
+Seeds: {len(dqn.runs)} for DQN, {len(sac.runs)} for SAC, not 20: every SAC transition costs a
+gradient step (30-60 ms on this shared machine, torch on one thread) and a failed round is
+2,000 transitions. A run took: DQN {wall_minutes(dqn)}, SAC {wall_minutes(sac)}; the sweeps
+{timing or "were not timed from nothing"}.
+
+### The report's budget: 80 rounds
+
+{short}
+
+### The long budget: up to 1,000 rounds, or the first evaluation within 1.5× the optimum
+
+HEDGER's rows here are its 80 rounds (it was not run longer); "never" means not within 80.
+
+{long}
+
+![Figure 4 with the peers](study/peers_curves.png)
+
+Rounds hide what a peer's failed episodes cost: each one runs to the 2,000-step cut-off. The
+same runs against the environment steps training used:
+
+![Steps to goal against environment steps](study/peers_env_steps.png)
+{PEERS_END}
+"""
+
+
+def peer_headline_rows(dqn, sac) -> list[str]:
+    rows = []
+    for group in (dqn, sac):
+        facts = [seed_facts(r) for r in group.runs]
+        final = np.array([f["final80"] for f in facts if f["last"] >= REPORT_ROUNDS])
+        if len(final) == 0:
+            continue
+        opt = group.optimal_steps
+        low, high = an.bootstrap_ci(final)
+        rows.append(
+            f"| {peer_name(group)}, 80 rounds (`agent={group.config.agent.name}`, "
+            f"{len(final)} seeds) | {np.median(final) / opt:.2f} | {final.mean() / opt:.2f} "
+            f"[{float(low) / opt:.2f}, {float(high) / opt:.2f}] | {an.iqm(final) / opt:.2f} |"
+        )
+    return rows
+
+
+def peer_groups() -> tuple[an.Group, an.Group] | None:
+    """The DQN and SAC groups, when both peer sweeps hold completed runs."""
+    if not all(any(s.runs.rglob("summary.json")) for s in PEER_SWEEPS):
+        return None
+    return groups_of(PEER_SWEEP["peers_dqn"])[0], groups_of(PEER_SWEEP["peers_sac"])[0]
+
+
+def write_peers(walls: dict[str, float]) -> None:
+    """`--only peers`: the peers' section of docs/study.md (replaced between its markers, or
+    added at the end) and their rows in README's headline table."""
+    peers = peer_groups()
+    if peers is None:
+        raise SystemExit("study: no completed peer runs under " + str(RUNS))
+    report, tuned = groups_of(SWEEP["report"])[0], groups_of(SWEEP["tuned"])[0]
+    section = section_peers(report, tuned, *peers, walls)
+    text = REPORT.read_text() if REPORT.is_file() else ""
+    if PEERS_START in text:
+        before, rest = text.split(PEERS_START, 1)
+        text = before + section.strip() + rest.split(PEERS_END, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + section
+    REPORT.write_text(text)
+    readme = ROOT / "README.md"
+    lines = readme.read_text().splitlines()
+    if HEADLINE_END in lines and REPORT == ROOT / "docs" / "study.md":
+        lines = [x for x in lines if not x.startswith("| Stable-Baselines3")]
+        end = lines.index(HEADLINE_END)
+        lines[end:end] = peer_headline_rows(*peers)
+        readme.write_text("\n".join(lines) + "\n")
+
+
 # -- the report -------------------------------------------------------------------------------
 def write_report(walls: dict[str, float]) -> None:
     by = {s.name: groups_of(s) for s in SWEEPS}
@@ -623,9 +892,10 @@ def write_report(walls: dict[str, float]) -> None:
         section_continuous(by["continuous_study"]),
     ]
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
-    timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())
+    study = {name: walls[name] for name in SWEEP if name in walls}  # `make study`'s own sweeps
+    timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in study.items())
     timing += (
-        f"; {sum(walls.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
+        f"; {sum(study.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
     )
     header = f"""# The study: does the report's conclusion hold?
 
@@ -640,6 +910,10 @@ bootstrap interval. The optimum is the straight-line 71 steps.
 Wall time of this `make study` on this machine: {timing}.
 """
     table = headline(report, tuned, by["controllers"], by["tabular"])
+    peers = peer_groups()  # `make study-peers` ran: its section and rows stay in the report
+    if peers is not None:
+        sections.append(section_peers(report, tuned, *peers, walls))
+        table += "\n" + "\n".join(peer_headline_rows(*peers))
     REPORT.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
     update_readme(table)
 
@@ -663,7 +937,14 @@ def main() -> None:
     FIGURES.mkdir(parents=True, exist_ok=True)
     walls_path = RUNS / "walls.json"
     walls = json.loads(walls_path.read_text()) if walls_path.is_file() else {}
-    chosen = [s for s in SWEEPS if not args.only or s.name in args.only]
+    peers_only = args.only == ["peers"]  # `make study-peers`: HEDGER's two reference sweeps too
+    if peers_only:
+        chosen = [SWEEP["report"], SWEEP["tuned"], *PEER_SWEEPS]
+    else:
+        everything = SWEEPS + PEER_SWEEPS
+        chosen = [s for s in SWEEPS if not args.only] + [
+            s for s in everything if args.only and s.name in args.only
+        ]
     if args.report_only:
         chosen = []
     start = time.perf_counter()
@@ -673,8 +954,10 @@ def main() -> None:
         if fresh:  # a sweep's time from nothing; a resumed one only redraws
             walls[sweep.name] = seconds
             walls_path.write_text(json.dumps(walls, indent=2))
-    if not args.only:
-        write_report({k: v for k, v in walls.items() if k in {s.name for s in SWEEPS}})
+    if peers_only:
+        write_peers(walls)
+    elif not args.only:
+        write_report(walls)
     print(f"wrote {REPORT} in {time.perf_counter() - start:.0f} s")
 
 

@@ -208,7 +208,8 @@ def structured(config) -> DictConfig:
     agent kind, for `OmegaConf.to_object` to build and check."""
     agent = config.get("agent") or {}
     name = agent.get("name", "hedger") if hasattr(agent, "get") else "hedger"
-    base = OmegaConf.structured(TrainConfig(agent=agent_schema(name)()))
+    base = OmegaConf.structured(TrainConfig)  # the class: no cross-check of the defaults here
+    base.agent = OmegaConf.structured(agent_schema(name))
     return OmegaConf.merge(base, config)
 
 
