@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import io
 import json
 import math
 import shutil
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.ticker import NullFormatter, ScalarFormatter
+from omegaconf import OmegaConf
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -35,8 +37,10 @@ import plateau  # noqa: E402
 import tune  # noqa: E402
 
 from corridor_rl.common.schema import final_steps
+from corridor_rl.learn.config import DQNConfig, SACConfig
 from corridor_rl.report import analysis as an
 from corridor_rl.report import figures as pl
+from corridor_rl.run.files import complete_text
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "outputs" / "study"
@@ -755,19 +759,76 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path) -> Path:
     return pl.save(ax.figure, path)
 
 
+def incomplete_runs(sweep: Sweep) -> list[dict]:
+    """The sweep's runs without summary.json (still running, or stopped): how far each got."""
+    rows = []
+    for train_csv in sorted(sweep.runs.glob("*/train.csv")):
+        run_dir = train_csv.parent
+        if (run_dir / "summary.json").exists():
+            continue
+        config = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+        train = pd.read_csv(io.StringIO(complete_text(train_csv)))
+        evals = pd.read_csv(io.StringIO(complete_text(run_dir / "eval.csv")))
+        if train.empty:
+            continue
+        per_eval = evals.groupby("round")["steps"].mean()
+        rows.append(
+            {
+                "seed": int(config.seed),
+                "round": int(train["round"].max()),
+                "env_steps": int(train["steps"].sum()),
+                "minutes": float(train["wall_s"].iloc[-1]) / 60,
+                "evals": ", ".join(f"{r}: {v:.0f}" for r, v in per_eval.items()),
+            }
+        )
+    return rows
+
+
+def sweep_setting(name: str, key: str):
+    """A schedule setting of a peers sweep, from its file (conf/sweep/NAME.yaml)."""
+    return OmegaConf.load(ROOT / "conf" / "sweep" / f"{name}.yaml").schedule[key]
+
+
 def section_peers(report, tuned, dqn, sac, walls: dict[str, float]) -> str:
+    """docs/study.md §9. `dqn`, `sac`: their groups of completed runs, or None when none has
+    completed; runs that have not completed are listed with how far they got."""
     learners = [(arm_name(report), report), ("HEDGER, tuned", tuned)]
-    peers = [(peer_name(g), g) for g in (dqn, sac)]
+    peers = [(peer_name(g), g) for g in (dqn, sac) if g is not None]
     short, long = peer_rows(learners + peers)
     curves_figure(
-        [report, tuned, truncated(dqn, REPORT_ROUNDS), truncated(sac, REPORT_ROUNDS)],
+        [report, tuned, *(truncated(g, REPORT_ROUNDS) for _, g in peers)],
         [name for name, _ in learners + peers],
         FIGURES / "peers_curves.png",
         "Figure 4 with the peers: the first 80 rounds",
     )
     env_steps_figure(learners + peers, FIGURES / "peers_env_steps.png")
-    d, s = dqn.config.agent, sac.config.agent
+    d, s = DQNConfig(), SACConfig()
     timing = ", ".join(f"{name} {walls[name] / 60:.0f} min" for name in PEER_SWEEP if name in walls)
+    counts = ", ".join(
+        f"{kind} {0 if g is None else len(g.runs)} (" + (wall_minutes(g) if g else "–") + ")"
+        for kind, g in (("DQN", dqn), ("SAC", sac))
+    )
+    partial = [
+        f"| {kind} | {r['seed']} | {r['round']} | {r['env_steps']:,} | {r['minutes']:.0f} "
+        f"| {r['evals']} |"
+        for kind, name in (("DQN", "peers_dqn"), ("SAC", "peers_sac"))
+        for r in incomplete_runs(PEER_SWEEP[name])
+    ]
+    partial_text = (
+        "\n".join(
+            [
+                "Runs not completed when this page was written (no summary.json; they are in no "
+                "table or figure above), with how far they had got:",
+                "",
+                "| peer | seed | last round | environment steps | minutes "
+                "| mean steps of each evaluation (round: steps) |",
+                "|---|---:|---:|---:|---:|---|",
+                *partial,
+            ]
+        )
+        if partial
+        else "Every run of both sweeps completed."
+    )
     return f"""{PEERS_START}
 ## 9. Peers: Stable-Baselines3's DQN and SAC through the same experiment
 
@@ -777,8 +838,9 @@ the same seed streams, the supplied teacher for 30 rounds (every transition into
 replay buffer, the peer training as it watches), then the peer driving; the same evaluations
 (greedy Q for DQN, SAC's deterministic action; 5% noise; the project's bump avoidance). Each
 peer run is one long budget: up to 1,000 rounds, stopped at the first evaluation from round 80
-on within 1.5× the optimum, or once training has taken {dqn.config.schedule.max_env_steps:,}
-(DQN) or {sac.config.schedule.max_env_steps:,} (SAC) environment steps. Its first 80 rounds
+on within 1.5× the optimum, or at the first evaluation once training has taken
+{sweep_setting("peers_dqn", "max_env_steps"):,} (DQN) or
+{sweep_setting("peers_sac", "max_env_steps"):,} (SAC) environment steps. Its first 80 rounds
 are its 80-round row: nothing in them depends on the budget. HEDGER's rows are the report's
 sweep (seeds 0-19) and the tuned preset (seeds 20-39), 80 rounds each.
 
@@ -793,10 +855,9 @@ from 1, a random start that phase one's teacher stands in for). SAC: SB3's defau
 networks {"×".join(map(str, s.net_arch))}, entropy coefficient {s.ent_coef}), exploring with
 its own stochastic policy. torch runs on one thread, seeded from the run's seed.
 
-Seeds: {len(dqn.runs)} for DQN, {len(sac.runs)} for SAC, not 20: every SAC transition costs a
-gradient step (30-60 ms on this shared machine, torch on one thread) and a failed round is
-2,000 transitions. A run took: DQN {wall_minutes(dqn)}, SAC {wall_minutes(sac)}; the sweeps
-{timing or "were not timed from nothing"}.
+Seeds completed: {counts}; not 20. Every SAC transition costs a gradient step, DQN's half of
+one, and a failed round is 2,000 transitions; on this shared machine (2 cores, load 10-14 from
+other jobs) a transition cost 60-250 ms. Wall time of the sweeps: {timing or "not timed"}.
 
 ### The report's budget: 80 rounds
 
@@ -807,6 +868,8 @@ gradient step (30-60 ms on this shared machine, torch on one thread) and a faile
 HEDGER's rows here are its 80 rounds (it was not run longer); "never" means not within 80.
 
 {long}
+
+{partial_text}
 
 ![Figure 4 with the peers](study/peers_curves.png)
 
@@ -821,6 +884,8 @@ same runs against the environment steps training used:
 def peer_headline_rows(dqn, sac) -> list[str]:
     rows = []
     for group in (dqn, sac):
+        if group is None:
+            continue
         facts = [seed_facts(r) for r in group.runs]
         final = np.array([f["final80"] for f in facts if f["last"] >= REPORT_ROUNDS])
         if len(final) == 0:
@@ -829,17 +894,21 @@ def peer_headline_rows(dqn, sac) -> list[str]:
         low, high = an.bootstrap_ci(final)
         rows.append(
             f"| {peer_name(group)}, 80 rounds (`agent={group.config.agent.name}`, "
-            f"{len(final)} seeds) | {np.median(final) / opt:.2f} | {final.mean() / opt:.2f} "
-            f"[{float(low) / opt:.2f}, {float(high) / opt:.2f}] | {an.iqm(final) / opt:.2f} |"
+            f"{len(final)} seed{'' if len(final) == 1 else 's'}) | {np.median(final) / opt:.2f} "
+            f"| {final.mean() / opt:.2f} [{fmt(float(low) / opt, 2)}, {fmt(float(high) / opt, 2)}] "
+            f"| {an.iqm(final) / opt:.2f} |"
         )
     return rows
 
 
-def peer_groups() -> tuple[an.Group, an.Group] | None:
-    """The DQN and SAC groups, when both peer sweeps hold completed runs."""
-    if not all(any(s.runs.rglob("summary.json")) for s in PEER_SWEEPS):
+def peer_groups() -> tuple[an.Group | None, an.Group | None] | None:
+    """The DQN and SAC groups of completed runs (None for a sweep without any); None when
+    neither sweep has started."""
+    if not any(s.runs.is_dir() for s in PEER_SWEEPS):
         return None
-    return groups_of(PEER_SWEEP["peers_dqn"])[0], groups_of(PEER_SWEEP["peers_sac"])[0]
+    return tuple(
+        groups_of(s)[0] if any(s.runs.rglob("summary.json")) else None for s in PEER_SWEEPS
+    )
 
 
 def write_peers(walls: dict[str, float]) -> None:
@@ -847,7 +916,7 @@ def write_peers(walls: dict[str, float]) -> None:
     added at the end) and their rows in README's headline table."""
     peers = peer_groups()
     if peers is None:
-        raise SystemExit("study: no completed peer runs under " + str(RUNS))
+        raise SystemExit(f"study: no peer runs under {RUNS}")
     report, tuned = groups_of(SWEEP["report"])[0], groups_of(SWEEP["tuned"])[0]
     section = section_peers(report, tuned, *peers, walls)
     text = REPORT.read_text() if REPORT.is_file() else ""

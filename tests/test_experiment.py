@@ -203,6 +203,9 @@ PRESETS = {
         30, 50, 2000, {"env": "pillar,slalom", "seed": "range(20,40)",
                        "+experiment": "no_supplied,tuned_obstacles_scratch"},
     ),
+    # the peers' long budgets (docs/design.md §8): composed without the extra
+    ("+sweep=peers_dqn",): (30, 970, 2000, {"seed": "range(0,5)"}),
+    ("+sweep=peers_sac",): (30, 970, 2000, {"seed": "range(0,2)"}),
 }  # fmt: skip
 
 
