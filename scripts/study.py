@@ -682,6 +682,28 @@ def short_row(name: str, facts: list[dict], opt: float) -> str:
     )
 
 
+def listed(values: list) -> str:
+    """Each seed's value (None: never), or for many seeds the median [min, max] of those that
+    have one and how many do not."""
+    if len(values) <= 5:
+        return ", ".join("never" if v is None else f"{v:,}" for v in values)
+    have = [v for v in values if v is not None]
+    never = f"; never: {len(values) - len(have)}" if len(have) < len(values) else ""
+    if not have:
+        return "never"
+    return f"median {np.median(have):,.0f} [{min(have):,}, {max(have):,}]{never}"
+
+
+def ms_per_transition(sweep: Sweep) -> str:
+    """Wall time per training transition (evaluations included) over the sweep's runs so far."""
+    wall = steps = 0.0
+    for train_csv in sweep.runs.glob("*/train.csv"):
+        train = pd.read_csv(io.StringIO(complete_text(train_csv)))
+        if not train.empty:
+            wall, steps = wall + float(train["wall_s"].iloc[-1]), steps + train["steps"].sum()
+    return f"{1000 * wall / steps:.0f} ms" if steps else "–"
+
+
 def peer_rows(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
     """The 80-round table and the long-budget table."""
     short = [
@@ -690,8 +712,8 @@ def peer_rows(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
         "|---|---:|---:|---:|---:|---:|",
     ]
     long = [
-        "| arm | seeds | seeds within 1.5× | first round within 1.5× (each seed) "
-        "| environment steps to it (each seed) | rounds run (each seed) "
+        "| arm | seeds | seeds within 1.5× | first round within 1.5× "
+        "| environment steps to it | rounds run "
         "| environment steps run, median | final steps at the end × optimum, median |",
         "|---|---:|---:|---|---|---|---:|---:|",
     ]
@@ -704,11 +726,9 @@ def peer_rows(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
         else:
             name_80 = name
         short.append(short_row(name_80, full, opt))
-        firsts = ", ".join("never" if f["first"] is None else str(f["first"]) for f in facts)
-        to_first = ", ".join(
-            "–" if f["steps_first"] is None else f"{f['steps_first']:,}" for f in facts
-        )
-        lasts = ", ".join(str(f["last"]) for f in facts)
+        firsts = listed([f["first"] for f in facts])
+        to_first = listed([f["steps_first"] for f in facts])
+        lasts = listed([f["last"] for f in facts])
         reached = sum(f["first"] is not None for f in facts)
         ran = np.median([f["steps_last"] for f in facts])
         end = np.median([f["final_end"] for f in facts]) / opt
@@ -855,9 +875,11 @@ from 1, a random start that phase one's teacher stands in for). SAC: SB3's defau
 networks {"×".join(map(str, s.net_arch))}, entropy coefficient {s.ent_coef}), exploring with
 its own stochastic policy. torch runs on one thread, seeded from the run's seed.
 
-Seeds completed: {counts}; not 20. Every SAC transition costs a gradient step, DQN's half of
-one, and a failed round is 2,000 transitions; on this shared machine (2 cores, load 10-14 from
-other jobs) a transition cost 60-250 ms. Wall time of the sweeps: {timing or "not timed"}.
+Seeds completed: {counts}; not 20. Every SAC transition costs a gradient step (batch 256),
+DQN's half of one (batch 128), and a failed round is 2,000 transitions; on this shared machine
+(2 cores, load 8-14 from other jobs) a training transition cost, evaluations included, DQN
+{ms_per_transition(PEER_SWEEP["peers_dqn"])} and SAC {ms_per_transition(PEER_SWEEP["peers_sac"])}
+on average. Wall time of the sweeps: {timing or "not timed from nothing"}.
 
 ### The report's budget: 80 rounds
 
