@@ -7,12 +7,15 @@ its figures and the commands behind them. Runs already complete with the same co
 (resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
 
     .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
+    .venv/bin/python scripts/study.py --only peers  # `make study-peers`: the peers' section
     .venv/bin/python scripts/study.py --runs R --docs D --set +experiment=smoke ...  # a check
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import io
 import json
 import math
 import shutil
@@ -24,14 +27,20 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import NullFormatter, ScalarFormatter
+from omegaconf import OmegaConf
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
+from corridor_rl.common.schema import final_steps
+from corridor_rl.learn.config import DQNConfig, SACConfig
 from corridor_rl.report import analysis as an
 from corridor_rl.report import ladder as ld
 from corridor_rl.report import tables as tb
+from corridor_rl.report import figures as pl
+from corridor_rl.run.files import complete_text
 
 ROOT = Path(__file__).resolve().parent.parent
 TUNE_COMMAND = "corridor-rl tune tune=default"  # the search behind conf/experiment/tuned.yaml
@@ -675,6 +684,358 @@ def bullets(lines: list[str]) -> str:
     return "\n".join(f"- {line}" for line in lines)
 
 
+# -- the peers (docs/design.md §8): Stable-Baselines3's DQN and SAC, `make study-peers` ----------
+PEER_SWEEPS = [
+    Sweep("peers_dqn", "Stable-Baselines3's DQN"),
+    Sweep("peers_sac", "Stable-Baselines3's SAC, continuous actions"),
+]
+PEER_SWEEP = {s.name: s for s in PEER_SWEEPS}
+PEERS_START, PEERS_END = "<!-- study:peers -->", "<!-- /study:peers -->"
+REPORT_ROUNDS = 80  # the report's budget: the peers' first 80 rounds are their 80-round row
+NEAR = 1.5  # the long budget's goal, × the optimum
+
+
+def peer_name(group: an.Group) -> str:
+    kind = group.config.agent.name
+    if kind == "dqn":
+        return "Stable-Baselines3 DQN"
+    if kind == "sac":
+        return "Stable-Baselines3 SAC (real u)"
+    return arm_name(group) if group.config.env.actions == "discrete" else "HEDGER, real u"
+
+
+def truncated(group: an.Group, rounds: int) -> an.Group:
+    """The group as it stood after `rounds` rounds (eval.csv rows up to that round): what a run
+    of that many rounds would have written, since nothing before it depends on the budget."""
+    runs = [dataclasses.replace(r, eval=r.eval[r.eval["round"] <= rounds]) for r in group.runs]
+    return an.Group(group.label, runs)
+
+
+def env_steps_by_round(run: an.Run) -> pd.Series:
+    """Training's environment steps used up to each round (round 0: none), from train.csv."""
+    train = pd.read_csv(run.path / "train.csv")
+    steps = train.set_index("round")["steps"].cumsum()
+    return pd.concat([pd.Series({0: 0}), steps])
+
+
+def seed_facts(run: an.Run) -> dict:
+    """One seed's numbers for the peers' tables."""
+    optimum = run.optimal_steps
+    per_eval = run.eval.groupby("round")["steps"].mean()
+    used = env_steps_by_round(run)
+    upto = run.eval[run.eval["round"] <= REPORT_ROUNDS]
+    within = per_eval.index[per_eval.to_numpy() <= NEAR * optimum]
+    first = int(within[0]) if len(within) else None
+    last = int(per_eval.index.max())
+    return {
+        "final80": final_steps(upto["round"], upto["steps"]),
+        "steps80": int(used[min(REPORT_ROUNDS, last)]),
+        "first": first,
+        "steps_first": int(used[first]) if first is not None else None,
+        "last": last,
+        "steps_last": int(used[last]),
+        "final_end": final_steps(run.eval["round"], run.eval["steps"]),
+    }
+
+
+def group_rounds(group: an.Group) -> int:
+    return group.config.schedule.total
+
+
+def wall_minutes(group: an.Group) -> str:
+    walls = [r.summary["wall_s"] / 60 for r in group.runs]
+    return f"{np.median(walls):.0f} min a seed (median; {min(walls):.0f}-{max(walls):.0f})"
+
+
+def short_row(name: str, facts: list[dict], opt: float) -> str:
+    """A row of the 80-round table, over the seeds that reached round 80."""
+    if not facts:
+        return f"| {name} | 0 | – | – | – | – |"
+    final = np.array([f["final80"] for f in facts])
+    low, high = an.bootstrap_ci(final)
+    s80 = np.array([f["steps80"] for f in facts])
+    return (
+        f"| {name} | {len(facts)} | {final.mean():.1f} [{fmt(float(low))}, "
+        f"{fmt(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
+        f"| {np.median(s80):,.0f} [{s80.min():,}, {s80.max():,}] |"
+    )
+
+
+def listed(values: list) -> str:
+    """Each seed's value (None: never), or for many seeds the median [min, max] of those that
+    have one and how many do not."""
+    if len(values) <= 5:
+        return ", ".join("never" if v is None else f"{v:,}" for v in values)
+    have = [v for v in values if v is not None]
+    never = f"; never: {len(values) - len(have)}" if len(have) < len(values) else ""
+    if not have:
+        return "never"
+    return f"median {np.median(have):,.0f} [{min(have):,}, {max(have):,}]{never}"
+
+
+def ms_per_transition(sweep: Sweep) -> str:
+    """Wall time per training transition (evaluations included) over the sweep's runs so far."""
+    wall = steps = 0.0
+    for train_csv in sweep.runs.glob("*/train.csv"):
+        train = pd.read_csv(io.StringIO(complete_text(train_csv)))
+        if not train.empty:
+            wall, steps = wall + float(train["wall_s"].iloc[-1]), steps + train["steps"].sum()
+    return f"{1000 * wall / steps:.0f} ms" if steps else "–"
+
+
+def peer_rows(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
+    """The 80-round table and the long-budget table."""
+    short = [
+        "| arm | seeds | final steps at round 80, mean [95% CI] | median × optimum "
+        "| IQM × optimum | environment steps by round 80, median [min, max] |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    long = [
+        "| arm | seeds | seeds within 1.5× | first round within 1.5× "
+        "| environment steps to it | rounds run "
+        "| environment steps run, median | final steps at the end × optimum, median |",
+        "|---|---:|---:|---|---|---|---:|---:|",
+    ]
+    for name, group in arms:
+        facts = [seed_facts(r) for r in group.runs]
+        opt = group.optimal_steps
+        full = [f for f in facts if f["last"] >= REPORT_ROUNDS or f["last"] == group_rounds(group)]
+        if len(full) < len(facts):  # the step cap ended a seed before round 80
+            name_80 = f"{name} ({len(facts) - len(full)} seed(s) stopped by the cap before 80)"
+        else:
+            name_80 = name
+        short.append(short_row(name_80, full, opt))
+        firsts = listed([f["first"] for f in facts])
+        to_first = listed([f["steps_first"] for f in facts])
+        lasts = listed([f["last"] for f in facts])
+        reached = sum(f["first"] is not None for f in facts)
+        ran = np.median([f["steps_last"] for f in facts])
+        end = np.median([f["final_end"] for f in facts]) / opt
+        long.append(
+            f"| {name} | {len(facts)} | {reached} | {firsts} | {to_first} | {lasts} "
+            f"| {ran:,.0f} | {end:.2f} |"
+        )
+    return "\n".join(short), "\n".join(long)
+
+
+def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path) -> Path:
+    """Steps to goal against the environment steps training used: a thin line per seed, and
+    the mean over seeds (at each evaluation round that every seed reached) as a thick one."""
+    ax = pl.new_figure(7.5, 4.6).add_subplot()
+    for i, (name, group) in enumerate(arms):
+        color = f"C{i % 10}"
+        xs, ys = [], []
+        for run in group.runs:
+            per_eval = run.eval.groupby("round")["steps"].mean().drop(index=0)  # none used yet
+            used = env_steps_by_round(run).reindex(per_eval.index)
+            ax.plot(used, per_eval, color=color, alpha=0.25, linewidth=0.8)
+            xs.append(used)
+            ys.append(per_eval)
+        x, y = pd.concat(xs, axis=1).dropna(), pd.concat(ys, axis=1).dropna()
+        common = x.index.intersection(y.index)
+        seeds = len(group.runs)
+        ax.plot(
+            x.loc[common].mean(axis=1),
+            y.loc[common].mean(axis=1),
+            color=color,
+            linewidth=2,
+            marker="o",
+            markersize=3,
+            label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})",
+        )
+    opt = arms[0][1].optimal_steps
+    ax.axhline(opt, color="black", linestyle="--", linewidth=1, label=f"optimum ({opt:g} steps)")
+    ax.axhline(NEAR * opt, color="0.5", linestyle=":", linewidth=1, label="1.5× the optimum")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.set_yticks([opt, 100, 200, 500, 1000, 2000])
+    ax.set_xlabel("environment steps used by training (both phases)")
+    ax.set_ylabel("steps to goal (mean of 5 evaluation episodes)")
+    ax.set_title("Steps to goal against the environment steps each learner used")
+    ax.legend(fontsize=8)
+    return pl.save(ax.figure, path)
+
+
+def incomplete_runs(sweep: Sweep) -> list[dict]:
+    """The sweep's runs without summary.json (still running, or stopped): how far each got."""
+    rows = []
+    for train_csv in sorted(sweep.runs.glob("*/train.csv")):
+        run_dir = train_csv.parent
+        if (run_dir / "summary.json").exists():
+            continue
+        config = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+        train = pd.read_csv(io.StringIO(complete_text(train_csv)))
+        evals = pd.read_csv(io.StringIO(complete_text(run_dir / "eval.csv")))
+        if train.empty:
+            continue
+        per_eval = evals.groupby("round")["steps"].mean()
+        rows.append(
+            {
+                "seed": int(config.seed),
+                "round": int(train["round"].max()),
+                "env_steps": int(train["steps"].sum()),
+                "minutes": float(train["wall_s"].iloc[-1]) / 60,
+                "evals": ", ".join(f"{r}: {v:.0f}" for r, v in per_eval.items()),
+            }
+        )
+    return rows
+
+
+def sweep_setting(name: str, key: str):
+    """A schedule setting of a peers sweep, from its file (conf/sweep/NAME.yaml)."""
+    return OmegaConf.load(ROOT / "conf" / "sweep" / f"{name}.yaml").schedule[key]
+
+
+def section_peers(report, tuned, dqn, sac, walls: dict[str, float]) -> str:
+    """docs/study.md §10. `dqn`, `sac`: their groups of completed runs, or None when none has
+    completed; runs that have not completed are listed with how far they got."""
+    learners = [(arm_name(report), report), ("HEDGER, tuned", tuned)]
+    peers = [(peer_name(g), g) for g in (dqn, sac) if g is not None]
+    short, long = peer_rows(learners + peers)
+    curves_figure(
+        [report, tuned, *(truncated(g, REPORT_ROUNDS) for _, g in peers)],
+        [name for name, _ in learners + peers],
+        FIGURES / "peers_curves.png",
+        "Figure 4 with the peers: the first 80 rounds",
+    )
+    env_steps_figure(learners + peers, FIGURES / "peers_env_steps.png")
+    d, s = DQNConfig(), SACConfig()
+    timing = ", ".join(f"{name} {walls[name] / 60:.0f} min" for name in PEER_SWEEP if name in walls)
+    counts = ", ".join(
+        f"{kind} {0 if g is None else len(g.runs)} (" + (wall_minutes(g) if g else "–") + ")"
+        for kind, g in (("DQN", dqn), ("SAC", sac))
+    )
+    partial = [
+        f"| {kind} | {r['seed']} | {r['round']} | {r['env_steps']:,} | {r['minutes']:.0f} "
+        f"| {r['evals']} |"
+        for kind, name in (("DQN", "peers_dqn"), ("SAC", "peers_sac"))
+        for r in incomplete_runs(PEER_SWEEP[name])
+    ]
+    partial_text = (
+        "\n".join(
+            [
+                "Runs not completed when this page was written (no summary.json; they are in no "
+                "table or figure above), with how far they had got:",
+                "",
+                "| peer | seed | last round | environment steps | minutes "
+                "| mean steps of each evaluation (round: steps) |",
+                "|---|---:|---:|---:|---:|---|",
+                *partial,
+            ]
+        )
+        if partial
+        else "Every run of both sweeps completed."
+    )
+    return f"""{PEERS_START}
+## 10. Peers: Stable-Baselines3's DQN and SAC through the same experiment
+
+`make study-peers` (`{PEER_SWEEP["peers_dqn"].command}`, and the same for `peers_sac`): what a
+user would pick instead of HEDGER, run through this project's experiment (docs/design.md §8):
+the same seed streams, the supplied teacher for 30 rounds (every transition into the peer's
+replay buffer, the peer training as it watches), then the peer driving; the same evaluations
+(greedy Q for DQN, SAC's deterministic action; 5% noise; the project's bump avoidance). Each
+peer run is one long budget: up to 1,000 rounds, stopped at the first evaluation from round 80
+on within 1.5× the optimum, or at the first evaluation once training has taken
+{sweep_setting("peers_dqn", "max_env_steps"):,} (DQN) or
+{sweep_setting("peers_sac", "max_env_steps"):,} (SAC) environment steps. Its first 80 rounds
+are its 80-round row: nothing in them depends on the budget. HEDGER's rows are the report's
+sweep (seeds 0-19) and the tuned preset (seeds 20-39), 80 rounds each.
+
+Settings (corridor_rl/learn/config.py): DQN: RL Zoo's tuned MountainCar-v0 (learning rate
+{d.learning_rate:g}, buffer {d.buffer_size:,}, learning starts {d.learning_starts:,}, batch
+{d.batch_size}, train every {d.train_freq} transitions with {d.gradient_steps} gradient steps,
+networks {"×".join(map(str, d.net_arch))}), except γ = {d.gamma:g} (the project's; RL Zoo
+0.98), the target network every {d.target_update_interval} transitions (RL Zoo 5,000, which an
+80-round run would reach about twice), and ε = 0.1 in phase two, the project's (SB3's ε decays
+from 1, a random start that phase one's teacher stands in for). SAC: SB3's defaults, unchanged
+(learning rate {s.learning_rate:g}, batch {s.batch_size}, one gradient step per transition,
+networks {"×".join(map(str, s.net_arch))}, entropy coefficient {s.ent_coef}), exploring with
+its own stochastic policy. torch runs on one thread, seeded from the run's seed.
+
+Seeds completed: {counts}; not 20. Every SAC transition costs a gradient step (batch 256),
+DQN's half of one (batch 128), and a failed round is 2,000 transitions; on this shared machine
+(2 cores, load 8-14 from other jobs) a training transition cost, evaluations included, DQN
+{ms_per_transition(PEER_SWEEP["peers_dqn"])} and SAC {ms_per_transition(PEER_SWEEP["peers_sac"])}
+on average. Wall time of the sweeps: {timing or "not timed from nothing"}.
+
+### The report's budget: 80 rounds
+
+{short}
+
+### The long budget: up to 1,000 rounds, or the first evaluation within 1.5× the optimum
+
+HEDGER's rows here are its 80 rounds (it was not run longer); "never" means not within 80.
+
+{long}
+
+{partial_text}
+
+![Figure 4 with the peers](study/peers_curves.png)
+
+Rounds hide what a peer's failed episodes cost: each one runs to the 2,000-step cut-off. The
+same runs against the environment steps training used:
+
+![Steps to goal against environment steps](study/peers_env_steps.png)
+{PEERS_END}
+"""
+
+
+def peer_headline_rows(dqn, sac) -> list[str]:
+    rows = []
+    for group in (dqn, sac):
+        if group is None:
+            continue
+        facts = [seed_facts(r) for r in group.runs]
+        final = np.array([f["final80"] for f in facts if f["last"] >= REPORT_ROUNDS])
+        if len(final) == 0:
+            continue
+        opt = group.optimal_steps
+        low, high = an.bootstrap_ci(final)
+        rows.append(
+            f"| {peer_name(group)}, 80 rounds (`agent={group.config.agent.name}`, "
+            f"{len(final)} seed{'' if len(final) == 1 else 's'}) | {np.median(final) / opt:.2f} "
+            f"| {final.mean() / opt:.2f} [{fmt(float(low) / opt, 2)}, {fmt(float(high) / opt, 2)}] "
+            f"| {an.iqm(final) / opt:.2f} |"
+        )
+    return rows
+
+
+def peer_groups() -> tuple[an.Group | None, an.Group | None] | None:
+    """The DQN and SAC groups of completed runs (None for a sweep without any); None when
+    neither sweep has started."""
+    if not any(s.runs.is_dir() for s in PEER_SWEEPS):
+        return None
+    return tuple(
+        groups_of(s)[0] if any(s.runs.rglob("summary.json")) else None for s in PEER_SWEEPS
+    )
+
+
+def write_peers(walls: dict[str, float]) -> None:
+    """`--only peers`: the peers' section of docs/study.md (replaced between its markers, or
+    added at the end) and their rows in README's headline table."""
+    peers = peer_groups()
+    if peers is None:
+        raise SystemExit(f"study: no peer runs under {RUNS}")
+    report, tuned = groups_of(SWEEP["report"])[0], groups_of(SWEEP["tuned"])[0]
+    section = section_peers(report, tuned, *peers, walls)
+    text = REPORT.read_text() if REPORT.is_file() else ""
+    if PEERS_START in text:
+        before, rest = text.split(PEERS_START, 1)
+        text = before + section.strip() + rest.split(PEERS_END, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + section
+    REPORT.write_text(text)
+    readme = ROOT / "README.md"
+    lines = readme.read_text().splitlines()
+    if HEADLINE_END in lines and REPORT == ROOT / "docs" / "study.md":
+        lines = [x for x in lines if not x.startswith("| Stable-Baselines3")]
+        end = lines.index(HEADLINE_END)
+        lines[end:end] = peer_headline_rows(*peers)
+        readme.write_text("\n".join(lines) + "\n")
+
+
 # -- the report -------------------------------------------------------------------------------
 def write_report(walls: dict[str, float]) -> None:
     by = {s.name: groups_of(s) for s in SWEEPS}
@@ -718,9 +1079,10 @@ def write_report(walls: dict[str, float]) -> None:
         )),
     ]  # fmt: skip
     runs = sum(len(g.runs) for groups in by.values() for g in groups)
-    timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in walls.items())
+    study = {name: walls[name] for name in SWEEP if name in walls}  # `make study`'s own sweeps
+    timing = ", ".join(f"{name} {seconds / 60:.1f} min" for name, seconds in study.items())
     timing += (
-        f"; {sum(walls.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
+        f"; {sum(study.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
     )
     header = f"""# The study: does the report's conclusion hold?
 
@@ -735,6 +1097,10 @@ bootstrap interval. The optimum is the straight-line 71 steps.
 Wall time of this `make study` on this machine: {timing}.
 """
     table = headline(report, tuned, by["controllers"], by["tabular"], by["best"])
+    peers = peer_groups()  # `make study-peers` ran: its section and rows stay in the report
+    if peers is not None:
+        sections.append(section_peers(report, tuned, *peers, walls))
+        table += "\n" + "\n".join(peer_headline_rows(*peers))
     REPORT.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
     update_readme(table)
 
@@ -758,7 +1124,14 @@ def main() -> None:
     FIGURES.mkdir(parents=True, exist_ok=True)
     walls_path = RUNS / "walls.json"
     walls = json.loads(walls_path.read_text()) if walls_path.is_file() else {}
-    chosen = [s for s in SWEEPS if not args.only or s.name in args.only]
+    peers_only = args.only == ["peers"]  # `make study-peers`: HEDGER's two reference sweeps too
+    if peers_only:
+        chosen = [SWEEP["report"], SWEEP["tuned"], *PEER_SWEEPS]
+    else:
+        everything = SWEEPS + PEER_SWEEPS
+        chosen = [s for s in SWEEPS if not args.only] + [
+            s for s in everything if args.only and s.name in args.only
+        ]
     if args.report_only:
         chosen = []
     start = time.perf_counter()
@@ -769,12 +1142,14 @@ def main() -> None:
             walls[sweep.name] = seconds
             walls_path.write_text(json.dumps(walls, indent=2))
     for name in LADDER_ARMS:
-        if not args.report_only and (not args.only or name in args.only):
+        if not args.report_only and not peers_only and (not args.only or name in args.only):
             walls[f"ladder {name}"] = run_ladder(SWEEP[name])
             walls_path.write_text(json.dumps(walls, indent=2))
-    if not args.only:
+    if peers_only:
+        write_peers(walls)
+    elif not args.only:
         names = {s.name for s in SWEEPS} | {f"ladder {n}" for n in LADDER_ARMS}
-        write_report({k: v for k, v in walls.items() if k in names})
+        write_report({k: v for k, v in walls.items() if k in names or k.startswith("peers")})
     print(f"wrote {REPORT} in {time.perf_counter() - start:.0f} s")
 
 

@@ -29,15 +29,18 @@ class Streams:
     policy: np.random.Generator
     eval_env_seed: int
     evaluation: np.random.Generator
+    agent_seed: int  # for what an agent draws outside these generators (a peer's torch)
 
     @classmethod
     def from_seed(cls, seed: int) -> Streams:
-        train_ss, policy_ss, eval_env_ss, eval_ss = np.random.SeedSequence(seed).spawn(4)
+        # The fifth child leaves the first four as they were before it was added.
+        train_ss, policy_ss, eval_env_ss, eval_ss, agent_ss = np.random.SeedSequence(seed).spawn(5)
         return cls(
             train_env_seed=int(train_ss.generate_state(1)[0]),
             policy=np.random.default_rng(policy_ss),
             eval_env_seed=int(eval_env_ss.generate_state(1)[0]),
             evaluation=np.random.default_rng(eval_ss),
+            agent_seed=int(agent_ss.generate_state(1)[0]),
         )
 
 
@@ -50,7 +53,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     train_env, eval_env = CorridorEnv.from_config(cfg.env), CorridorEnv.from_config(cfg.env)
     train_env.reset(seed=streams.train_env_seed)
     eval_env.reset(seed=streams.eval_env_seed)
-    agent = make_agent(cfg.agent, cfg.env)
+    agent = make_agent(cfg.agent, cfg.env, streams.agent_seed)
     teacher = make_teacher(cfg)
     schedule = cfg.schedule
     eval_rounds = {0, schedule.total} | set(
@@ -66,9 +69,12 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
         CsvLog(out_dir / "paths.csv", PATH_COLUMNS) as path_log,
     ):
+        optimum = optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x)
 
-        def evaluate(round_: int) -> None:
+        def evaluate(round_: int) -> float:
+            """The evaluation of `round_`; returns its mean steps."""
             record = round_ in (0, schedule.total)  # Figure 5's early and late paths
+            first = len(eval_rows)
             for episode in range(cfg.eval.episodes):
                 ep = agent.eval_episode(eval_env, cfg.eval.noise, streams.evaluation, record)
                 eval_log.write(
@@ -79,8 +85,10 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                         (round_, episode, i, x, y, h) for i, (x, y, h) in enumerate(ep.poses)
                     )
                 eval_rows.append((round_, ep.steps))
+            return float(np.mean([steps for _, steps in eval_rows[first:]]))
 
         evaluate(0)
+        env_steps, rounds = 0, 0
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
             reasons_before = agent.reason_counts.copy()
@@ -106,19 +114,23 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     round(time.perf_counter() - start, 6),
                 )
             )
-            if round_ in eval_rounds:
-                evaluate(round_)
+            env_steps, rounds = env_steps + ep.steps, round_
             bar.set_postfix(phase=phase, steps=ep.steps, points=agent.n)
             bar.update()
+            if round_ in eval_rounds:
+                mean = evaluate(round_)
+                if schedule.stops_early and schedule.stop(round_, mean, env_steps, optimum):
+                    break
     bar.close()
 
     save_agent(agent, out_dir)
     summary = {
         "agent": cfg.agent.name,
-        "rounds": schedule.total,
+        "rounds": rounds,
+        "env_steps": env_steps,
         "seed": cfg.seed,
         "final_steps": final_steps(*zip(*eval_rows, strict=True)),
-        "optimal_steps": optimal_steps(train_env.geometry, cfg.env.start_y, cfg.env.start_x),
+        "optimal_steps": optimum,
         "training_points": agent.n,
         "fallbacks": agent.fallbacks,
         "predictions": int(agent.reason_counts.sum()),
