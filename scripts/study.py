@@ -37,9 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from corridor_rl.common.schema import final_steps
 from corridor_rl.learn.config import DQNConfig, SACConfig
 from corridor_rl.report import analysis as an
+from corridor_rl.report import figures as pl
 from corridor_rl.report import ladder as ld
 from corridor_rl.report import tables as tb
-from corridor_rl.report import figures as pl
 from corridor_rl.run.files import complete_text
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -701,7 +701,7 @@ def peer_name(group: an.Group) -> str:
         return "Stable-Baselines3 DQN"
     if kind == "sac":
         return "Stable-Baselines3 SAC (real u)"
-    return arm_name(group) if group.config.env.actions == "discrete" else "HEDGER, real u"
+    return tb.arm_name(group) if group.config.env.actions == "discrete" else "HEDGER, real u"
 
 
 def truncated(group: an.Group, rounds: int) -> an.Group:
@@ -755,8 +755,8 @@ def short_row(name: str, facts: list[dict], opt: float) -> str:
     low, high = an.bootstrap_ci(final)
     s80 = np.array([f["steps80"] for f in facts])
     return (
-        f"| {name} | {len(facts)} | {final.mean():.1f} [{fmt(float(low))}, "
-        f"{fmt(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
+        f"| {name} | {len(facts)} | {final.mean():.1f} [{tb.fmt(float(low))}, "
+        f"{tb.fmt(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
         f"| {np.median(s80):,.0f} [{s80.min():,}, {s80.max():,}] |"
     )
 
@@ -891,10 +891,10 @@ def sweep_setting(name: str, key: str):
 def section_peers(report, tuned, dqn, sac, walls: dict[str, float]) -> str:
     """docs/study.md §10. `dqn`, `sac`: their groups of completed runs, or None when none has
     completed; runs that have not completed are listed with how far they got."""
-    learners = [(arm_name(report), report), ("HEDGER, tuned", tuned)]
+    learners = [(tb.arm_name(report), report), ("HEDGER, tuned", tuned)]
     peers = [(peer_name(g), g) for g in (dqn, sac) if g is not None]
     short, long = peer_rows(learners + peers)
-    curves_figure(
+    tb.curves_figure(
         [report, tuned, *(truncated(g, REPORT_ROUNDS) for _, g in peers)],
         [name for name, _ in learners + peers],
         FIGURES / "peers_curves.png",
@@ -996,7 +996,7 @@ def peer_headline_rows(dqn, sac) -> list[str]:
         rows.append(
             f"| {peer_name(group)}, 80 rounds (`agent={group.config.agent.name}`, "
             f"{len(final)} seed{'' if len(final) == 1 else 's'}) | {np.median(final) / opt:.2f} "
-            f"| {final.mean() / opt:.2f} [{fmt(float(low) / opt, 2)}, {fmt(float(high) / opt, 2)}] "
+            f"| {final.mean() / opt:.2f} [{tb.fmt(float(low) / opt, 2)}, {tb.fmt(float(high) / opt, 2)}] "
             f"| {an.iqm(final) / opt:.2f} |"
         )
     return rows
