@@ -996,7 +996,8 @@ def peer_headline_rows(dqn, sac) -> list[str]:
         rows.append(
             f"| {peer_name(group)}, 80 rounds (`agent={group.config.agent.name}`, "
             f"{len(final)} seed{'' if len(final) == 1 else 's'}) | {np.median(final) / opt:.2f} "
-            f"| {final.mean() / opt:.2f} [{tb.fmt(float(low) / opt, 2)}, {tb.fmt(float(high) / opt, 2)}] "
+            f"| {final.mean() / opt:.2f} [{tb.fmt(float(low) / opt, 2)}, "
+            f"{tb.fmt(float(high) / opt, 2)}] "
             f"| {an.iqm(final) / opt:.2f} |"
         )
     return rows
