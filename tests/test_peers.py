@@ -65,7 +65,7 @@ class Recorder(Agent):
         super().__init__()
         self.seen = []
 
-    def learn(self, obs, action, reward, next_obs, terminal):
+    def learn(self, obs, action, reward, next_obs, terminal, pose=None):
         self.seen.append((np.array(obs), action, reward, np.array(next_obs), terminal))
 
 
