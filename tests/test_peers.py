@@ -136,7 +136,7 @@ def test_the_buffer_holds_exactly_the_teachers_transitions(name):
     cfg = tiny_config(name)
     runs = []
     for agent in (make_agent(cfg.agent, cfg.env, 0), Recorder()):
-        env = cfg.env.make()
+        env = CorridorEnv.from_config(cfg.env)
         env.reset(seed=11)
         rng = np.random.default_rng(12)
         steps = sum(agent.train_episode(env, Supplied(), 0.1, rng, k).steps for k in range(3))

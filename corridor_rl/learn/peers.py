@@ -27,6 +27,7 @@ import numpy as np
 from corridor_rl.common.checks import ConfigError
 from corridor_rl.learn.agent import Agent, ValueAgent
 from corridor_rl.sim.actions import ActionModule
+from corridor_rl.sim.env import CorridorEnv
 
 PEERS = ("dqn", "sac")
 INSTALL = "make peers (or: pip install torch==2.13.0 -e '.[peers]')"
@@ -58,7 +59,7 @@ class Peer:
         from stable_baselines3.common.logger import Logger
 
         torch.set_num_threads(1)  # determinism, and a core left for others
-        env = env_config.make()  # SB3 reads the spaces from it; it is never stepped
+        env = CorridorEnv.from_config(env_config)  # SB3 reads its spaces; it is never stepped
         self.model = getattr(sb3, self.algorithm)(
             "MlpPolicy",
             env,
