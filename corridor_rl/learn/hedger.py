@@ -187,6 +187,8 @@ class Hedger(ValueAgent):
             return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
 
     def q_values(self, obs) -> np.ndarray:
+        if self.afterstate:  # Q needs the pose to look ahead from, not the observation alone
+            raise ValueError("agent.values=afterstate: use action_values(pose, task)")
         if self.directions:
             with held():
                 return kernels.predict_directions(self.model, _state(obs), self.n_actions)[0]
