@@ -913,6 +913,18 @@ def predict_low(model, z, n_in, work):
     return q, OK, cands
 
 
+@njit(cache=True, error_model="numpy")
+def _low_neighbours(cands, reason, h2):
+    """Step 3's neighbours and weights of a `predict_low` prediction (for step 5): every
+    candidate, each weighted exp(−‖·‖²/h²); none when the prediction fell back."""
+    if reason != OK:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    wts = np.empty(cands.ids.shape[0])
+    for j in range(wts.shape[0]):
+        wts[j] = state_factor(cands.part[j], h2)
+    return cands.ids, wts
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _lower_norm2_low(inv, row):
     """‖inv·row‖² with row = (z, 1): x̃'Mx̃ when M = inv'inv."""
@@ -972,12 +984,7 @@ def learn_v(model, pose, reward, task, made):
     d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
     q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
     store.reason_counts[reason] += 1
-    ids, wts = np.empty(0, dtype=np.int64), np.empty(0)
-    if reason == OK:
-        ids = cands.ids
-        wts = np.empty(ids.shape[0])
-        for j in range(ids.shape[0]):
-            wts[j] = state_factor(cands.part[j], params.h2)
+    ids, wts = _low_neighbours(cands, reason, params.h2)
     _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
     return q_t, reason
 
@@ -1026,12 +1033,7 @@ def learn_direction(model, transition, n_actions):
     z = (state[0], state[1], direction(state, action, n_actions))
     q_t, reason, cands = predict_low(model, z, 3, _scratch_low(4))  # step 3
     store.reason_counts[reason] += 1
-    ids, wts = np.empty(0, dtype=np.int64), np.empty(0)
-    if reason == OK:
-        ids = cands.ids
-        wts = np.empty(ids.shape[0])
-        for j in range(ids.shape[0]):
-            wts[j] = state_factor(cands.part[j], params.h2)
+    ids, wts = _low_neighbours(cands, reason, params.h2)
     _update(model, (z[0], z[1], z[2], 0.0), reward + params.gamma * q_next, q_t, ids, wts)
     return q_t, reason
 
