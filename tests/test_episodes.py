@@ -151,7 +151,7 @@ def test_changing_eval_leaves_train_csv_unchanged(tmp_path: Path):
         out = tmp_path / str(i)
         out.mkdir()
         ex.run_experiment(tiny(**kw), out)
-        logs.append(pd.read_csv(out / "train.csv").drop(columns="wall_s"))
+        logs.append(pd.read_csv(out / "train.csv").drop(columns=["wall_s", "cpu_s"]))
     for log in logs[1:]:
         pd.testing.assert_frame_equal(logs[0], log)
 

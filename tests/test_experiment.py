@@ -54,6 +54,7 @@ def test_smoke_run_writes_every_output(smoke_run: Path):
     # Every step adds one training point.
     assert list(train["training_points"]) == list(train["steps"].cumsum())
     assert train["wall_s"].is_monotonic_increasing
+    assert train["cpu_s"].is_monotonic_increasing
     # The reasons add up to the fallbacks; 13 predictions per training step (Algorithm 2's 12
     # for q' and 1 for q_t), of which a terminal step makes only the one for q_t.
     reasons = [f"fallback_{r}" for r in ("too_few", "singular", "outside_hull", "out_of_bounds")]
@@ -83,6 +84,7 @@ def test_smoke_run_writes_every_output(smoke_run: Path):
     assert summary["final_steps"] == pytest.approx(last3.mean(), rel=1e-15)
     assert set(summary["fallbacks"]) == {"too_few", "singular", "outside_hull", "out_of_bounds"}
     assert summary["wall_s"] > 0
+    assert 0 < summary["cpu_s"]
     assert (smoke_run / ".hydra" / "config.yaml").exists()
     assert (smoke_run / "hedger.npz").exists()
 
@@ -136,7 +138,7 @@ def test_evaluating_more_often_does_not_change_learning(tmp_path: Path):
         out = tmp_path / f"every{every}"
         out.mkdir()
         run_experiment(tiny_config(seed=3, every=every), out)
-        logs.append(pd.read_csv(out / "train.csv").drop(columns="wall_s"))
+        logs.append(pd.read_csv(out / "train.csv").drop(columns=["wall_s", "cpu_s"]))
     pd.testing.assert_frame_equal(logs[0], logs[1])
 
 

@@ -121,7 +121,7 @@ def test_the_same_seed_gives_the_same_files(tmp_path: Path, name):
         summary = run_experiment(tiny_config(name, seed=4), out)
         assert (out / f"{name}.zip").is_file()  # the model, as SB3 saves it
         texts.append([(out / f).read_bytes() for f in ("eval.csv", "paths.csv")])
-        texts[-1].append(b"".join(line.rsplit(b",", 1)[0] for line in (out / "train.csv")
+        texts[-1].append(b"".join(line.rsplit(b",", 2)[0] for line in (out / "train.csv")
                                   .read_bytes().splitlines()))  # fmt: skip
     assert texts[0] == texts[1]
     assert summary["agent"] == name and summary["training_points"] == summary["env_steps"]

@@ -42,7 +42,7 @@ def results(snap: dict) -> dict:
 
 
 def without_wall_clock(train_csv: bytes) -> list[str]:
-    return [line.rpartition(",")[0] for line in train_csv.decode().splitlines()]
+    return [line.rsplit(",", 2)[0] for line in train_csv.decode().splitlines()]
 
 
 @pytest.fixture(scope="module")

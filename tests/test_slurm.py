@@ -65,7 +65,7 @@ def launcher(partition: str, *extra: str) -> tuple[str, ...]:
 
 
 def without_wall_clock(train_csv: Path) -> list[str]:
-    return [line.rpartition(",")[0] for line in train_csv.read_text().splitlines()]
+    return [line.rsplit(",", 2)[0] for line in train_csv.read_text().splitlines()]
 
 
 def assert_same_results(a: Path, b: Path) -> None:
@@ -182,7 +182,7 @@ def test_cancelled_job_resumes_to_the_uninterrupted_results(tmp_path, partition)
     assert 4 <= len(partial["eval.csv"]) < len(full_eval)
     assert partial["eval.csv"] == full_eval[: len(partial["eval.csv"])]
     full_train = without_wall_clock(reference / "1" / "train.csv")
-    assert [r.rpartition(",")[0] for r in map(str.rstrip, partial["train.csv"])] == full_train[
+    assert [r.rsplit(",", 2)[0] for r in map(str.rstrip, partial["train.csv"])] == full_train[
         : len(partial["train.csv"])
     ]
 

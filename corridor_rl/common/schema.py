@@ -23,6 +23,7 @@ TRAIN_COLUMNS = (
     "fallback_out_of_bounds",
     "predictions",  # all of training's predictions that round, fallen back or not
     "wall_s",
+    "cpu_s",  # the run's own CPU seconds since the start (process time, not the machine's load)
 )
 PATH_COLUMNS = ("round", "episode", "step", "x", "y", "heading")
 

@@ -48,7 +48,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then what the
     agent learned (`Agent.save`); returns the summary, which the caller writes last."""
     out_dir = Path(out_dir)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     streams = Streams.from_seed(cfg.seed)
     train_env, eval_env = CorridorEnv.from_config(cfg.env), CorridorEnv.from_config(cfg.env)
     train_env.reset(seed=streams.train_env_seed)
@@ -112,6 +112,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                     *(int(c) for c in reasons[1:]),
                     int(reasons.sum()),
                     round(time.perf_counter() - start, 6),
+                    round(time.process_time() - cpu_start, 6),
                 )
             )
             env_steps, rounds = env_steps + ep.steps, round_
@@ -136,5 +137,6 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
         "predictions": int(agent.reason_counts.sum()),
         "q_bounds": list(agent.q_bounds),
         "wall_s": time.perf_counter() - start,
+        "cpu_s": time.process_time() - cpu_start,
     }
     return summary
