@@ -10,7 +10,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      seed: range(0,5)
+      seed: range(0,10)
 schedule:
   phase2_rounds: 970
   stop_within: 1.5

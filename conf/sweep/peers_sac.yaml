@@ -10,7 +10,7 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      seed: range(0,2)
+      seed: range(0,10)
 env:
   actions: continuous
 schedule:
