@@ -217,8 +217,10 @@ PRESETS = {
         30, 50, 2000, {"+experiment": "best", "teacher": "scripted", "seed": "range(20,40)"},
     ),
     # the peers' long budgets (docs/design.md §8): composed without the extra
-    ("+sweep=peers_dqn",): (30, 970, 2000, {"seed": "range(0,5)"}),
-    ("+sweep=peers_sac",): (30, 970, 2000, {"seed": "range(0,2)"}),
+    ("+sweep=peers_dqn",): (30, 970, 2000, {"seed": "range(0,10)"}),
+    ("+sweep=peers_sac",): (30, 970, 2000, {"seed": "range(0,10)"}),
+    ("+sweep=peers_dqn_scratch",): (0, 1000, 2000, {"seed": "range(0,5)"}),
+    ("+sweep=peers_sac_scratch",): (0, 1000, 2000, {"seed": "range(0,5)"}),
 }  # fmt: skip
 
 
