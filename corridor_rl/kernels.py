@@ -2,11 +2,12 @@
 and 2, the neighbour index and the episode loops, as numba kernels.
 
 Read it in this order: the bundles (what travels between Python and the kernels), the simulator
-and the action module (docs/design.md §1-2), HEDGER (§3: `predict_actions` is Algorithm 1,
-`learn` is Algorithm 2, each step numbered as in the design), continuous actions (§6.1: the
-maximiser with Brent's method, `learn_u`), then the episode loops, one body for both kinds of
-action, then the machinery behind them (the neighbour index, the binned sums, the 5×5 linear
-algebra).
+and the action module (docs/design.md §1-2), HEDGER (§3: `algorithm1` is Algorithm 1 for every
+value model, `predict_actions` its batch over the actions, `learn` is Algorithm 2, each step
+numbered as in the design), continuous actions (§6.1: the maximiser with Brent's method,
+`learn_u`), afterstates (§6.4) and directions of motion (§6.5), then the episode loops, one
+body for every value model (`TURN`, `REAL`, `AFTERSTATE`, `DIRECTION`), then the machinery
+behind them (the neighbour index, the binned sums, the small linear algebra).
 
 Every compiled function lives in this one file, on purpose: numba's on-disk cache checks only
 the file that holds a function, so a kernel that called into another module would keep running
@@ -26,7 +27,8 @@ from numba.extending import overload
 TWO_PI = 2.0 * math.pi
 FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading
 OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)  # names: schema.REASONS
-P = 5  # regression parameters: 4 inputs + intercept
+N_INPUTS = 4  # Q over (s, a) or (s, u): x = (d, w, θ, a)
+P = N_INPUTS + 1  # regression parameters: 4 inputs + intercept
 NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
 CHUNK = 16  # points per chunk of a grid bucket's chain
 SUBDIV = 3  # grid cells per radius D along each coordinate
@@ -354,16 +356,38 @@ def predict_actions(model, state, xs):
 
 @njit(cache=True, error_model="numpy")
 def _lwr(cands, bins, state, a, xa, params, bounds, work):
-    """Algorithm 1, steps 1-5, for one query (state, xa) on its candidates: (q, reason)."""
-    x0, x1, x2 = state
-    mats, rows = work
-    total = _query_sums(cands, bins, a, xa, params, rows[0], rows[1])
-    # Step 1: fewer than k neighbours strictly closer than D.
-    if int(total[14]) < params.min_points:
-        return params.q_default, TOO_FEW
+    """Algorithm 1 at (state, xa) over (s, a) or (s, u): `algorithm1` with four inputs."""
+    z = (state[0], state[1], state[2], xa)
+    return algorithm1(cands, bins, z, N_INPUTS, a, params, bounds, work)
+
+
+@njit(cache=True, error_model="numpy")
+def algorithm1(cands, bins, z, n, a, params, bounds, work):
+    """Algorithm 1, steps 1-5, for one query on its candidates: (q, reason). The inputs are the
+    first n coordinates of z = (z0, z1, z2, z3) and of the stored points: four, (d, w, θ, a),
+    for Q over (s, a) or (s, u); three, (d, w, θ′), for directions; two, (d, w), for
+    afterstates (the points are stored with zeros after their inputs). Two steps differ by n,
+    tagged DIFFERS: how the sums are made and how the hull scan walks the neighbours; the
+    numbers they produce, and every other line, are the same."""
+    mats, rows = work[0], work[1]
+    p = n + 1
     xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
-    _fill_symmetric(xtx, total, 0)
-    _fill_symmetric(xtwx, total, 15)
+    total = rows[0]
+    # Step 1: K = the neighbours, strictly closer than D; fewer than k: the default.
+    if n == N_INPUTS:  # DIFFERS: sums binned by action, shared across a state's queries
+        _query_sums(cands, bins, a, z[3], params, total, rows[1])
+        count = int(total[14])
+        rhs = total[30:35]
+    else:  # DIFFERS: every candidate is a neighbour (the index tests the exact distance)
+        count = cands.ids.shape[0]
+        rhs = rows[0, :p]
+    if count < params.min_points:
+        return params.q_default, TOO_FEW
+    if n == N_INPUTS:  # DIFFERS: X'X and X'WX from the 35 binned sums
+        _fill_symmetric(xtx, total, 0)
+        _fill_symmetric(xtwx, total, 15)
+    else:  # DIFFERS: X'X, X'WX and X'Wq summed point by point, in index order
+        _direct_sums(cands, n, params.h2, xtx, xtwx, rhs, rows[1, :p])
     # Step 2: M = (X'X)⁻¹ = inv'·inv with inv = L⁻¹; singular when badly conditioned.
     if not _cholesky(xtx, low):
         return params.q_default, SINGULAR
@@ -371,13 +395,20 @@ def _lwr(cands, bins, state, a, xa, params, bounds, work):
     if reciprocal_condition(xtx, low, inv) < params.rcond:
         return params.q_default, SINGULAR
     # Step 3: the independent variable hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
-    if params.use_ivh and not _inside_hull(cands, bins, state, a, xa, params, inv):
-        return params.q_default, OUTSIDE_HULL
+    if params.use_ivh:
+        if n == N_INPUTS:  # DIFFERS: the neighbours walked bin by bin
+            inside = _inside_hull(cands, bins, z, a, z[3], params, inv)
+        else:  # DIFFERS: every candidate, in index order
+            inside = _inside_hull_low(cands, z, n, inv, rows[1, :p])
+        if not inside:
+            return params.q_default, OUTSIDE_HULL
     # Step 4: weighted least squares of q on X, by Cholesky of X'WX; prediction x̃'β.
     if not _cholesky(xtwx, low):
         return params.q_default, SINGULAR
-    beta = _solve_cholesky(low, total[30:35], mats[4, 0])
-    q = beta[4] + beta[0] * x0 + beta[1] * x1 + beta[2] * x2 + beta[3] * xa
+    beta = _solve_cholesky(low, rhs, mats[4, 0])
+    q = beta[n]
+    for r in range(n):
+        q += beta[r] * z[r]
     if not math.isfinite(q):  # never let NaN or inf reach the training set
         return params.q_default, SINGULAR
     # Step 5: the Q bounds.
@@ -450,8 +481,17 @@ def _holds(made, model, state):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _scratch():
-    """`_lwr`'s scratch space: five P×P matrices and two rows of bin sums."""
-    return np.empty((5, P, P)), np.empty((2, NS))
+    """`algorithm1`'s scratch space for four inputs: five P×P matrices, two rows of bin sums,
+    and the empty bins that the low-input predictions pass (`_scratch_low`)."""
+    return _scratch_low(P)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _scratch_low(p):
+    """`algorithm1`'s scratch space for p = n + 1 regression parameters."""
+    bins = Bins(np.empty((0, NS)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
+                np.empty(0, dtype=np.int64), 0)  # fmt: skip
+    return np.empty((5, p, p)), np.empty((2, NS)), bins
 
 
 @njit(cache=True, error_model="numpy")
@@ -848,69 +888,55 @@ def greedy_u(model, obs, rng):
 # Algorithm 1 is the same (radius, k, hull, LWR, bounds) with X = (d, w, 1), and Algorithm 2 the
 # same with the target max_a [r(s, a) + γ·V̂(p'(s, a))].
 
-AFTERSTATE = True  # the `kind` of an afterstate episode (discrete actions)
 NOTHING_MADE = (np.empty(0), np.empty(0, dtype=np.int64))  # no lookahead to reuse
 
 
 @njit(cache=True, error_model="numpy")
 def predict_low(model, z, n_in, work):
-    """Algorithm 1 at the first n_in coordinates of z = (z0, z1, z2): two inputs for
-    afterstates, (d, w, 0), three for directions, (d, w, θ′); the points are stored as (z, 0).
-    Returns (q, reason, candidates); every candidate is a neighbour (the index tests the exact
-    distance over z), with weight exp(−‖·‖²/h²)."""
+    """Algorithm 1 (`algorithm1`) at the first n_in coordinates of z = (z0, z1, z2): two inputs
+    for afterstates, (d, w, 0), three for directions, (d, w, θ′); the points are stored as
+    (z, 0). Returns (q, reason, candidates); every candidate is a neighbour (the index tests
+    the exact distance over z), with weight exp(−‖·‖²/h²)."""
     store, index, params = model
-    p = n_in + 1
     cands = state_candidates(store, index, z, params.radius2)
-    m = cands.ids.shape[0]
-    if m < params.min_points:  # step 1
-        return params.q_default, TOO_FEW, cands
-    xtx, xtwx, low, inv = work[0], work[1], work[2], work[3]
-    rhs = np.zeros(p)
+    bounds = q_bounds(store, params)
+    q, reason = algorithm1(cands, work[2], (z[0], z[1], z[2], 0.0), n_in, -1, params, bounds,
+                           work)  # fmt: skip
+    return q, reason, cands
+
+
+@njit(cache=True, error_model="numpy")
+def _direct_sums(cands, n, h2, xtx, xtwx, rhs, row):
+    """X'X, X'WX and X'Wq over every candidate, in index order, with rows (x_1..x_n, 1)."""
+    p = n + 1
+    rhs[:] = 0.0
     xtx[:] = 0.0
     xtwx[:] = 0.0
-    row = np.ones(p)
-    for j in range(m):
-        wj = state_factor(cands.part[j], params.h2)
-        for r in range(n_in):
+    row[:] = 1.0
+    for j in range(cands.ids.shape[0]):
+        wj = state_factor(cands.part[j], h2)
+        for r in range(n):
             row[r] = cands.x[j, r]
         for r in range(p):
             rhs[r] += wj * row[r] * cands.q[j]
             for c in range(p):
                 xtx[r, c] += row[r] * row[c]
                 xtwx[r, c] += wj * row[r] * row[c]
-    # Step 2: M = (X'X)⁻¹ = inv'·inv; singular when badly conditioned.
-    if not _cholesky(xtx, low):
-        return params.q_default, SINGULAR, cands
-    _invert_lower(low, inv)
-    if reciprocal_condition(xtx, low, inv) < params.rcond:
-        return params.q_default, SINGULAR, cands
-    # Step 3: the hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
-    if params.use_ivh:
-        for r in range(n_in):
-            row[r] = z[r]
-        lev = _lower_norm2_low(inv, row)
-        inside = False
-        for j in range(m):
-            for r in range(n_in):
-                row[r] = cands.x[j, r]
-            if _lower_norm2_low(inv, row) >= lev:
-                inside = True
-                break
-        if not inside:
-            return params.q_default, OUTSIDE_HULL, cands
-    # Step 4: weighted least squares, by Cholesky of X'WX.
-    if not _cholesky(xtwx, low):
-        return params.q_default, SINGULAR, cands
-    beta = _solve_cholesky(low, rhs, np.empty(p))
-    q = beta[n_in]
-    for r in range(n_in):
-        q += beta[r] * z[r]
-    if not math.isfinite(q):
-        return params.q_default, SINGULAR, cands
-    q_min, q_max = q_bounds(store, params)  # step 5
-    if params.use_bounds and (q < q_min or q > q_max):
-        return params.q_default, OUT_OF_BOUNDS, cands
-    return q, OK, cands
+
+
+@njit(cache=True, error_model="numpy")
+def _inside_hull_low(cands, z, n, inv, row):
+    """Step 3 over every candidate: some leverage reaches the query's, x̃'Mx̃."""
+    row[:] = 1.0
+    for r in range(n):
+        row[r] = z[r]
+    lev = _lower_norm2_low(inv, row)
+    for j in range(cands.ids.shape[0]):
+        for r in range(n):
+            row[r] = cands.x[j, r]
+        if _lower_norm2_low(inv, row) >= lev:
+            return True
+    return False
 
 
 @njit(cache=True, error_model="numpy")
@@ -935,11 +961,6 @@ def _lower_norm2_low(inv, row):
             s += inv[r, c] * row[c]
         total += s * s
     return total
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _scratch_low(p):
-    return np.empty((4, p, p))
 
 
 @njit(cache=True, error_model="numpy")
@@ -996,9 +1017,6 @@ def learn_v(model, pose, reward, task, made):
 # twelve pairs that move alike share their data, and the actions at one state are ranked by one
 # smooth function of θ′. Algorithms 1 and 2 are HEDGER's with three inputs (X = (d, w, θ′, 1)).
 
-DIRECTION = (0,)  # the `kind` of a direction-input episode (discrete actions)
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def direction(state, a, n_actions):
     """θ′: the angle to the target after turning by action a, as a fraction of a turn."""
@@ -1040,17 +1058,41 @@ def learn_direction(model, transition, n_actions):
 
 # == The episode loops ==========================================================================
 # One training or evaluation episode of the experiment (docs/design.md §2 and §4) for HEDGER, one
-# body each for discrete actions and real u. What differs between the two is chosen when numba
-# compiles the loop, by the type of its last argument `kind` (DISCRETE, an int, or CONTINUOUS, a
-# float, AFTERSTATE, a bool, or DIRECTION, a 1-tuple: HEDGER over afterstates or over directions
-# of motion, with discrete actions): each `_`-helper
-# below is overloaded per kind, so the loop reads once and runs as fast
-# as two hand-written loops. The agents' Python loop (learn/agent.py) draws the same random
-# numbers in the same order, so both give the same bytes. The caller resets the environment
-# (which draws the start heading) and, for training, reserves room for task.max_steps points.
+# body each for every value model. What differs between the models is chosen when numba
+# compiles the loop, by the type of its last argument `kind`: one of the markers below, each an
+# instance of its own class (so no two compare equal, in Python or in numba). Each `_`-helper
+# below is overloaded per kind, so the loop reads once and runs as fast as one written for the
+# kind at hand. The agents' Python loop (learn/agent.py) draws the same random numbers in the
+# same order, so both give the same bytes. The caller resets the environment (which draws the
+# start heading) and, for training, reserves room for task.max_steps points.
 
-DISCRETE = 0  # `kind` of a discrete episode: actions are indices 0..n_actions-1
-CONTINUOUS = 0.0  # `kind` of a continuous one: actions are real u in [-1, 1]
+
+class TurnKind(NamedTuple):
+    """Q over (s, a) on the lattice of turns: actions are indices 0..n_actions-1."""
+
+    code: int = 1
+
+
+class RealKind(NamedTuple):
+    """Q over (s, u): actions are real u in [-1, 1] (docs/design.md §6.1)."""
+
+    code: int = 2
+
+
+class AfterstateKind(NamedTuple):
+    """V over the position after the move, actions indices chosen by lookahead (§6.4)."""
+
+    code: int = 3
+
+
+class DirectionKind(NamedTuple):
+    """Q over the direction of motion (d, w, θ′), actions indices (§6.5)."""
+
+    code: int = 4
+
+
+TURN, REAL, AFTERSTATE, DIRECTION = TurnKind(), RealKind(), AfterstateKind(), DirectionKind()
+KINDS = (TURN, REAL, AFTERSTATE, DIRECTION)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1144,26 +1186,23 @@ def _learn(kind, model, transition, made, where):
     it started from and the task (afterstates look ahead from there)."""
 
 
-def _discrete(kind) -> bool:
-    """Whether actions are indices (DISCRETE, AFTERSTATE, DIRECTION) or real u (CONTINUOUS)."""
-    if isinstance(kind, types.Integer | types.Boolean | types.BaseTuple):
+def _is(kind, marker) -> bool:
+    """Whether numba's type `kind` is the type of the marker `marker` (TURN, REAL, ...)."""
+    return isinstance(kind, types.BaseNamedTuple) and kind.instance_class is type(marker)
+
+
+def _real(kind) -> bool:
+    """Whether actions are real u (REAL) or indices (TURN, AFTERSTATE, DIRECTION)."""
+    if _is(kind, REAL):
         return True
-    if isinstance(kind, types.Float):
+    if any(_is(kind, k) for k in KINDS):
         return False
-    raise TypeError(f"episode kind must be DISCRETE, CONTINUOUS or AFTERSTATE, not {kind}")
-
-
-def _afterstate(kind) -> bool:
-    return isinstance(kind, types.Boolean)
-
-
-def _direction(kind) -> bool:
-    return isinstance(kind, types.BaseTuple)
+    raise TypeError(f"episode kind must be one of kernels.KINDS, not {kind}")
 
 
 @overload(_choose, jit_options=JIT)
 def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
-    if _afterstate(kind):
+    if _is(kind, AFTERSTATE):
 
         def afterstate(kind, model, obs, pose, task, rng, supplied, epsilon):
             if supplied:
@@ -1173,7 +1212,7 @@ def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
             return epsilon_greedy_action(q, epsilon, rng), (q, reasons)
 
         return afterstate
-    if _direction(kind):
+    if _is(kind, DIRECTION):
 
         def directions(kind, model, obs, pose, task, rng, supplied, epsilon):
             if supplied:
@@ -1182,7 +1221,7 @@ def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
             return epsilon_greedy_action(q, epsilon, rng), 0
 
         return directions
-    if _discrete(kind):
+    if not _real(kind):
 
         def discrete(kind, model, obs, pose, task, rng, supplied, epsilon):
             if supplied:
@@ -1204,25 +1243,25 @@ def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
 
 @overload(_random, jit_options=JIT)
 def _random_kind(kind, geometry, rng):
-    if _discrete(kind):
+    if not _real(kind):
         return lambda kind, geometry, rng: rng.integers(0, geometry.n_actions)
     return lambda kind, geometry, rng: random_u(rng)
 
 
 @overload(_greedy, jit_options=JIT)
 def _greedy_kind(kind, model, obs, pose, task, rng):
-    if _afterstate(kind):
+    if _is(kind, AFTERSTATE):
 
         def afterstate(kind, model, obs, pose, task, rng):
             reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
             return greedy_action(lookahead(model, pose, task, reasons), rng)
 
         return afterstate
-    if _direction(kind):
+    if _is(kind, DIRECTION):
         return lambda kind, model, obs, pose, task, rng: greedy_action(
             predict_directions(model, obs, task.geometry.n_actions)[0], rng
         )
-    if _discrete(kind):
+    if not _real(kind):
         return lambda kind, model, obs, pose, task, rng: greedy_action(
             predict_actions(model, obs, model.params.action_inputs).q, rng
         )
@@ -1231,14 +1270,14 @@ def _greedy_kind(kind, model, obs, pose, task, rng):
 
 @overload(_avoid, jit_options=JIT)
 def _avoid_kind(kind, action, pose, geometry, rng):
-    if _discrete(kind):
+    if not _real(kind):
         return lambda kind, action, pose, geometry, rng: avoid_bump(action, pose, geometry, rng)
     return lambda kind, action, pose, geometry, rng: avoid_bump_u(action, pose, geometry, rng)
 
 
 @overload(_step, jit_options=JIT)
 def _step_kind(kind, pose, action, task):
-    if _discrete(kind):
+    if not _real(kind):
         return lambda kind, pose, action, task: _outcome(
             move(pose[0], pose[1], pose[2], action, task.geometry), task
         )
@@ -1249,15 +1288,15 @@ def _step_kind(kind, pose, action, task):
 
 @overload(_learn, jit_options=JIT)
 def _learn_kind(kind, model, transition, made, where):
-    if _afterstate(kind):
+    if _is(kind, AFTERSTATE):
         return lambda kind, model, transition, made, where: learn_v(
             model, where[0], transition[2], where[1], made
         )
-    if _direction(kind):
+    if _is(kind, DIRECTION):
         return lambda kind, model, transition, made, where: learn_direction(
             model, transition, where[1].geometry.n_actions
         )
-    if _discrete(kind):
+    if not _real(kind):
         return lambda kind, model, transition, made, where: learn(model, transition, made)
     return lambda kind, model, transition, made, where: learn_u(model, transition, made)
 

@@ -24,7 +24,7 @@ GAMMA = 0.99
 
 
 def v_learner(**kw) -> Hedger:
-    return Hedger(HedgerConfig(values="afterstate", **kw), 12)
+    return Hedger(HedgerConfig(values="afterstate", **kw), 12, task=CorridorEnv().task)
 
 
 def fill(h: Hedger, points, values) -> Hedger:
@@ -87,7 +87,6 @@ def test_the_lookahead_by_hand_geometry():
 def test_one_learning_step_by_hand():
     env = CorridorEnv()
     h = v_learner()
-    h.task = env.task
     # An empty set: every lookahead falls back to q_default = 0 except the move into the reward
     # area (G = 10), so the target is 10; q_t falls back too, and q_new = 0 + α(10 − 0).
     h.learn(None, 11, 0.0, None, False, pose=(150.0, 745.0, UP))
@@ -98,7 +97,6 @@ def test_one_learning_step_by_hand():
     rng = np.random.default_rng(3)
     pts = np.c_[rng.uniform(0.30, 0.34, 40), rng.uniform(0.48, 0.52, 40)]
     h = fill(v_learner(bandwidth=0.1), pts, 4.0 + pts[:, 0])
-    h.task = env.task
     pose = (150.0, 800 * (1 - 0.32), UP)
     before = h.values.copy()
     q = h.action_values(pose, env.task)[0]
@@ -121,12 +119,10 @@ def test_the_compiled_episodes_equal_the_python_loop():
         for k in range(6):  # supplied rounds, then the learner drives
             teacher = Supplied() if k < 3 else None
             if python:
-                h.task = env.task
-                Agent.train_episode(h, env, teacher, 0.1, rng)
+                            Agent.train_episode(h, env, teacher, 0.1, rng)
             else:
                 h.train_episode(env, teacher, 0.1, rng)
-        h.task = env.task
-        run = Agent.eval_episode if python else type(h).eval_episode
+            run = Agent.eval_episode if python else type(h).eval_episode
         poses = run(h, env, 0.05, rng, True).poses
         twins.append((h.points.copy(), h.values.copy(), h.reason_counts.copy(), poses))
     (p1, v1, r1, e1), (p2, v2, r2, e2) = twins

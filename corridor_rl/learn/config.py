@@ -38,7 +38,8 @@ class HedgerConfig:
     values: str = "action"
     # HEDGER's action input: the turn, a = (i+1)/n beside θ (the report's), or the direction of
     # motion relative to the target, θ′ = (θ − (i+1)/n) mod 1 in place of θ and a
-    # (docs/design.md §6.5).
+    # (docs/design.md §6.5). Which pairs go together, and with which env.actions: the value
+    # models' own declarations (learn/values.py), checked with the whole config.
     action_input: str = "turn"
 
     def __post_init__(self):
@@ -48,12 +49,6 @@ class HedgerConfig:
             "agent.action_input",
             self.action_input,
             f"must be one of {', '.join(ACTION_INPUTS)}",
-        )
-        require(
-            self.action_input == "turn" or self.values == "action",
-            "agent.action_input",
-            self.action_input,
-            "direction is an input of HEDGER's Q; afterstate values have no action input",
         )
         require(
             self.values in VALUES,

@@ -5,16 +5,17 @@ Smart and Kaelbling, "Practical reinforcement learning in continuous spaces" (IC
 is Boyan and Moore's "Generalization in reinforcement learning: safely approximating the value
 function" (NIPS 1994). docs/design.md §3 states the rules.
 
-Algorithm 1 is `kernels.predict_actions` and Algorithm 2 is `kernels.learn`, each written step
-by step with the spec's numbers; they run compiled because they run 13 times per training step.
-This class owns the training set, the index and the settings, hands them to the kernels as one
-`kernels.Model` bundle, and makes room before a kernel appends points.
+Algorithm 1 is `kernels.algorithm1` and Algorithm 2 is `kernels.learn` (and its twins for the
+other value models), each written step by step with the spec's numbers; they run compiled
+because they run 13 times per training step. This class owns the training set, the index and
+the settings, hands them to the kernels as one `kernels.Model` bundle, and makes room before a
+kernel appends points; what it learns over, and how it acts on it, is its value model
+(`learn.values`), chosen once when it is built.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -22,60 +23,44 @@ from corridor_rl import kernels
 from corridor_rl.common.checks import is_int, require
 from corridor_rl.common.schema import REASONS
 from corridor_rl.common.signals import held
-from corridor_rl.learn.agent import Episode, ValueAgent
+from corridor_rl.learn.agent import Agent, Episode
 from corridor_rl.learn.config import N_INPUTS, HedgerConfig
 from corridor_rl.learn.neighbors import NeighborIndex
-from corridor_rl.sim.actions import avoid_bump, epsilon_greedy_action, greedy_action
+from corridor_rl.learn.values import Prediction, ValueModel, model_for
 from corridor_rl.sim.config import ACTIONS
 
 __all__ = ["Hedger", "Prediction"]
 
 
-class Prediction(NamedTuple):
-    q: float
-    neighbors: np.ndarray  # indices into the training set; empty when HEDGER fell back
-    weights: np.ndarray
-    reason: str
-
-
-class Hedger(ValueAgent):
-    """The HEDGER Q-function over (observation, action) with its training set. Its counters
-    (`n`, `reason_counts`, the reward range) live in the compiled store, so it does not call
-    `Agent.__init__`."""
+class Hedger(Agent):
+    """HEDGER's training set with its value model (`value_model`: what it learns, over which
+    inputs; `learn.values`). Its counters (`n`, `reason_counts`, the reward range) live in the
+    compiled store, so it does not call `Agent.__init__`. `task` is the corridor the model acts
+    in (the registry passes the run's; the afterstate model needs it)."""
 
     saved_as = "hedger.npz"
 
-    def __init__(self, config: HedgerConfig, n_actions: int, actions: str = "discrete"):
+    def __init__(
+        self,
+        config: HedgerConfig,
+        n_actions: int,
+        actions: str = "discrete",
+        task: kernels.Task | None = None,
+    ):
         require(
             is_int(n_actions) and n_actions >= 2, "n_actions", n_actions, "must be an integer >= 2"
         )
         require(actions in ACTIONS, "actions", actions, f"must be one of {', '.join(ACTIONS)}")
         self.config = config
         self.n_actions = n_actions
-        self.continuous = actions == "continuous"
-        self.afterstate = config.values == "afterstate"
-        self.directions = config.action_input == "direction"
-        if (self.afterstate or self.directions) and self.continuous:
-            raise ValueError("agent.values and agent.action_input: take discrete actions")
-        self.kind = (  # which episode loops: real u, afterstates, directions, or Q over (s, a)
-            kernels.CONTINUOUS if self.continuous
-            else kernels.AFTERSTATE if self.afterstate
-            else kernels.DIRECTION if self.directions
-            else kernels.DISCRETE
-        )  # fmt: skip
-        self.task: kernels.Task | None = None  # the corridor of the last episode (lookahead)
-        if self.continuous:
-            # docs/design.md §6.1: the lattice u_i, ascending; inputs a = (u+1)/2, evenly spaced.
-            self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
-            self.action_inputs = np.array([kernels.action_input(u) for u in self.lattice_u])
-        else:
-            self.lattice_u = np.empty(0)
-            self.action_inputs = (np.arange(n_actions, dtype=np.float64) + 1.0) / n_actions
+        kind = model_for(config.values, config.action_input, actions)
+        self.value_model: ValueModel = kind(self, n_actions, task)
         self.index = NeighborIndex(config.index, config.radius)  # owns D and D²
-        inv_spacing, reach = kernels.action_reach(self.action_inputs, self.index.radius2)
+        inputs = self.value_model.action_inputs
+        inv_spacing, reach = kernels.action_reach(inputs, self.index.radius2)
         self.params = kernels.Params(
-            action_inputs=self.action_inputs,
-            lattice_u=self.lattice_u,
+            action_inputs=inputs,
+            lattice_u=self.value_model.lattice_u,
             inv_spacing=inv_spacing,
             reach=reach,
             radius2=self.index.radius2,
@@ -95,6 +80,16 @@ class Hedger(ValueAgent):
             rewards=np.zeros(2),  # r_min, r_max: both start at 0
             reason_counts=np.zeros(len(REASONS), dtype=np.int64),
         )
+
+    @property
+    def action_inputs(self) -> np.ndarray:
+        """The action inputs of the lattice (`kernels.Params.action_inputs`)."""
+        return self.value_model.action_inputs
+
+    @property
+    def lattice_u(self) -> np.ndarray:
+        """Real actions: the lattice's u, ascending; else empty."""
+        return self.value_model.lattice_u
 
     # -- the training set ---------------------------------------------------------------------
     @property
@@ -162,165 +157,94 @@ class Hedger(ValueAgent):
             self.store = self.store._replace(points=points, values=values)
         self.index.reserve(n, new_points)
 
+    # -- what the value model answers (or refuses, in one line naming its kind) ---------------
     def query_input(self, obs, action) -> np.ndarray:
-        """HEDGER's input x = (d, w, θ, a) at observation obs: a = (i+1)/n_actions for discrete
-        action i, a = (u+1)/2 for real action u."""
-        a = kernels.action_input(float(action)) if self.continuous else self.action_inputs[action]
-        return np.array([obs[0], obs[1], obs[2], a], dtype=np.float64)
+        """HEDGER's input x at observation obs for an action (e.g. (d, w, θ, a))."""
+        return self.value_model.query_input(obs, action)
 
-    # -- Algorithm 1 --------------------------------------------------------------------------
     def predict(self, x) -> Prediction:
-        """The safe Q-value at x = (d, w, θ, a), with the neighbours and weights it used."""
-        x = np.asarray(x, dtype=np.float64)
-        with held():
-            batch = kernels.predict_actions(self.model, _state(x), x[3:4].copy())
-        q, reason = float(batch.q[0]), int(batch.reasons[0])
-        if reason != kernels.OK:
-            return Prediction(q, np.empty(0, dtype=np.int64), np.empty(0), REASONS[reason])
-        with held():
-            ids, w = kernels.neighbours_and_weights(batch.cands, float(x[3]), self.params)
-        return Prediction(q, ids, w, REASONS[reason])
+        """Algorithm 1: the safe value at the raw input x, with the neighbours and weights."""
+        return self.value_model.predict(x)
 
     def batch(self, obs) -> kernels.Batch:
         """Predictions of every action at one state, with what `update` needs to reuse them."""
-        with held():
-            return kernels.predict_actions(self.model, _state(obs), self.action_inputs)
+        return self.value_model.batch(obs)
 
     def q_values(self, obs) -> np.ndarray:
-        if self.afterstate:  # Q needs the pose to look ahead from, not the observation alone
-            raise ValueError("agent.values=afterstate: use action_values(pose, task)")
-        if self.directions:
-            with held():
-                return kernels.predict_directions(self.model, _state(obs), self.n_actions)[0]
-        """Predicted Q of every action at one state, as one batched query (continuous: of the
+        """Predicted Q of every action at one state, as one batched query (real actions: of the
         lattice points `lattice_u`, in ascending u)."""
-        return self.batch(obs).q
+        return self.value_model.q_values_with_reasons(obs)[0]
 
     def q_values_with_reasons(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """The batched query, with each action's reason code (an index into REASONS)."""
-        if self.directions:
-            with held():
-                return kernels.predict_directions(self.model, _state(obs), self.n_actions)
-        b = self.batch(obs)
-        return b.q, b.reasons
+        return self.value_model.q_values_with_reasons(obs)
 
-    # -- continuous actions (docs/design.md §6.1) --------------------------------------------------
+    def action_values(self, pose, task=None) -> tuple[np.ndarray, np.ndarray]:
+        """Q of every action at `pose` (afterstates: r(s, a) + γ·V̂(p'(s, a))), with reasons;
+        `task` defaults to the corridor the model was built for."""
+        return self.value_model.action_values(pose, task)
+
+    def state_value(self, pose, task=None) -> tuple[float, bool]:
+        """The greedy value at `pose` and whether every prediction behind it fell back."""
+        return self.value_model.state_value(pose, task)
+
     def best_action(self, obs) -> kernels.Best:
-        """The maximiser at obs: the lattice, then Brent's bounded method around the best `ok`
-        lattice point (`kernels.maximise`). Its `reason` is not OK when no lattice point is."""
-        self._require_continuous("best_action")
-        return kernels.maximise(self.model, _state(obs))
+        """Real actions: the maximiser at obs (docs/design.md §6.1)."""
+        return self.value_model.best_action(obs)
 
     def greedy_value(self, obs) -> tuple[float, bool]:
-        """max over u of Q(obs, u) by the same maximiser, and whether it is an `ok` prediction."""
+        """Real actions: max over u of Q(obs, u), and whether it is an `ok` prediction."""
         best = self.best_action(obs)
         return float(best.q), bool(best.reason == kernels.OK)
 
-    def _require_continuous(self, what: str) -> None:
-        if not self.continuous:
-            raise ValueError(f"{what}: only for actions='continuous'")
-
-    # -- Algorithm 2 --------------------------------------------------------------------------
     def update(
         self, obs, action, reward: float, next_obs, terminal: bool, batch=None
     ) -> Prediction:
-        """Learn from one transition; returns the prediction used for q_t. `batch`, if given,
-        is `self.batch(obs)` (discrete) or `self.best_action(obs).scope` (continuous) made just
-        before: it stands in for q_t's query when it still holds (same set, same bounds), bit
-        for bit. `action` is the discrete action's index, or the real u."""
+        """Algorithm 2 on one transition; returns the prediction used for q_t. `batch`, if
+        given, is `self.batch(obs)` (discrete) or `self.best_action(obs).scope` (real actions)
+        made just before: it stands in for q_t's query when it still holds (same set, same
+        bounds), bit for bit. `action` is the discrete action's index, or the real u."""
         if not math.isfinite(reward):
             raise ValueError(f"reward={reward}: must be finite")
-        self.reserve(1)
-        if self.continuous:
-            u = float(action)
-            if not (math.isfinite(u) and -1.0 <= u <= 1.0):
-                raise ValueError(f"action={action}: must be a real u in [-1, 1]")
-            transition = (_state(obs), u, float(reward), _state(next_obs), bool(terminal))
-            scope = kernels.no_scope() if batch is None else batch
-            q_t, reason, ids, w = kernels.learn_u(self.model, transition, scope)
-            return Prediction(float(q_t), ids, w, REASONS[reason])
-        transition = (_state(obs), int(action), float(reward), _state(next_obs), bool(terminal))
-        if self.directions:
-            with held():
-                q_t, reason = kernels.learn_direction(self.model, transition, self.n_actions)
-            return Prediction(float(q_t), np.empty(0, dtype=np.int64), np.empty(0), REASONS[reason])
-        with held():
-            q_t, reason, ids, w = kernels.learn(
-                self.model, transition, kernels.no_batch() if batch is None else batch
-            )
-        return Prediction(float(q_t), ids, w, REASONS[reason])
+        return self.value_model.update(obs, action, reward, next_obs, terminal, batch)
 
-    # -- afterstates (docs/design.md §6.4) ----------------------------------------------------
-    def action_values(self, pose, task) -> tuple[np.ndarray, np.ndarray]:
-        """r(s, a) + γ·V̂(p'(s, a)) of every action at `pose`, with each prediction's reason."""
-        reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
-        with held():
-            q = kernels.lookahead(self.model, tuple(float(v) for v in pose), task, reasons)
-        return q, reasons
-
+    # -- the agent interface --------------------------------------------------------------------
     def explore(self, obs, pose, geometry, epsilon, rng):
-        if not self.afterstate:
-            return super().explore(obs, pose, geometry, epsilon, rng)
-        action = epsilon_greedy_action(self.action_values(pose, self.task)[0], epsilon, rng)
-        return avoid_bump(action, pose, geometry, rng)
+        return self.value_model.explore(obs, pose, geometry, epsilon, rng)
 
     def greedy(self, obs, pose, geometry, rng):
-        if not self.afterstate:
-            return super().greedy(obs, pose, geometry, rng)
-        return greedy_action(self.action_values(pose, self.task)[0], rng)
+        return self.value_model.greedy(obs, pose, geometry, rng)
 
     def learn(self, obs, action, reward, next_obs, terminal, pose=None):
-        if not self.afterstate:
-            return super().learn(obs, action, reward, next_obs, terminal, pose)
-        self.reserve(1)
-        with held():
-            kernels.learn_v(
-                self.model,
-                tuple(float(v) for v in pose),
-                float(reward),
-                self.task,
-                kernels.NOTHING_MADE,
-            )
+        return self.value_model.learn(obs, action, reward, next_obs, terminal, pose)
 
-    # -- the agent interface: compiled episodes where they apply -------------------------------
     def train_episode(self, env, teacher, epsilon, rng, k=0) -> Episode:
-        """The whole episode runs compiled with the supplied teacher or none (continuous actions
-        take only these); the scripted and demonstration teachers go through the Python loop,
-        which draws the same numbers in the same order."""
-        self.task = env.task
-        if teacher is not None and teacher.name != "supplied":
-            return super().train_episode(env, teacher, epsilon, rng, k)
-        _, info = env.reset()  # the start heading comes from the environment's own generator
-        self.reserve(env.max_steps)  # the kernel appends one point per step
-        with held():  # a Ctrl-C waits for the episode's end (see signals.py)
-            steps, terminated, ret = kernels.train_episode(
-                self.model, env.task, info["pose"], rng, teacher is not None, float(epsilon),
-                self.kind,
-            )  # fmt: skip
-        return Episode(int(steps), bool(terminated), float(ret))
+        return self.value_model.train_episode(env, teacher, epsilon, rng, k)
 
     def eval_episode(self, env, noise, rng, record) -> Episode:
-        self.task = env.task
-        _, info = env.reset()
-        buffer = np.empty((env.max_steps + 1 if record else 0, 3))
-        with held():
-            steps, terminated, ret = kernels.eval_episode(
-                self.model, env.task, info["pose"], rng, float(noise), buffer, self.kind
-            )
-        poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
-        return Episode(int(steps), bool(terminated), float(ret), poses)
+        return self.value_model.eval_episode(env, noise, rng, record)
 
     def save(self, path) -> None:
-        """What the Q-value map and the ladder need: the training set and the reward range."""
+        """What the Q-value map and the ladder need: the training set, the reward range and
+        which value model learned them."""
         np.savez_compressed(
             path,
             points=self.points,
             values=self.values,
             reward_range=np.array([self.r_min, self.r_max]),
+            value_model=np.array(self.value_model.key),
         )
 
     def restore(self, data) -> None:
-        """The training set and reward range that `save` wrote (arrays by name)."""
+        """The training set and reward range that `save` wrote (arrays by name); a file of
+        another value model is refused (files from before it was recorded are taken as is)."""
+        if "value_model" in getattr(data, "files", data):
+            kept = str(data["value_model"])
+            if kept != self.value_model.key:
+                raise ValueError(
+                    f"restore: the file holds the {kept} model's points, not "
+                    f"{self.value_model.label()}'s"
+                )
         points = np.ascontiguousarray(data["points"], dtype=np.float64)
         values = np.ascontiguousarray(data["values"], dtype=np.float64)
         self.reserve(len(points))
@@ -328,6 +252,3 @@ class Hedger(ValueAgent):
             kernels.append_points(self.model, points, values)
         self.r_min, self.r_max = (float(v) for v in data["reward_range"])
 
-
-def _state(obs) -> tuple[float, float, float]:
-    return float(obs[0]), float(obs[1]), float(obs[2])

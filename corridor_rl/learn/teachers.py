@@ -61,6 +61,7 @@ class Teacher:
     """Phase one's driver. `start` begins round `k` (0 for the first phase-one round)."""
 
     name = "teacher"
+    actions: tuple[str, ...] = ("discrete",)  # the env.actions it can drive in
 
     def start(self, env: CorridorEnv, k: int):
         return env.reset()
@@ -81,6 +82,7 @@ class Supplied(Teacher):
     """The report's random forward controller (docs/design.md §2)."""
 
     name = "supplied"
+    actions = ("discrete", "continuous")
 
     def action(self, pose, geometry, rng):
         return avoid_bump(supplied_action(pose[2], geometry, rng), pose, geometry, rng)
@@ -131,6 +133,9 @@ class Replay(Teacher):
 
     def action(self, pose, geometry, rng):
         return next(self._actions, None)
+
+
+TEACHERS: dict[str, type[Teacher]] = {"supplied": Supplied, "scripted": Scripted, "demos": Replay}
 
 
 def load_demos(cfg):

@@ -25,7 +25,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from corridor_rl.common.checks import config_error_from, is_int, is_number, require, unknown_key
 from corridor_rl.learn.config import HedgerConfig, TeacherConfig
-from corridor_rl.learn.registry import AGENT_CONFIGS
+from corridor_rl.learn.registry import AGENT_CONFIGS, check_combination
 from corridor_rl.sim.config import EnvConfig
 
 
@@ -153,28 +153,8 @@ class TrainConfig:
             type(self.agent).__name__,
             f"must be one of the agent configs: {', '.join(AGENT_CONFIGS)}",
         )
-        continuous = self.env.actions == "continuous"
-        require(
-            (self.agent.name in ("hedger", "sac") and self.teacher.name == "supplied")
-            if continuous
-            else self.agent.name != "sac",
-            "env.actions",
-            self.env.actions,
-            "continuous actions work with agent=hedger or agent=sac and teacher=supplied only, "
-            "and agent=sac needs them (agent=dqn for discrete ones)",
-        )
-        require(
-            self.env.actions == "discrete" or getattr(self.agent, "values", "action") == "action",
-            "agent.values",
-            getattr(self.agent, "values", None),
-            "afterstate values take discrete actions (env.actions=discrete)",
-        )
-        require(
-            self.env.actions == "discrete" or getattr(self.agent, "action_input", "turn") == "turn",
-            "agent.action_input",
-            getattr(self.agent, "action_input", None),
-            "direction input takes discrete actions (env.actions=discrete)",
-        )
+        # which agent, action space and teacher go together: their own declarations
+        check_combination(self.agent, self.env, self.teacher)
 
 
 # Keys that say how a run is shown or resumed, not what it computes.
