@@ -1017,6 +1017,7 @@ def learn_v(model, pose, reward, task, made):
 # twelve pairs that move alike share their data, and the actions at one state are ranked by one
 # smooth function of θ′. Algorithms 1 and 2 are HEDGER's with three inputs (X = (d, w, θ′, 1)).
 
+
 @njit(cache=True, error_model="numpy", inline="always")
 def direction(state, a, n_actions):
     """θ′: the angle to the target after turning by action a, as a fraction of a turn."""

@@ -119,7 +119,7 @@ def test_the_compiled_episodes_equal_the_python_loop():
         for k in range(6):  # supplied rounds, then the learner drives
             teacher = Supplied() if k < 3 else None
             if python:
-                            Agent.train_episode(h, env, teacher, 0.1, rng)
+                Agent.train_episode(h, env, teacher, 0.1, rng)
             else:
                 h.train_episode(env, teacher, 0.1, rng)
             run = Agent.eval_episode if python else type(h).eval_episode

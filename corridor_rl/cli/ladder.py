@@ -1,9 +1,9 @@
 """`corridor-rl ladder DIR`: the value ladder (docs/design.md §7) of every HEDGER run under DIR.
 
-Each completed run with discrete actions gets its `ladder.csv` (Rungs 0-3: the planner on
-Q*_ideal, the stored points with exact values, fitted Q iteration, the learned values), made once
-and reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib,
-on every core.
+Each completed run of a HEDGER value model the ladder climbs gets its `ladder.csv` (Rungs 0-3:
+the planner on Q*_ideal, the stored points with exact values, fitted Q iteration, the learned
+values), made once and reused; a kind it cannot climb yet is named in one line. The table
+over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib, on every core.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="corridor-rl ladder",
         label="ladder",
         description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (discrete actions), each evaluated like the learner.",
+        "DIR (of the value models that have one), each evaluated like the learner.",
     )
     parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
@@ -64,8 +64,13 @@ def ladder_command(argv: list[str]) -> int:
         fqi_runs |= {
             r.path for r in seeds[: len(seeds) if args.fqi_seeds is None else args.fqi_seeds]
         }
+    refused = sorted({ld.no_ladder(r) for r in runs} - {None})
     if not climbing:
-        return fail(f"{args.dir}: no completed HEDGER run with discrete actions to climb")
+        if refused:
+            return fail(f"{args.dir}: {'; '.join(refused)}")
+        return fail(f"{args.dir}: no completed HEDGER run to climb")
+    for message in refused:  # a mixed directory: the runs of the kinds it can climb
+        print(f"corridor-rl: warning: {message}: its runs are left out", file=sys.stderr)
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
     work = Parallel(n_jobs=args.jobs, return_as="generator")(
         delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)

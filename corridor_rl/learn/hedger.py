@@ -251,4 +251,3 @@ class Hedger(Agent):
         with held():
             kernels.append_points(self.model, points, values)
         self.r_min, self.r_max = (float(v) for v in data["reward_range"])
-

@@ -185,7 +185,9 @@ class ValueModel:
         if env.actions != self.actions:
             raise ValueError(f"{self.label()}: takes env.actions={self.actions}, not {env.actions}")
         if self.task is not None and not same_task(self.task, env.task):
-            raise ValueError(f"{self.label()}: this episode's corridor is not the one it was built for")
+            raise ValueError(
+                f"{self.label()}: this episode's corridor is not the one it was built for"
+            )
 
 
 class TurnQ(ValueModel):

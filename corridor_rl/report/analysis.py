@@ -24,13 +24,12 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from scipy import stats
 
-from corridor_rl import kernels
 from corridor_rl.common.checks import ConfigError, is_number, one_line
 from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps, reached_goal_late
 from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
-from corridor_rl.sim.env import CorridorEnv, observe, optimal_steps
+from corridor_rl.sim.env import CorridorEnv, optimal_steps
 from corridor_rl.sim.obstacles import hits_obstacle
 
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
@@ -608,15 +607,7 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
                 unreachable[i, j] = True
                 value[i, j] = np.nan
                 continue
-            obs = observe(x, y, heading, geometry)
-            if agent.continuous:  # max over u by the learner's own maximiser (docs/design.md §6.1)
-                value[i, j], ok = agent.greedy_value(obs)
-                fell_back[i, j] = not ok  # no lattice point predicted ok
-                continue
-            if agent.afterstate:  # r + γ·V̂ after each move (docs/design.md §6.4)
-                q, reasons = agent.action_values((x, y, heading), task)
-            else:
-                q, reasons = agent.q_values_with_reasons(obs)
-            value[i, j] = q.max()
-            fell_back[i, j] = bool(np.all(reasons != kernels.OK))  # every action fell back
+            # the greedy value as the run's value model has it (max over u for real actions,
+            # r + γ·V̂ after each move for afterstates), and whether it fell back throughout
+            value[i, j], fell_back[i, j] = agent.state_value((x, y, heading), task)
     return QMap(x_edges, y_edges, value, fell_back, heading, q_default, unreachable)

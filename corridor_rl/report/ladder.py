@@ -28,6 +28,7 @@ from corridor_rl import kernels
 from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Agent
 from corridor_rl.learn.hedger import Hedger
+from corridor_rl.learn.registry import hedger_model
 from corridor_rl.run.experiment import Streams
 from corridor_rl.run.files import load_agent
 from corridor_rl.sim.actions import greedy_action
@@ -252,8 +253,17 @@ def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool =
 
 
 def can_climb(run) -> bool:
-    """The ladder stands on HEDGER's training set with discrete actions."""
-    return run.config.agent.name == "hedger" and run.config.env.actions == "discrete"
+    """The ladder stands on HEDGER's training set, for the value models that say it climbs
+    them (`ValueModel.ladder`)."""
+    cfg = run.config
+    return cfg.agent.name == "hedger" and hedger_model(cfg.agent, cfg.env).ladder
+
+
+def no_ladder(run) -> str | None:
+    """Why a HEDGER run cannot be climbed, in one line (None: it can, or it is no HEDGER run)."""
+    if run.config.agent.name != "hedger" or can_climb(run):
+        return None
+    return f"{hedger_model(run.config.agent, run.config.env).label()} has no ladder yet"
 
 
 def summarize_ladder(groups, frames: dict) -> pd.DataFrame:

@@ -86,7 +86,9 @@ class ActionModule:
 
     @classmethod
     def of(cls, env) -> ActionModule:
-        return cls(env.action_space, env.n_actions)
+        """The environment's own module (CorridorEnv builds one), else one from its space."""
+        module = getattr(env, "action_module", None)
+        return module if module is not None else cls(env.action_space, env.n_actions)
 
     def random(self, rng: np.random.Generator):
         """A uniform action: ε-exploration and evaluation noise."""
@@ -102,6 +104,18 @@ class ActionModule:
         if self.continuous:
             return avoid_bump_u(supplied_u(pose[2], rng), pose, geometry, rng)
         return avoid_bump(supplied_action(pose[2], geometry, rng), pose, geometry, rng)
+
+    def move(self, pose, action, geometry: Geometry):
+        """One step of the dynamics with this kind of action: (x', y', heading', bumped). A
+        real u is clipped into [-1, 1]; NaN is refused."""
+        x, y, heading = pose
+        with held():
+            if self.continuous:
+                u = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+                if np.isnan(u):
+                    raise ValueError(f"action={action!r}: must be a number in [-1, 1], not NaN")
+                return kernels.move_u(x, y, heading, min(max(u, -1.0), 1.0), geometry)
+            return kernels.move(x, y, heading, int(action), geometry)
 
     def for_env(self, action):
         """What `env.step` takes: the index itself, or u as a one-element array."""

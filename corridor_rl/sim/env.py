@@ -12,6 +12,7 @@ from gymnasium import spaces
 from corridor_rl import kernels
 from corridor_rl.common.signals import held
 from corridor_rl.kernels import TWO_PI, Geometry
+from corridor_rl.sim.actions import ActionModule
 from corridor_rl.sim.config import EnvConfig, check_arguments, env_defaults
 from corridor_rl.sim.obstacles import as_array, optimum
 
@@ -157,11 +158,13 @@ class CorridorEnv(gym.Env):
         self.max_steps = int(max_steps)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float64)
         self.actions = actions
-        self.continuous = actions == "continuous"
-        if self.continuous:
+        if actions == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         else:
             self.action_space = spaces.Discrete(self.n_actions)
+        # the one decision of what an action is (an index or a real u): the action module's
+        self.action_module = ActionModule(self.action_space, self.n_actions)
+        self.continuous = self.action_module.continuous
         self.pose = (self.start_x, self.start_y, 0.0)
         self.steps = 0
         self.render_mode = render_mode
@@ -190,14 +193,7 @@ class CorridorEnv(gym.Env):
         return observe(*self.pose, self.geometry), self._info(bumped=False)
 
     def step(self, action):
-        with held():
-            if self.continuous:
-                u = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
-                if math.isnan(u):
-                    raise ValueError(f"action={action!r}: must be a number in [-1, 1], not NaN")
-                x, y, heading, bumped = move_u(*self.pose, min(max(u, -1.0), 1.0), self.geometry)
-            else:
-                x, y, heading, bumped = move(*self.pose, int(action), self.geometry)
+        x, y, heading, bumped = self.action_module.move(self.pose, action, self.geometry)
         x, y, heading = float(x), float(y), float(heading)
         self.pose = (x, y, heading)
         self.steps += 1
