@@ -194,8 +194,7 @@ class Hedger(Agent):
 
     def greedy_value(self, obs) -> tuple[float, bool]:
         """Real actions: max over u of Q(obs, u), and whether it is an `ok` prediction."""
-        best = self.best_action(obs)
-        return float(best.q), bool(best.reason == kernels.OK)
+        return self.value_model.greedy_value(obs)
 
     def update(
         self, obs, action, reward: float, next_obs, terminal: bool, batch=None

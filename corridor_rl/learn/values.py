@@ -133,6 +133,9 @@ class ValueModel:
     def best_action(self, obs) -> kernels.Best:
         self.refuse("best_action", "only real actions (env.actions=continuous) need a maximiser")
 
+    def greedy_value(self, obs) -> tuple[float, bool]:
+        self.refuse("greedy_value", "only real actions (env.actions=continuous) need a maximiser")
+
     def state_value(self, pose, task=None) -> tuple[float, bool]:
         """max over the actions at `pose`, and whether every prediction fell back."""
         q, reasons = self.action_values(pose, task)
@@ -269,6 +272,11 @@ class RealQ(TurnQ):
         lattice point (`kernels.maximise`). Its `reason` is not OK when no lattice point is."""
         with held():
             return kernels.maximise(self.h.model, _state(obs))
+
+    def greedy_value(self, obs) -> tuple[float, bool]:
+        """max over u of Q(obs, u) by the maximiser, and whether it is an `ok` prediction."""
+        best = self.best_action(obs)
+        return float(best.q), bool(best.reason == kernels.OK)
 
     def state_value(self, pose, task=None) -> tuple[float, bool]:
         with held():
