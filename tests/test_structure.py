@@ -103,7 +103,12 @@ def test_the_agent_group_holds_several_kinds(tmp_path, monkeypatch):
         name: str = "other"
         bins: int = 10
 
+    from corridor_rl.learn import registry
+
     monkeypatch.setitem(cfgmod.AGENT_CONFIGS, "other", OtherConfig)
+    # what it declares: the action spaces it takes (the config check reads them)
+    kind = registry.AgentKind(OtherConfig, lambda c, env, s: None, lambda c: ("discrete",))
+    monkeypatch.setitem(registry.AGENTS, "other", kind)
     register_configs()
     conf = tmp_path / "conf"
     shutil.copytree(find_conf_dir(), conf)
