@@ -2,9 +2,10 @@
 and 2, the neighbour index and the episode loops, as numba kernels.
 
 Read it in this order: the bundles (what travels between Python and the kernels), the simulator
-and the action module (docs/design.md §1-2), HEDGER (§3: `algorithm1` is Algorithm 1 for every
-value model, `predict_actions` its batch over the actions, `learn` is Algorithm 2, each step
-numbered as in the design), continuous actions (§6.1: the maximiser with Brent's method,
+and the action module (docs/design.md §1-2), HEDGER (§3: `_lwr` is Algorithm 1 over (s, a),
+`predict_low` over two or three inputs, sharing steps 2, 4 and 5 (`_factor`, `_fit`);
+`predict_actions` batches it over the actions; `learn` is Algorithm 2, each step numbered as in
+the design), continuous actions (§6.1: the maximiser with Brent's method,
 `learn_u`), afterstates (§6.4) and directions of motion (§6.5), then the episode loops, one
 body for every value model (`TURN`, `REAL`, `AFTERSTATE`, `DIRECTION`), then the machinery
 behind them (the neighbour index, the binned sums, the small linear algebra).
@@ -356,56 +357,47 @@ def predict_actions(model, state, xs):
 
 @njit(cache=True, error_model="numpy")
 def _lwr(cands, bins, state, a, xa, params, bounds, work):
-    """Algorithm 1 at (state, xa) over (s, a) or (s, u): `algorithm1` with four inputs."""
-    z = (state[0], state[1], state[2], xa)
-    return algorithm1(cands, bins, z, N_INPUTS, a, params, bounds, work)
-
-
-@njit(cache=True, error_model="numpy")
-def algorithm1(cands, bins, z, n, a, params, bounds, work):
-    """Algorithm 1, steps 1-5, for one query on its candidates: (q, reason). The inputs are the
-    first n coordinates of z = (z0, z1, z2, z3) and of the stored points: four, (d, w, θ, a),
-    for Q over (s, a) or (s, u); three, (d, w, θ′), for directions; two, (d, w), for
-    afterstates (the points are stored with zeros after their inputs). Two steps differ by n,
-    tagged DIFFERS: how the sums are made and how the hull scan walks the neighbours; the
-    numbers they produce, and every other line, are the same."""
-    mats, rows = work[0], work[1]
-    p = n + 1
-    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
-    total = rows[0]
-    # Step 1: K = the neighbours, strictly closer than D; fewer than k: the default.
-    if n == N_INPUTS:  # DIFFERS: sums binned by action, shared across a state's queries
-        _query_sums(cands, bins, a, z[3], params, total, rows[1])
-        count = int(total[14])
-        rhs = total[30:35]
-    else:  # DIFFERS: every candidate is a neighbour (the index tests the exact distance)
-        count = cands.ids.shape[0]
-        rhs = rows[0, :p]
-    if count < params.min_points:
+    """Algorithm 1, steps 1-5, for one query (state, xa) over (s, a) or (s, u) on its
+    candidates: (q, reason). Steps 1 and 3 are its own (the sums binned by action, the hull
+    walked bin by bin); steps 2, 4 and 5 are every value model's (`_factor`, `_fit`)."""
+    mats, rows = work
+    total = _query_sums(cands, bins, a, xa, params, rows[0], rows[1])
+    # Step 1: fewer than k neighbours strictly closer than D.
+    if int(total[14]) < params.min_points:
         return params.q_default, TOO_FEW
-    if n == N_INPUTS:  # DIFFERS: X'X and X'WX from the 35 binned sums
-        _fill_symmetric(xtx, total, 0)
-        _fill_symmetric(xtwx, total, 15)
-    else:  # DIFFERS: X'X, X'WX and X'Wq summed point by point, in index order
-        _direct_sums(cands, n, params.h2, xtx, xtwx, rhs, rows[1, :p])
-    # Step 2: M = (X'X)⁻¹ = inv'·inv with inv = L⁻¹; singular when badly conditioned.
-    if not _cholesky(xtx, low):
-        return params.q_default, SINGULAR
-    _invert_lower(low, inv)
-    if reciprocal_condition(xtx, low, inv) < params.rcond:
+    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    _fill_symmetric(xtx, total, 0)
+    _fill_symmetric(xtwx, total, 15)
+    # Step 2: M = (X'X)⁻¹; singular when badly conditioned.
+    if not _factor(xtx, low, inv, params):
         return params.q_default, SINGULAR
     # Step 3: the independent variable hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
-    if params.use_ivh:
-        if n == N_INPUTS:  # DIFFERS: the neighbours walked bin by bin
-            inside = _inside_hull(cands, bins, z, a, z[3], params, inv)
-        else:  # DIFFERS: every candidate, in index order
-            inside = _inside_hull_low(cands, z, n, inv, rows[1, :p])
-        if not inside:
-            return params.q_default, OUTSIDE_HULL
-    # Step 4: weighted least squares of q on X, by Cholesky of X'WX; prediction x̃'β.
+    if params.use_ivh and not _inside_hull(cands, bins, state, a, xa, params, inv):
+        return params.q_default, OUTSIDE_HULL
+    # Steps 4 and 5: the weighted fit and the Q bounds.
+    z = (state[0], state[1], state[2], xa)
+    return _fit(xtwx, total[30:35], z, N_INPUTS, low, mats[4, 0], params, bounds)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _factor(xtx, low, inv, params):
+    """Algorithm 1, step 2, for every value model: X'X = LL' by Cholesky and inv = L⁻¹, so
+    M = (X'X)⁻¹ = inv'·inv; False (singular) when Cholesky fails or the reciprocal condition
+    number is below rcond."""
+    if not _cholesky(xtx, low):
+        return False
+    _invert_lower(low, inv)
+    return reciprocal_condition(xtx, low, inv) >= params.rcond
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fit(xtwx, rhs, z, n, low, beta, params, bounds):
+    """Algorithm 1, steps 4 and 5, for every value model: β by Cholesky of X'WX, the prediction
+    x̃'β at the first n coordinates of z, then the Q bounds: (q, reason)."""
+    # Step 4: weighted least squares of q on X; prediction x̃'β.
     if not _cholesky(xtwx, low):
         return params.q_default, SINGULAR
-    beta = _solve_cholesky(low, rhs, mats[4, 0])
+    beta = _solve_cholesky(low, rhs, beta)
     q = beta[n]
     for r in range(n):
         q += beta[r] * z[r]
@@ -481,17 +473,15 @@ def _holds(made, model, state):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _scratch():
-    """`algorithm1`'s scratch space for four inputs: five P×P matrices, two rows of bin sums,
-    and the empty bins that the low-input predictions pass (`_scratch_low`)."""
+    """`_lwr`'s scratch space: five P×P matrices and two rows of bin sums."""
     return _scratch_low(P)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _scratch_low(p):
-    """`algorithm1`'s scratch space for p = n + 1 regression parameters."""
-    bins = Bins(np.empty((0, NS)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
-                np.empty(0, dtype=np.int64), 0)  # fmt: skip
-    return np.empty((5, p, p)), np.empty((2, NS)), bins
+    """Algorithm 1's scratch space for p = n + 1 regression parameters: five p×p matrices and
+    two rows of NS sums."""
+    return np.empty((5, p, p)), np.empty((2, NS))
 
 
 @njit(cache=True, error_model="numpy")
@@ -893,15 +883,29 @@ NOTHING_MADE = (np.empty(0), np.empty(0, dtype=np.int64))  # no lookahead to reu
 
 @njit(cache=True, error_model="numpy")
 def predict_low(model, z, n_in, work):
-    """Algorithm 1 (`algorithm1`) at the first n_in coordinates of z = (z0, z1, z2): two inputs
-    for afterstates, (d, w, 0), three for directions, (d, w, θ′); the points are stored as
-    (z, 0). Returns (q, reason, candidates); every candidate is a neighbour (the index tests
-    the exact distance over z), with weight exp(−‖·‖²/h²)."""
+    """Algorithm 1 at the first n_in coordinates of z = (z0, z1, z2): two inputs for
+    afterstates, (d, w, 0), three for directions, (d, w, θ′); the points are stored as (z, 0).
+    Returns (q, reason, candidates); every candidate is a neighbour (the index tests the exact
+    distance over z), with weight exp(−‖·‖²/h²). Steps 1 and 3 are its own (the sums point by
+    point, the hull over every candidate); steps 2, 4 and 5 are `_lwr`'s (`_factor`, `_fit`)."""
     store, index, params = model
+    p = n_in + 1
+    mats, rows = work
     cands = state_candidates(store, index, z, params.radius2)
-    bounds = q_bounds(store, params)
-    q, reason = algorithm1(cands, work[2], (z[0], z[1], z[2], 0.0), n_in, -1, params, bounds,
-                           work)  # fmt: skip
+    # Step 1: fewer than k neighbours.
+    if cands.ids.shape[0] < params.min_points:
+        return params.q_default, TOO_FEW, cands
+    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    rhs, row = rows[0, :p], rows[1, :p]
+    _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row)
+    # Step 2: M = (X'X)⁻¹; singular when badly conditioned.
+    if not _factor(xtx, low, inv, params):
+        return params.q_default, SINGULAR, cands
+    # Step 3: the hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
+    if params.use_ivh and not _inside_hull_low(cands, z, n_in, inv, row):
+        return params.q_default, OUTSIDE_HULL, cands
+    # Steps 4 and 5: the weighted fit and the Q bounds.
+    q, reason = _fit(xtwx, rhs, z, n_in, low, mats[4, 0], params, q_bounds(store, params))
     return q, reason, cands
 
 
@@ -1708,8 +1712,8 @@ def _fill_symmetric(a, t, o):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _cholesky(a, low):
-    """Lower Cholesky factor of the symmetric matrix a (P×P, or 3×3 for afterstates) into low;
-    False if not positive definite."""
+    """Lower Cholesky factor of the symmetric matrix a (p×p: 5 for Q over (s, a), 4 for
+    directions, 3 for afterstates) into low; False if not positive definite."""
     for i in range(a.shape[0]):
         for j in range(i + 1):
             s = a[i, j]
