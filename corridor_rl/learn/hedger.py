@@ -5,11 +5,11 @@ Smart and Kaelbling, "Practical reinforcement learning in continuous spaces" (IC
 is Boyan and Moore's "Generalization in reinforcement learning: safely approximating the value
 function" (NIPS 1994). docs/design.md §3 states the rules.
 
-Algorithm 1 is `kernels._lwr` (and `kernels.predict_low` for two or three inputs) and Algorithm 2
-is `kernels.learn` (and its twins for the other value models), each written step by step with the spec's numbers; they run compiled
-because they run 13 times per training step. This class owns the training set, the index and
-the settings, hands them to the kernels as one `kernels.Model` bundle, and makes room before a
-kernel appends points; what it learns over, and how it acts on it, is its value model
+Algorithm 1 is `kernels._lwr` (and `kernels.predict_low` for two or three inputs) and
+Algorithm 2 is `kernels.learn` (and its twins for the other value models), each written step by
+step with the spec's numbers; they run compiled because they run 13 times per training step.
+This class owns the training set, the index and the settings, hands them to the kernels as one
+`kernels.Model` bundle, and makes room before a kernel appends points; what it learns over, and how it acts on it, is its value model
 (`learn.values`), chosen once when it is built.
 """
 
