@@ -9,8 +9,8 @@ Algorithm 1 is `kernels._lwr` (and `kernels.predict_low` for two or three inputs
 Algorithm 2 is `kernels.learn` (and its twins for the other value models), each written step by
 step with the spec's numbers; they run compiled because they run 13 times per training step.
 This class owns the training set, the index and the settings, hands them to the kernels as one
-`kernels.Model` bundle, and makes room before a kernel appends points; what it learns over, and how it acts on it, is its value model
-(`learn.values`), chosen once when it is built.
+`kernels.Model` bundle, and makes room before a kernel appends points; what it learns over, and
+how it acts on it, is its value model (`learn.values`), chosen once when it is built.
 """
 
 from __future__ import annotations
