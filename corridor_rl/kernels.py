@@ -1749,3 +1749,43 @@ def reciprocal_condition(a, low, inv):
         norm_a = max(norm_a, col_a)
         norm_inv = max(norm_inv, col_inv)
     return 1.0 / (norm_a * norm_inv)
+
+
+# == The value ladder's backups (docs/design.md §7) ===============================================
+# Rung 2 of the ladder for the kinds beyond Q over (s, a) (whose sweep is `backups`, above): one
+# sweep of fitted iteration over a run's stored transitions, every target from the current set,
+# nothing counted. Each is the kind's own greedy value at s' (or, over afterstates, at s itself).
+
+
+@njit(cache=True, error_model="numpy")
+def backups_u(model, states, rewards, terminal, gamma):
+    """Real actions: r_i + γ·max_u Q̂(s'_i, u) by the maximiser (§6.1), or r_i at a terminal."""
+    out = np.empty(states.shape[0])
+    for i in range(states.shape[0]):
+        out[i] = rewards[i]
+        if not terminal[i]:
+            s = (states[i, 0], states[i, 1], states[i, 2])
+            out[i] += gamma * maximise(model, s).q
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def backups_directions(model, states, rewards, terminal, gamma, n_actions):
+    """Directions of motion: r_i + γ·max over the actions at s'_i of Q̂(d, w, θ′), or r_i."""
+    out = np.empty(states.shape[0])
+    for i in range(states.shape[0]):
+        out[i] = rewards[i]
+        if not terminal[i]:
+            s = (states[i, 0], states[i, 1], states[i, 2])
+            out[i] += gamma * predict_directions(model, s, n_actions)[0].max()
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def backups_v(model, poses, task):
+    """Afterstates: max_a [r(s_i, a) + γ·V̂(p'(s_i, a))] at each pose, Algorithm 2's target."""
+    out = np.empty(poses.shape[0])
+    reasons = np.empty(task.geometry.n_actions, dtype=np.int64)
+    for i in range(poses.shape[0]):
+        out[i] = lookahead(model, (poses[i, 0], poses[i, 1], poses[i, 2]), task, reasons).max()
+    return out

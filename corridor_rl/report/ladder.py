@@ -1,18 +1,22 @@
 """The value ladder (docs/design.md §7): where a learner's steps are lost, with the data fixed.
 
-A run's training set holds one point x_i = (s_i, a_i) per training transition. Each rung is a
-Q-function over those very points, evaluated by the learner's own evaluation (the same start
-headings, noise draws and bump avoidance, from the run's own seed streams):
+A run's training set holds one point per training transition. Each rung is a value function over
+those very points, evaluated by the learner's own evaluation (the same start headings, noise
+draws and bump avoidance, from the run's own seed streams):
 
-- Rung 0, no approximator: the greedy policy on Q*_ideal itself (a planner);
-- Rung 1, the approximator's limit: the stored points, their values replaced by Q*_ideal;
-- Rung 2, batch backups: fitted Q iteration over the stored transitions;
+- Rung 0, no approximator: the planner on Q*_ideal itself (with real actions, the maximiser over
+  u of §6.1 on Q*_ideal);
+- Rung 1, the approximator's limit: the stored points, their values replaced by the exact ones
+  (Q*_ideal, or V*_ideal over afterstates), predicted and chosen by the kind's own rules;
+- Rung 2, batch backups: fitted Q iteration over the stored transitions (fitted V iteration with
+  the known moves over afterstates);
 - Rung 3, the learner: the values Algorithm 2 learned online.
 
-Q*_ideal(s, a) = r if the move ends the episode, else γ·G·γ^(m−1), m = max(1, ℓ(p')/v) in
-fractional steps, ℓ(p') the shortest collision-free distance from the pose after the move to the
-reward area. Each rung reports its final steps, the median ratio of its values to Q*_ideal at the
-stored points, and how often its greedy action is one of Rung 0's along its evaluation paths.
+report/ideal.py holds the exact values, report/ladder_kinds.py what differs by HEDGER kind. Each
+rung reports its final steps, the median ratio of its values to the exact ones at the stored
+points, how often its greedy choice agrees with Rung 0's along its evaluation paths (discrete:
+one of Rung 0's best actions; real u: within half a lattice step, π/n, of Rung 0's turn) and the
+mean turn between the two choices.
 """
 
 from __future__ import annotations
@@ -24,15 +28,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from corridor_rl import kernels
 from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Agent
-from corridor_rl.learn.hedger import Hedger
+from corridor_rl.report import ladder_kinds as kinds
+from corridor_rl.report.ideal import TIE, IdealValue, turn_gap
+from corridor_rl.report.ladder_kinds import LadderError, kind_of
 from corridor_rl.run.experiment import Streams
 from corridor_rl.run.files import load_agent
 from corridor_rl.sim.actions import greedy_action
-from corridor_rl.sim.env import CorridorEnv, observe
-from corridor_rl.sim.obstacles import optimum
+from corridor_rl.sim.env import CorridorEnv
 
 RUNGS = ("planner", "exact values", "fitted Q iteration", "learned")
 LADDER_FILE = "ladder.csv"
@@ -44,6 +48,7 @@ LADDER_COLUMNS = (
     "success",
     "value_ratio",
     "agreement",
+    "turn_error",
     "sweeps",
     "converged",
 )
@@ -52,97 +57,68 @@ FQI_SWEEPS = 100  # ... or after this many sweeps
 EPISODES = 30  # evaluation episodes per rung
 
 
-# -- Q*_ideal --------------------------------------------------------------------------------
-def pose_of(obs, geometry) -> tuple[float, float, float]:
-    """The pose (x, y, heading) that an observation (d, w, θ) was made at: observe inverted."""
-    d, w, theta = (float(v) for v in obs[:3])
-    y = geometry.length * (1.0 - d)
-    x = geometry.width * w
-    bearing = math.atan2(geometry.length - y, geometry.width / 2.0 - x)
-    return x, y, (bearing + math.pi - kernels.TWO_PI * theta) % kernels.TWO_PI
-
-
-class IdealValue:
-    """Q*_ideal over the corridor of one environment, for its goal reward and a discount γ."""
-
-    def __init__(self, env: CorridorEnv, gamma: float):
-        self.geometry, self.goal_reward, self.gamma = env.geometry, env.goal_reward, gamma
-        self.continuous = env.continuous
-
-    def distance(self, x: float, y: float) -> float:
-        """ℓ: the shortest collision-free distance from (x, y) to the reward area."""
-        g = self.geometry
-        if len(g.obstacles) == 0:
-            return g.goal_y - y
-        return optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, x, y).length
-
-    def after(self, pose, action) -> float:
-        """Q*_ideal of taking `action` (an index, or u with real actions) at `pose`."""
-        g = self.geometry
-        step = kernels.move_u if self.continuous else kernels.move
-        x, y, _, bumped = step(pose[0], pose[1], pose[2], action, g)
-        if not bumped and y >= g.goal_y:
-            return self.goal_reward
-        m = max(1.0, self.distance(x, y) / g.speed)
-        return self.gamma * self.goal_reward * self.gamma ** (m - 1.0)
-
-    def of_actions(self, pose) -> np.ndarray:
-        return np.array([self.after(pose, a) for a in range(self.geometry.n_actions)])
-
-    def at_points(self, points: np.ndarray) -> np.ndarray:
-        """Q*_ideal at stored points x = (d, w, θ, a)."""
-        n = self.geometry.n_actions
-        out = np.empty(len(points))
-        for i, x in enumerate(points):
-            pose = pose_of(x, self.geometry)
-            action = 2.0 * x[3] - 1.0 if self.continuous else int(round(x[3] * n)) - 1
-            out[i] = self.after(pose, action)
-        return out
-
-
 class Planner(Agent):
-    """Rung 0: greedy on Q*_ideal itself, ties broken uniformly (discrete actions)."""
+    """Rung 0: greedy on Q*_ideal itself; discrete ties broken uniformly, real u by the
+    maximiser (no draw)."""
 
     def __init__(self, ideal: IdealValue):
         super().__init__()
         self.ideal = ideal
 
     def greedy(self, obs, pose, geometry, rng):
+        if self.ideal.continuous:
+            return self.ideal.best_u(pose)[0]
         return greedy_action(self.ideal.of_actions(pose), rng)
 
 
 # -- the rungs ---------------------------------------------------------------------------------
 @dataclass
 class Rung:
+    number: int
     name: str
     steps: list[int]
     success: float
     value_ratio: float
     agreement: float
+    turn_error: float  # degrees, mean over the greedy choices
     sweeps: int = 0
     converged: bool = True
 
 
 class Watched(Agent):
-    """An agent whose every greedy choice is checked against Rung 0's (one of the actions
-    with the largest Q*_ideal), through the agents' own Python evaluation loop."""
+    """An agent whose every greedy choice is checked against Rung 0's, through the agents' own
+    Python evaluation loop. Discrete: it agrees when it is one of the actions with the largest
+    Q*_ideal; real u: when its turn is within π/n (half a lattice step) of Rung 0's u. `gap` adds
+    up the turn between the two (to the nearest of Rung 0's best actions), in radians."""
 
     def __init__(self, inner, ideal: IdealValue):
         super().__init__()
         self.inner, self.ideal = inner, ideal
         self.agree = self.asked = 0
+        self.gap = 0.0
 
     def greedy(self, obs, pose, geometry, rng):
         action = self.inner.greedy(obs, pose, geometry, rng)
-        q = self.ideal.of_actions(pose)
-        self.agree += bool(q[action] >= q.max() - 1e-12)
+        n = geometry.n_actions
+        if self.ideal.continuous:
+            gap = turn_gap(math.pi * action, math.pi * self.ideal.best_u(pose)[0])
+            agrees = gap <= math.pi / n
+        else:
+            q = self.ideal.of_actions(pose)
+            best = np.flatnonzero(q >= q.max() - TIE)
+            agrees = bool(q[action] >= q.max() - TIE)
+            step = 2.0 * math.pi / n
+            gap = min(turn_gap((action + 1) * step, (b + 1) * step) for b in best)
+        self.agree += bool(agrees)
+        self.gap += gap
         self.asked += 1
         return action
 
 
-def evaluate(agent, cfg, episodes: int, ideal: IdealValue) -> tuple[list[int], float, float]:
+def evaluate(agent, cfg, episodes: int, ideal: IdealValue):
     """The learner's evaluation from the run's own evaluation streams (start headings, noise
-    draws): (steps per episode, share reaching the goal, agreement with Rung 0)."""
+    draws): (steps per episode, share reaching the goal, agreement with Rung 0, mean turn off
+    Rung 0's choice in degrees)."""
     streams = Streams.from_seed(cfg.seed)
     env = CorridorEnv.from_config(cfg.env)
     env.reset(seed=streams.eval_env_seed)
@@ -151,40 +127,25 @@ def evaluate(agent, cfg, episodes: int, ideal: IdealValue) -> tuple[list[int], f
         Agent.eval_episode(watched, env, cfg.eval.noise, streams.evaluation, False)
         for _ in range(episodes)
     ]
-    agreement = watched.agree / max(watched.asked, 1)
-    return [r.steps for r in runs], float(np.mean([r.success for r in runs])), agreement
+    asked = max(watched.asked, 1)
+    steps, success = [r.steps for r in runs], float(np.mean([r.success for r in runs]))
+    return steps, success, watched.agree / asked, math.degrees(watched.gap / asked)
 
 
-def with_values(agent: Hedger, values: np.ndarray) -> Hedger:
+def with_values(agent, values: np.ndarray):
     """The same learner (points, index, reward range) with other values at its points."""
     agent.store.values[: agent.n] = values
     return agent
 
 
-def next_states(agent: Hedger, ideal: IdealValue) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(s', reward, terminal) of every stored transition, re-run through the simulator: moves
-    are deterministic, so the stored (s, a) fixes what followed."""
-    g, n = ideal.geometry, ideal.geometry.n_actions
-    states = np.empty((agent.n, 3))
-    rewards, terminal = np.zeros(agent.n), np.zeros(agent.n, dtype=bool)
-    for i, x in enumerate(agent.points):
-        px, py, heading = pose_of(x, g)
-        action = int(round(x[3] * n)) - 1
-        nx, ny, nh, bumped = kernels.move(px, py, heading, action, g)
-        states[i] = observe(nx, ny, nh, g)
-        if not bumped and ny >= g.goal_y:
-            rewards[i], terminal[i] = ideal.goal_reward, True
-    return states, rewards, terminal
-
-
-def fitted_q_iteration(agent: Hedger, ideal: IdealValue, gamma: float) -> tuple[int, bool]:
-    """Rung 2: every value at once becomes r + γ·max_a' Q̂(s', a') (r at a terminal), until no
-    value moves by more than FQI_TOL or FQI_SWEEPS sweeps; returns (sweeps, converged)."""
-    states, rewards, terminal = next_states(agent, ideal)
+def fitted_iteration(agent, kind, ideal: IdealValue, task, gamma: float, run_dir=None):
+    """Rung 2: every value at once becomes its kind's backup (r + γ·max_a' Q̂(s', a'), or r at a
+    terminal; over afterstates max_a [r + γ·V̂(p')]), until no value moves by more than
+    FQI_TOL or FQI_SWEEPS sweeps; returns (sweeps, converged)."""
+    data = kind.transitions(agent, ideal, run_dir)
     for sweep in range(1, FQI_SWEEPS + 1):
-        with held():
-            targets = kernels.backups(agent.model, states, rewards, terminal, float(gamma))
-        change = float(np.max(np.abs(targets - agent.values)))
+        targets = kind.backups(agent, data, gamma, task)
+        change = float(np.max(np.abs(targets - agent.values), initial=0.0))
         with_values(agent, targets)
         if change < FQI_TOL:
             return sweep, True
@@ -192,26 +153,34 @@ def fitted_q_iteration(agent: Hedger, ideal: IdealValue, gamma: float) -> tuple[
 
 
 def ladder(run_dir: Path, cfg, episodes: int = EPISODES, fqi: bool = True) -> list[Rung]:
-    """Rungs 0-3 of one completed HEDGER run with discrete actions."""
+    """Rungs 0-3 (2 only with `fqi`) of one completed HEDGER run, of any kind the ladder knows
+    (ladder_kinds.refusal says which it does not)."""
+    reason = kinds.refusal(cfg)
+    if reason is not None:
+        raise LadderError(f"{run_dir}: {reason}")
     env = CorridorEnv.from_config(cfg.env)
+    task = env.task  # passed to the kinds' lookahead explicitly
     ideal = IdealValue(env, cfg.agent.gamma)
     learned = load_agent(run_dir, cfg)
-    exact = ideal.at_points(learned.points)
+    kind = kind_of(learned)
+    exact = kind.exact(ideal, learned.points)
     learned_values = learned.values.copy()
 
-    def rung(name, agent, values, **extra) -> Rung:
+    def rung(number, agent, values, **extra) -> Rung:
         with held():
-            steps, success, agreement = evaluate(agent, cfg, episodes, ideal)
-        ratio = float(np.median(values / exact)) if values is not None else 1.0
-        return Rung(name, steps, success, ratio, agreement, **extra)
+            steps, success, agreement, gap = evaluate(agent, cfg, episodes, ideal)
+        ratio = float(np.median(values / exact)) if values is not None and len(exact) else 1.0
+        names = (*RUNGS[:2], kind.fitted, RUNGS[3])
+        return Rung(number, names[number], steps, success, ratio, agreement, gap, **extra)
 
-    rungs = [rung(RUNGS[0], Planner(ideal), None)]
-    rungs.append(rung(RUNGS[1], with_values(load_agent(run_dir, cfg), exact), exact))
+    rungs = [rung(0, Planner(ideal), None)]
+    rungs.append(rung(1, kind.greedy(with_values(load_agent(run_dir, cfg), exact), task), exact))
     if fqi:
         batch = load_agent(run_dir, cfg)
-        sweeps, converged = fitted_q_iteration(batch, ideal, cfg.agent.gamma)
-        rungs.append(rung(RUNGS[2], batch, batch.values.copy(), sweeps=sweeps, converged=converged))
-    rungs.append(rung(RUNGS[3], learned, learned_values))
+        sweeps, converged = fitted_iteration(batch, kind, ideal, task, cfg.agent.gamma, run_dir)
+        fitted = batch.values.copy()
+        rungs.append(rung(2, kind.greedy(batch, task), fitted, sweeps=sweeps, converged=converged))
+    rungs.append(rung(3, kind.greedy(learned, task), learned_values))
     return rungs
 
 
@@ -222,13 +191,14 @@ def table(rungs: list[Rung], optimal_steps: float) -> pd.DataFrame:
         final = float(np.mean(rung.steps))
         rows.append(
             (
-                RUNGS.index(rung.name),
+                rung.number,
                 rung.name,
                 final,
                 final / optimal_steps,
                 rung.success,
                 rung.value_ratio,
                 rung.agreement,
+                rung.turn_error,
                 rung.sweeps,
                 int(rung.converged),
             )
@@ -242,7 +212,8 @@ def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool =
     path = Path(run.path) / LADDER_FILE
     if path.is_file() and not fresh:
         kept = pd.read_csv(path)
-        if not fqi or 2 in set(kept["rung"]):  # asked for fitted Q iteration: it must be there
+        current = list(kept.columns) == list(LADDER_COLUMNS)  # else made by an older ladder
+        if current and (not fqi or 2 in set(kept["rung"])):  # asked for Rung 2: it must be there
             return kept
     frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
     tmp = path.with_suffix(".csv.tmp")
@@ -252,14 +223,15 @@ def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool =
 
 
 def can_climb(run) -> bool:
-    """The ladder stands on HEDGER's training set with discrete actions."""
-    return run.config.agent.name == "hedger" and run.config.env.actions == "discrete"
+    """The ladder stands on HEDGER's training set, of a kind it has rungs for."""
+    return kinds.refusal(run.config) is None
 
 
 def summarize_ladder(groups, frames: dict) -> pd.DataFrame:
     """Per group and rung, over seeds: the median and mean ratio to the optimum with the mean's
-    95% bootstrap interval, the median value/Q*_ideal and agreement with Rung 0, and how many
-    seeds' fitted Q iteration converged. `frames`: {run path: its ladder table}."""
+    95% bootstrap interval, the medians of value / exact value, of agreement with Rung 0 and of
+    the turn off Rung 0's choice, and how many seeds' Rung 2 converged. `frames`: {run path:
+    its ladder table}."""
     from corridor_rl.report.analysis import bootstrap_ci
 
     rows = []
@@ -283,6 +255,7 @@ def summarize_ladder(groups, frames: dict) -> pd.DataFrame:
                     "mean_high": float(high),
                     "value_ratio": float(part["value_ratio"].median()),
                     "agreement": float(part["agreement"].median()),
+                    "turn_error": float(part["turn_error"].median()),
                     "converged": int(part["converged"].sum()),
                 }
             )
@@ -293,8 +266,9 @@ def markdown_ladder(summary: pd.DataFrame) -> str:
     """The ladder summary as a Markdown table."""
     lines = [
         "| group | rung | seeds | median × optimum | mean × optimum [95% CI] "
-        "| median value / Q*_ideal | agreement with Rung 0 | FQI converged |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "| median value / exact | agreement with Rung 0 | turn off Rung 0 (°) "
+        "| Rung 2 converged |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in summary.to_dict("records"):
         converged = f"{row['converged']} of {row['seeds']}" if row["rung"] == 2 else ""
@@ -302,6 +276,6 @@ def markdown_ladder(summary: pd.DataFrame) -> str:
             f"| {row['group']} | {row['rung']}: {row['name']} | {row['seeds']} "
             f"| {row['median_ratio']:.2f} | {row['mean_ratio']:.2f} [{row['mean_low']:.2f}, "
             f"{row['mean_high']:.2f}] | {row['value_ratio']:.3g} | {row['agreement']:.0%} "
-            f"| {converged} |"
+            f"| {row['turn_error']:.1f} | {converged} |"
         )
     return "\n".join(lines)
