@@ -15,6 +15,8 @@ from corridor_rl import kernels
 from corridor_rl.learn.config import HedgerConfig
 from corridor_rl.learn.hedger import Hedger
 from corridor_rl.report import ladder as ld
+from corridor_rl.report import ladder_kinds as kinds
+from corridor_rl.report.ideal import IdealValue, pose_of
 from corridor_rl.sim.env import CorridorEnv, observe
 from corridor_rl.sim.obstacles import optimum
 
@@ -22,8 +24,8 @@ G, GAMMA = 10.0, 0.99
 UP = math.pi / 2
 
 
-def ideal(**env) -> ld.IdealValue:
-    return ld.IdealValue(CorridorEnv(**env), GAMMA)
+def ideal(**env) -> IdealValue:
+    return IdealValue(CorridorEnv(**env), GAMMA)
 
 
 def test_the_observation_inverts_to_its_pose():
@@ -31,7 +33,7 @@ def test_the_observation_inverts_to_its_pose():
     rng = np.random.default_rng(0)
     for x, y, h in zip(rng.uniform(10, 290, 200), rng.uniform(10, 790, 200),
                        rng.uniform(0, 2 * math.pi, 200), strict=True):  # fmt: skip
-        px, py, ph = ld.pose_of(observe(x, y, h, env.geometry), env.geometry)
+        px, py, ph = pose_of(observe(x, y, h, env.geometry), env.geometry)
         assert px == pytest.approx(x, abs=1e-9) and py == pytest.approx(y, abs=1e-9)
         assert math.cos(ph - h) == pytest.approx(1.0, abs=1e-12)
 
@@ -69,7 +71,7 @@ def test_values_at_points_are_those_of_their_poses():
         a = int(rng.integers(12))
         points.append([*observe(*pose, q.geometry), (a + 1) / 12])
         expected.append(q.after(pose, a))
-    assert np.allclose(q.at_points(np.array(points)), expected, rtol=1e-9)
+    assert np.allclose(kinds.ACTIONS.exact(q, np.array(points)), expected, rtol=1e-9)
 
 
 def near_goal_learner() -> Hedger:
@@ -86,7 +88,7 @@ def near_goal_learner() -> Hedger:
 
 def test_fitted_q_iteration_lands_on_the_terminal_rewards():
     h = near_goal_learner()
-    sweeps, converged = ld.fitted_q_iteration(h, ideal(), GAMMA)
+    sweeps, converged = ld.fitted_iteration(h, kinds.ACTIONS, ideal(), CorridorEnv().task, GAMMA)
     assert (sweeps, converged) == (2, True)
     assert np.all(h.values == G)
 
@@ -119,7 +121,8 @@ def test_ladder_command_writes_each_runs_rungs(sweep):
         frame = pd.read_csv(sweep / str(seed) / ld.LADDER_FILE)
         assert list(frame["rung"]) == [0, 1, 2, 3]
         assert list(frame.columns) == list(ld.LADDER_COLUMNS)
-        assert frame.loc[0, "agreement"] == 1.0 and frame.loc[1, "value_ratio"] == 1.0
+        assert frame.loc[0, "agreement"] == 1.0 and frame.loc[0, "turn_error"] == 0.0
+        assert frame.loc[1, "value_ratio"] == 1.0
         assert np.allclose(frame["ratio"] * 71, frame["final_steps"])  # smoke: optimum 71
     summary = pd.read_csv(sweep / "ladder.csv")
     assert list(summary["seeds"]) == [2, 2, 2, 2]
