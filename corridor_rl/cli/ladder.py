@@ -1,9 +1,10 @@
 """`corridor-rl ladder DIR`: the value ladder (docs/design.md §7) of every HEDGER run under DIR.
 
-Each completed run with discrete actions gets its `ladder.csv` (Rungs 0-3: the planner on
-Q*_ideal, the stored points with exact values, fitted Q iteration, the learned values), made once
-and reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib,
-on every core.
+Each completed HEDGER run, of every kind (Q over (s, a), real actions, afterstates, directions;
+with or without obstacles), gets its `ladder.csv` (Rungs 0-3: the planner on Q*_ideal, the
+stored points with exact values, fitted Q or V iteration, the learned values), made once and
+reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib, on
+every core. A HEDGER run of a kind without rungs is skipped with a warning.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="corridor-rl ladder",
         label="ladder",
         description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (discrete actions), each evaluated like the learner.",
+        "DIR (every kind, with or without obstacles), each evaluated like the learner.",
     )
     parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="Rung 2 (fitted Q iteration, the slow rung) on the N lowest seeds of each group "
+        help="Rung 2 (fitted Q or V iteration, the slow rung) on the N lowest seeds of each group "
         "only (default: every seed; 0: none)",
     )
     parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
@@ -58,6 +59,10 @@ def ladder_command(argv: list[str]) -> int:
     for message in warnings + more:
         print(f"corridor-rl: warning: {message}", file=sys.stderr)
     climbing = [r for r in runs if ld.can_climb(r)]
+    for run in runs:
+        why = ld.kinds.refusal(run.config)
+        if run.config.agent.name == "hedger" and why is not None:
+            print(f"corridor-rl: warning: {run.path}: skipped ({why})", file=sys.stderr)
     fqi_runs = set()
     for group in groups:
         seeds = [r for r in group.runs if ld.can_climb(r)]
@@ -65,17 +70,21 @@ def ladder_command(argv: list[str]) -> int:
             r.path for r in seeds[: len(seeds) if args.fqi_seeds is None else args.fqi_seeds]
         }
     if not climbing:
-        return fail(f"{args.dir}: no completed HEDGER run with discrete actions to climb")
+        return fail(f"{args.dir}: no completed HEDGER run the ladder can climb")
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
     work = Parallel(n_jobs=args.jobs, return_as="generator")(
         delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
         for r in climbing
     )
     frames = {}
-    for run, frame in zip(climbing, work, strict=True):
-        frames[run.path] = frame
-        bar.update()
-    bar.close()
+    try:
+        for run, frame in zip(climbing, work, strict=True):
+            frames[run.path] = frame
+            bar.update()
+    except ld.LadderError as ex:
+        return fail(str(ex))
+    finally:
+        bar.close()
     summary = ld.summarize_ladder(groups, frames)
     out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None
     try:

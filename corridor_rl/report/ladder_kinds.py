@@ -137,7 +137,10 @@ class Afterstates(Kind):
         """The pose of every stored point: its position, and a heading on its episode's lattice
         (all the lookahead needs: the n moves from any heading of the lattice are the same)."""
         ends = episode_ends(Path(run_dir), agent.n)
-        return lattice_poses(agent.points, ends, ideal.geometry)
+        try:
+            return lattice_poses(agent.points, ends, ideal.geometry)
+        except LadderError as ex:
+            raise LadderError(f"{run_dir}: Rung 2 needs the points' headings: {ex}") from None
 
     def backups(self, agent, data, gamma, task):
         with held():
