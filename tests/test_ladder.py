@@ -88,7 +88,8 @@ def near_goal_learner() -> Hedger:
 
 def test_fitted_q_iteration_lands_on_the_terminal_rewards():
     h = near_goal_learner()
-    sweeps, converged = ld.fitted_iteration(h, kinds.ACTIONS, ideal(), CorridorEnv().task, GAMMA)
+    data = kinds.ACTIONS.transitions(h, ideal(), None)
+    sweeps, converged = ld.fitted_iteration(h, kinds.ACTIONS, data, CorridorEnv().task, GAMMA)
     assert (sweeps, converged) == (2, True)
     assert np.all(h.values == G)
 

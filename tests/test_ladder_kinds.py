@@ -8,6 +8,7 @@ headings the episodes really had, fitted V iteration on a set whose answer is kn
 from __future__ import annotations
 
 import math
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -207,9 +208,8 @@ def test_fitted_v_iteration_lands_on_the_goal_reward(tmp_path):
         for px in (x, x + 10.0):
             h.add([*observe(px, y, 0.0, env.geometry)[:2], 0.0, 0.0], 0.0)
     pd.DataFrame({"training_points": np.arange(2, 41, 2)}).to_csv(tmp_path / "train.csv")
-    sweeps, converged = ld.fitted_iteration(
-        h, kinds.AFTERSTATES, ideal(), env.task, GAMMA, tmp_path
-    )
+    data = kinds.AFTERSTATES.transitions(h, ideal(), tmp_path)
+    sweeps, converged = ld.fitted_iteration(h, kinds.AFTERSTATES, data, env.task, GAMMA)
     assert (sweeps, converged) == (2, True)
     assert np.all(h.values == G)
 
@@ -290,3 +290,15 @@ def test_every_kind_climbs_every_rung(kinds_sweep, kind):
         assert frame["final_steps"].between(1, 150).all()
         assert frame.loc[0, "ratio"] < 1.2  # the planner: the optimum, the lattice and the noise
     assert proc.stdout.count("| 2: ") == 3
+
+
+def test_an_afterstate_set_without_its_rounds_is_refused_in_one_line(kinds_sweep, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(kinds_sweep / "afterstate" / "0", run)
+    train = pd.read_csv(run / "train.csv")
+    train["training_points"] -= 1  # no longer the agent file's points
+    train.to_csv(run / "train.csv", index=False)
+    proc = run_cli("ladder", str(run), "--episodes", "1", "--jobs", "1", "--fresh", check=False)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "train.csv: training_points end at" in lines[0]

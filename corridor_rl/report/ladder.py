@@ -138,11 +138,11 @@ def with_values(agent, values: np.ndarray):
     return agent
 
 
-def fitted_iteration(agent, kind, ideal: IdealValue, task, gamma: float, run_dir=None):
+def fitted_iteration(agent, kind, data, task, gamma: float):
     """Rung 2: every value at once becomes its kind's backup (r + γ·max_a' Q̂(s', a'), or r at a
-    terminal; over afterstates max_a [r + γ·V̂(p')]), until no value moves by more than
-    FQI_TOL or FQI_SWEEPS sweeps; returns (sweeps, converged)."""
-    data = kind.transitions(agent, ideal, run_dir)
+    terminal; over afterstates max_a [r + γ·V̂(p')]) over the stored transitions `data`
+    (`kind.transitions`), until no value moves by more than FQI_TOL or FQI_SWEEPS sweeps;
+    returns (sweeps, converged)."""
     for sweep in range(1, FQI_SWEEPS + 1):
         targets = kind.backups(agent, data, gamma, task)
         change = float(np.max(np.abs(targets - agent.values), initial=0.0))
@@ -165,6 +165,7 @@ def ladder(run_dir: Path, cfg, episodes: int = EPISODES, fqi: bool = True) -> li
     kind = kind_of(learned)
     exact = kind.exact(ideal, learned.points)
     learned_values = learned.values.copy()
+    data = kind.transitions(learned, ideal, run_dir) if fqi else None  # a bad set fails first
 
     def rung(number, agent, values, **extra) -> Rung:
         with held():
@@ -177,7 +178,7 @@ def ladder(run_dir: Path, cfg, episodes: int = EPISODES, fqi: bool = True) -> li
     rungs.append(rung(1, kind.greedy(with_values(load_agent(run_dir, cfg), exact), task), exact))
     if fqi:
         batch = load_agent(run_dir, cfg)
-        sweeps, converged = fitted_iteration(batch, kind, ideal, task, cfg.agent.gamma, run_dir)
+        sweeps, converged = fitted_iteration(batch, kind, data, task, cfg.agent.gamma)
         fitted = batch.values.copy()
         rungs.append(rung(2, kind.greedy(batch, task), fitted, sweeps=sweeps, converged=converged))
     rungs.append(rung(3, kind.greedy(learned, task), learned_values))
