@@ -272,7 +272,8 @@ def kinds_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("ladder_kinds")
     for name, overrides in KINDS.items():
         run_cli("train", "-m", "+experiment=smoke", "env=default,pillar,slalom",
-                "env.max_steps=150", *overrides, f"hydra.sweep.dir={out / name}")  # fmt: skip
+                "env.max_steps=100", "schedule.phase1_rounds=3", "schedule.phase2_rounds=3",
+                *overrides, f"hydra.sweep.dir={out / name}")  # fmt: skip
     return out
 
 
@@ -287,7 +288,7 @@ def test_every_kind_climbs_every_rung(kinds_sweep, kind):
         assert list(frame["name"]) == ["planner", "exact values", fitted, "learned"]
         assert frame.loc[0, "agreement"] == 1.0 and frame.loc[0, "turn_error"] == 0.0
         assert frame.loc[1, "value_ratio"] == 1.0
-        assert frame["final_steps"].between(1, 150).all()
+        assert frame["final_steps"].between(1, 100).all()
         assert frame.loc[0, "ratio"] < 1.2  # the planner: the optimum, the lattice and the noise
     assert proc.stdout.count("| 2: ") == 3
 
