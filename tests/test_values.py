@@ -170,11 +170,16 @@ def test_every_declared_combination_passes_and_the_others_name_their_key():
         assert ex.value.key == key, str(ex.value)
 
 
-def test_ladder_of_a_kind_without_one_says_so_in_one_line(tmp_path):
+def test_ladder_of_a_kind_without_one_says_so_in_one_line(tmp_path, monkeypatch, capsys):
+    from corridor_rl.cli.ladder import ladder_command
+    from corridor_rl.learn.values import AfterstateV
+
     run = tmp_path / "best"
     run_cli("train", "+experiment=smoke", "agent.values=afterstate", f"hydra.run.dir={run}")
-    proc = run_cli("ladder", str(tmp_path), "--episodes", "1", check=False)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
+    monkeypatch.setattr(AfterstateV, "ladder", False)  # a kind that declares no ladder
+    code = ladder_command([str(tmp_path), "--episodes", "1"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and "V over afterstates" in lines[0] and "no ladder yet" in lines[0]
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in err

@@ -1,9 +1,10 @@
 """`corridor-rl ladder DIR`: the value ladder (docs/design.md §7) of every HEDGER run under DIR.
 
-Each completed run of a HEDGER value model the ladder climbs gets its `ladder.csv` (Rungs 0-3:
-the planner on Q*_ideal, the stored points with exact values, fitted Q iteration, the learned
-values), made once and reused; a kind it cannot climb yet is named in one line. The table
-over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib, on every core.
+Each completed HEDGER run, of every kind (Q over (s, a), real actions, afterstates, directions;
+with or without obstacles), gets its `ladder.csv` (Rungs 0-3: the planner on Q*_ideal, the
+stored points with exact values, fitted Q or V iteration, the learned values), made once and
+reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib, on
+every core. A HEDGER run of a kind without rungs is skipped with a warning.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="corridor-rl ladder",
         label="ladder",
         description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (of the value models that have one), each evaluated like the learner.",
+        "DIR (every kind, with or without obstacles), each evaluated like the learner.",
     )
     parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="Rung 2 (fitted Q iteration, the slow rung) on the N lowest seeds of each group "
+        help="Rung 2 (fitted Q or V iteration, the slow rung) on the N lowest seeds of each group "
         "only (default: every seed; 0: none)",
     )
     parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
@@ -77,10 +78,14 @@ def ladder_command(argv: list[str]) -> int:
         for r in climbing
     )
     frames = {}
-    for run, frame in zip(climbing, work, strict=True):
-        frames[run.path] = frame
-        bar.update()
-    bar.close()
+    try:
+        for run, frame in zip(climbing, work, strict=True):
+            frames[run.path] = frame
+            bar.update()
+    except ld.LadderError as ex:
+        return fail(str(ex))
+    finally:
+        bar.close()
     summary = ld.summarize_ladder(groups, frames)
     out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None
     try:

@@ -246,7 +246,7 @@ class RealQ(TurnQ):
     name = "Q over (s, u)"
     actions = "continuous"
     teachers = ("supplied",)
-    ladder = False
+    ladder = True
     marker = kernels.REAL
 
     def __init__(self, hedger, n_actions, task):
@@ -313,6 +313,7 @@ class AfterstateV(ValueModel):
 
     key = "afterstate"
     name = "V over afterstates"
+    ladder = True
     values = "afterstate"
     n_inputs = 2
     marker = kernels.AFTERSTATE
@@ -358,6 +359,7 @@ class DirectionQ(ValueModel):
 
     key = "direction"
     name = "Q over the direction of motion"
+    ladder = True
     action_input = "direction"
     n_inputs = 3
     marker = kernels.DIRECTION
