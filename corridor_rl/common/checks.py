@@ -1,15 +1,20 @@
 """One way to reject a bad setting: name the key, the value and what is allowed, in one line.
 
-`require` is for range checks in the configs' `__post_init__`; `config_error_from` turns Hydra's
-and OmegaConf's multi-line composition errors (unknown key, wrong type, missing preset, bad
-override syntax) into the same kind of one-line `ConfigError`.
+Each config dataclass declares its keys' constraints as data, a table of `Rule`s (type, range or
+choices, and the reason the refusal gives), which `check` applies in its `__post_init__`, as
+scikit-learn checks its `_parameter_constraints`. `require` is left for the checks that tie
+several keys together; `config_error_from` turns Hydra's and OmegaConf's multi-line composition
+errors (unknown key, wrong type, missing preset, bad override syntax) into the same kind of
+one-line `ConfigError`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from types import SimpleNamespace
+from typing import Any
 
 OVERRIDE_GRAMMAR = "https://hydra.cc/docs/advanced/override_grammar/basic/"
 TYPE_NAMES = {
@@ -39,12 +44,114 @@ def require(ok: bool, key: str, value, allowed: str) -> None:
         raise ConfigError(key, value, allowed)
 
 
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """One key's constraint. `low`/`high` are numbers or functions of the whole config (for a
+    bound set by another key, checked earlier in the table); `closed` says which ends belong to
+    the interval; `form` "list" takes a non-empty list of such values and "one_or_list" either
+    one value or such a list. The refusal's reason is `reason` (text, or a function of the
+    config), else said from the rule, with `note` after it in brackets."""
+
+    kind: str = "number"  # number (finite), int, str, bool, any
+    low: float | Callable[[Any], float] | None = None
+    high: float | Callable[[Any], float] | None = None
+    closed: str = "both"  # both, left, right, neither
+    choices: tuple = ()
+    null: bool = False  # None is allowed too
+    form: str = "one"  # one, list, one_or_list
+    test: Callable[[Any], bool] | None = None  # a further test of the value as given
+    reason: str | Callable[[Any], str] | None = None
+    note: str = ""
+
+    def allows(self, value, config) -> bool:
+        if self.null and value is None:
+            return True
+        if self.form != "one" and is_list(value):
+            ok = len(value) > 0 and all(self.allows_one(v, config) for v in value)
+        else:
+            ok = self.form != "list" and self.allows_one(value, config)
+        return ok and (self.test is None or self.test(value))
+
+    def allows_one(self, value, config) -> bool:
+        if not KINDS[self.kind](value):
+            return False
+        if self.choices and value not in self.choices:
+            return False
+        low, high = bound(self.low, config), bound(self.high, config)
+        if low is not None and not (value >= low if self.low_closed else value > low):
+            return False
+        return high is None or (value <= high if self.high_closed else value < high)
+
+    @property
+    def low_closed(self) -> bool:
+        return self.closed in ("both", "left")
+
+    @property
+    def high_closed(self) -> bool:
+        return self.closed in ("both", "right")
+
+    def says(self, config, value=None) -> str:
+        """The reason for refusing `value`: a number that is not finite is told so first."""
+        infinite = self.kind == "number" and not is_number(value) and not is_list(value)
+        if self.reason is not None and not infinite:
+            return self.reason(config) if callable(self.reason) else self.reason
+        low, high = bound(self.low, config), bound(self.high, config)
+        if self.reason is not None:
+            low = high = None
+        kinds = {"int": "an integer", "str": "a string", "bool": "true or false"}
+        what = "a finite number" if infinite else kinds.get(self.kind, "")
+        if self.choices:
+            what = f"one of {', '.join(str(c) for c in self.choices)}"
+        elif low is not None and high is not None:
+            left, right = "[("[not self.low_closed], "])"[not self.high_closed]
+            what = f"{what} in {left}{low}, {high}{right}".strip()
+        elif low is not None:
+            what = f"{what} {'>=' if self.low_closed else '>'} {low}".strip()
+        elif high is not None:
+            what = f"{what} {'<=' if self.high_closed else '<'} {high}".strip()
+        what = what or "a finite number"
+        if self.form == "list":
+            what = f"a non-empty list, each {what}"
+        elif self.form == "one_or_list":
+            what = f"{what}, or a non-empty list of such values"
+        text = f"must be {'null or ' if self.null else ''}{what}"
+        return f"{text} ({self.note})" if self.note else text
+
+
+def check(config, rules: Mapping[str, Rule], prefix: str = "") -> None:
+    """Every key of `config` (a dataclass or a mapping) against its rule, in the table's order;
+    the first that fails raises its one-line ConfigError, `prefix` before the key."""
+    config = SimpleNamespace(**config) if isinstance(config, Mapping) else config
+    for key, rule in rules.items():
+        value = getattr(config, key)
+        if not rule.allows(value, config):
+            shown = list(value) if is_list(value) else value
+            raise ConfigError(prefix + key, shown, rule.says(config, value))
+
+
+def bound(value, config):
+    return value(config) if callable(value) else value
+
+
+def is_list(value) -> bool:
+    return isinstance(value, Sequence) and not isinstance(value, str)
+
+
 def is_number(value) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def is_int(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+KINDS = {
+    "number": is_number,
+    "int": is_int,
+    "str": lambda v: isinstance(v, str),
+    "bool": lambda v: isinstance(v, bool),
+    "any": lambda v: True,
+}
 
 
 def field_names(schema) -> list[str]:

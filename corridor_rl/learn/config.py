@@ -1,7 +1,8 @@
 """The config groups of the learners and teachers (`agent/`, `teacher/`): one dataclass each.
 
-Each agent kind's dataclass is registered as `agent/base_<name>` (see `run.config`); its
-`__post_init__` checks every value once, with one line naming the key and what is allowed.
+Each agent kind's dataclass is registered as `agent/base_<name>` (see `run.config`); its table
+of rules (`common.checks.Rule`) says what each key takes, and its `__post_init__` checks every
+value once against it, with one line naming the key and what is allowed.
 """
 
 from __future__ import annotations
@@ -9,12 +10,34 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from corridor_rl.common.checks import is_int, is_number, require
+from corridor_rl.common.checks import Rule, check, require
 from corridor_rl.learn.neighbors import INDEX_KINDS
 
 N_INPUTS = 4  # HEDGER's inputs (d, w, θ, a)
 VALUES = ("action", "afterstate")
 ACTION_INPUTS = ("turn", "direction")
+# The learning rate and the discount, as every learner here takes them.
+ALPHA = Rule(low=0, high=1, closed="right")
+GAMMA = Rule(low=0, high=1, closed="left")
+
+
+def name_rule(kind: str) -> Rule:
+    return Rule("str", choices=(kind,), reason=f"must be {kind} for this agent")
+
+
+HEDGER_RULES = {
+    "name": name_rule("hedger"),
+    "action_input": Rule("str", choices=ACTION_INPUTS),
+    "values": Rule("str", choices=VALUES),
+    "alpha": ALPHA,
+    "gamma": GAMMA,
+    "bandwidth": Rule(low=0, closed="right"),
+    "kappa": Rule(low=0, high=1, closed="neither"),
+    "min_points": Rule("int", low=N_INPUTS + 1, note="4 inputs + intercept"),
+    "q_default": Rule(),
+    "rcond": Rule(low=0, closed="right"),
+    "index": Rule("str", choices=INDEX_KINDS),
+}
 
 
 @dataclass
@@ -42,64 +65,12 @@ class HedgerConfig:
     action_input: str = "turn"
 
     def __post_init__(self):
-        require(self.name == "hedger", "agent.name", self.name, "must be hedger for this agent")
-        require(
-            self.action_input in ACTION_INPUTS,
-            "agent.action_input",
-            self.action_input,
-            f"must be one of {', '.join(ACTION_INPUTS)}",
-        )
+        check(self, HEDGER_RULES, "agent.")
         require(
             self.action_input == "turn" or self.values == "action",
             "agent.action_input",
             self.action_input,
             "direction is an input of HEDGER's Q; afterstate values have no action input",
-        )
-        require(
-            self.values in VALUES,
-            "agent.values",
-            self.values,
-            f"must be one of {', '.join(VALUES)}",
-        )
-        require(
-            is_number(self.alpha) and 0 < self.alpha <= 1,
-            "agent.alpha",
-            self.alpha,
-            "must be in (0, 1]",
-        )
-        require(
-            is_number(self.gamma) and 0 <= self.gamma < 1,
-            "agent.gamma",
-            self.gamma,
-            "must be in [0, 1)",
-        )
-        require(
-            is_number(self.bandwidth) and self.bandwidth > 0,
-            "agent.bandwidth",
-            self.bandwidth,
-            "must be > 0",
-        )
-        require(
-            is_number(self.kappa) and 0 < self.kappa < 1,
-            "agent.kappa",
-            self.kappa,
-            "must be in (0, 1)",
-        )
-        require(
-            is_int(self.min_points) and self.min_points >= N_INPUTS + 1,
-            "agent.min_points",
-            self.min_points,
-            f"must be an integer >= {N_INPUTS + 1} (4 inputs + intercept)",
-        )
-        require(
-            is_number(self.q_default), "agent.q_default", self.q_default, "must be a finite number"
-        )
-        require(is_number(self.rcond) and self.rcond > 0, "agent.rcond", self.rcond, "must be > 0")
-        require(
-            self.index in INDEX_KINDS,
-            "agent.index",
-            self.index,
-            f"must be one of {', '.join(INDEX_KINDS)}",
         )
 
     @property
@@ -111,6 +82,15 @@ class HedgerConfig:
     def h2(self) -> float:
         """h², the Gaussian's denominator in every weight."""
         return self.bandwidth * self.bandwidth
+
+
+TABULAR_RULES = {
+    "name": name_rule("tabular"),
+    "alpha": ALPHA,
+    "gamma": GAMMA,
+    **dict.fromkeys(("bins_d", "bins_w", "bins_theta"), Rule("int", low=1)),
+    "q_init": Rule(),
+}
 
 
 @dataclass
@@ -128,22 +108,11 @@ class TabularConfig:
     q_init: float = 0.0
 
     def __post_init__(self):
-        require(self.name == "tabular", "agent.name", self.name, "must be tabular here")
-        require(
-            is_number(self.alpha) and 0 < self.alpha <= 1, "agent.alpha", self.alpha,
-            "must be in (0, 1]",
-        )  # fmt: skip
-        require(
-            is_number(self.gamma) and 0 <= self.gamma < 1, "agent.gamma", self.gamma,
-            "must be in [0, 1)",
-        )  # fmt: skip
-        for key in ("bins_d", "bins_w", "bins_theta"):
-            value = getattr(self, key)
-            require(is_int(value) and value >= 1, f"agent.{key}", value, "must be an integer >= 1")
-        require(is_number(self.q_init), "agent.q_init", self.q_init, "must be a finite number")
+        check(self, TABULAR_RULES, "agent.")
 
 
 CONTROLLERS = ("supplied", "scripted")
+CONTROLLER_RULES = {"name": name_rule("controller"), "controller": Rule("str", choices=CONTROLLERS)}
 
 
 @dataclass
@@ -154,16 +123,11 @@ class ControllerConfig:
     controller: str = "supplied"
 
     def __post_init__(self):
-        require(self.name == "controller", "agent.name", self.name, "must be controller here")
-        require(
-            self.controller in CONTROLLERS,
-            "agent.controller",
-            self.controller,
-            f"must be one of {', '.join(CONTROLLERS)}",
-        )
+        check(self, CONTROLLER_RULES, "agent.")
 
 
 TEACHERS = ("supplied", "scripted", "demos")
+TEACHER_RULES = {"name": Rule("str", choices=TEACHERS), "path": Rule("str", null=True)}
 
 
 @dataclass
@@ -175,12 +139,7 @@ class TeacherConfig:
     path: str | None = None
 
     def __post_init__(self):
-        require(
-            self.name in TEACHERS,
-            "teacher.name",
-            self.name,
-            f"must be one of {', '.join(TEACHERS)}",
-        )
+        check(self, TEACHER_RULES, "teacher.")
         require(
             self.name != "demos" or bool(self.path),
             "teacher.path",
@@ -190,38 +149,37 @@ class TeacherConfig:
         )
 
 
-def _check_peer(c, kind: str) -> None:
-    """The checks DQNConfig and SACConfig share."""
-    require(c.name == kind, "agent.name", c.name, f"must be {kind} for this agent")
-    require(
-        is_number(c.learning_rate) and c.learning_rate > 0,
-        "agent.learning_rate",
-        c.learning_rate,
-        "must be > 0",
-    )
-    for key in ("buffer_size", "batch_size", "train_freq"):
-        value = getattr(c, key)
-        require(is_int(value) and value >= 1, f"agent.{key}", value, "must be an integer >= 1")
-    require(
-        is_int(c.learning_starts) and c.learning_starts >= 0,
-        "agent.learning_starts",
-        c.learning_starts,
-        "must be an integer >= 0",
-    )
-    require(
-        is_int(c.gradient_steps) and c.gradient_steps >= -1,
-        "agent.gradient_steps",
-        c.gradient_steps,
-        "must be an integer >= -1 (-1: as many as transitions since the last training)",
-    )
-    require(is_number(c.tau) and 0 < c.tau <= 1, "agent.tau", c.tau, "must be in (0, 1]")
-    require(is_number(c.gamma) and 0 <= c.gamma < 1, "agent.gamma", c.gamma, "must be in [0, 1)")
-    require(
-        len(c.net_arch) >= 1 and all(is_int(n) and n >= 1 for n in c.net_arch),
-        "agent.net_arch",
-        list(c.net_arch),
-        "must be a list of layer widths, each an integer >= 1",
-    )
+def peer_rules(kind: str) -> dict[str, Rule]:
+    """The rules DQNConfig and SACConfig share."""
+    return {
+        "name": name_rule(kind),
+        "learning_rate": Rule(low=0, closed="right"),
+        **dict.fromkeys(("buffer_size", "batch_size", "train_freq"), Rule("int", low=1)),
+        "learning_starts": Rule("int", low=0),
+        "gradient_steps": Rule(
+            "int", low=-1, note="-1: as many as transitions since the last training"
+        ),
+        "tau": ALPHA,
+        "gamma": GAMMA,
+        "net_arch": Rule("int", low=1, form="list", note="the layer widths"),
+    }
+
+
+def ent_coef_ok(value) -> bool:
+    """SB3's `ent_coef`: auto, auto_<init>, or a number > 0 written as text."""
+    if value == "auto" or value.startswith("auto_"):
+        return True
+    try:
+        return float(value) > 0
+    except ValueError:
+        return False
+
+
+DQN_RULES = {**peer_rules("dqn"), "target_update_interval": Rule("int", low=1)}
+SAC_RULES = {
+    **peer_rules("sac"),
+    "ent_coef": Rule("str", test=ent_coef_ok, reason="must be auto, auto_<init> or a number > 0"),
+}
 
 
 @dataclass
@@ -247,13 +205,7 @@ class DQNConfig:
     net_arch: list = field(default_factory=lambda: [256, 256])
 
     def __post_init__(self):
-        _check_peer(self, "dqn")
-        require(
-            is_int(self.target_update_interval) and self.target_update_interval >= 1,
-            "agent.target_update_interval",
-            self.target_update_interval,
-            "must be an integer >= 1",
-        )
+        check(self, DQN_RULES, "agent.")
 
 
 @dataclass
@@ -275,11 +227,4 @@ class SACConfig:
     net_arch: list = field(default_factory=lambda: [256, 256])
 
     def __post_init__(self):
-        _check_peer(self, "sac")
-        ok = self.ent_coef == "auto" or self.ent_coef.startswith("auto_")
-        if not ok:
-            try:
-                ok = float(self.ent_coef) > 0
-            except ValueError:
-                ok = False
-        require(ok, "agent.ent_coef", self.ent_coef, "must be auto, auto_<init> or a number > 0")
+        check(self, SAC_RULES, "agent.")

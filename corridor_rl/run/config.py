@@ -8,8 +8,9 @@ Each dataclass is registered in Hydra's ConfigStore as `base_<group>` in its gro
 group holds one dataclass per agent kind, `base_<name>`); every YAML file in `conf/<group>/`
 starts from it through its `defaults` list, so an unknown key or a wrong type fails at
 composition with Hydra's own message, and a YAML file only states what differs. `build` then
-rejects keys added with `+` and builds the dataclasses, whose `__post_init__` range checks raise
-one `ConfigError` before any work starts: each value is checked there, once.
+rejects keys added with `+` and builds the dataclasses, whose `__post_init__` checks each value
+once against the class's table of rules (`common.checks`), raising one `ConfigError` before any
+work starts.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from corridor_rl.common.checks import config_error_from, is_int, is_number, require, unknown_key
+from corridor_rl.common.checks import Rule, check, config_error_from, require, unknown_key
 from corridor_rl.learn.config import HedgerConfig, TeacherConfig
 from corridor_rl.learn.registry import AGENT_CONFIGS
 from corridor_rl.sim.config import EnvConfig
@@ -36,12 +37,14 @@ class PolicyConfig:
     epsilon: float = 0.1
 
     def __post_init__(self):
-        require(
-            is_number(self.epsilon) and 0 <= self.epsilon <= 1,
-            "policy.epsilon",
-            self.epsilon,
-            "must be in [0, 1]",
-        )
+        check(self, {"epsilon": Rule(low=0, high=1)}, "policy.")
+
+
+SCHEDULE_RULES = {
+    **dict.fromkeys(("phase1_rounds", "phase2_rounds", "stop_after"), Rule("int", low=0)),
+    "stop_within": Rule(low=1, null=True, reason="must be null or a multiple of the optimum >= 1"),
+    "max_env_steps": Rule("int", low=1, null=True),
+}
 
 
 @dataclass
@@ -58,23 +61,7 @@ class ScheduleConfig:
     max_env_steps: int | None = None
 
     def __post_init__(self):
-        for key in ("phase1_rounds", "phase2_rounds", "stop_after"):
-            value = getattr(self, key)
-            require(
-                is_int(value) and value >= 0, f"schedule.{key}", value, "must be an integer >= 0"
-            )
-        require(
-            self.stop_within is None or (is_number(self.stop_within) and self.stop_within >= 1),
-            "schedule.stop_within",
-            self.stop_within,
-            "must be null or a multiple of the optimum >= 1",
-        )
-        require(
-            self.max_env_steps is None or (is_int(self.max_env_steps) and self.max_env_steps >= 1),
-            "schedule.max_env_steps",
-            self.max_env_steps,
-            "must be null or an integer >= 1",
-        )
+        check(self, SCHEDULE_RULES, "schedule.")
         require(
             self.total >= 1,
             "schedule.phase2_rounds",
@@ -102,6 +89,13 @@ class ScheduleConfig:
         return 1 if round_ <= self.phase1_rounds else 2
 
 
+EVAL_RULES = {
+    "every": Rule("int", low=1),
+    "episodes": Rule("int", low=1),
+    "noise": Rule(low=0, high=1),
+}
+
+
 @dataclass
 class EvalConfig:
     """How the learner is measured (docs/design.md §2 and 4)."""
@@ -111,24 +105,7 @@ class EvalConfig:
     noise: float = 0.05
 
     def __post_init__(self):
-        require(
-            is_int(self.every) and self.every >= 1,
-            "eval.every",
-            self.every,
-            "must be an integer >= 1",
-        )
-        require(
-            is_int(self.episodes) and self.episodes >= 1,
-            "eval.episodes",
-            self.episodes,
-            "must be an integer >= 1",
-        )
-        require(
-            is_number(self.noise) and 0 <= self.noise <= 1,
-            "eval.noise",
-            self.noise,
-            "must be in [0, 1]",
-        )
+        check(self, EVAL_RULES, "eval.")
 
 
 @dataclass
@@ -146,7 +123,7 @@ class TrainConfig:
     resume: bool = False  # skip a run whose directory already holds it, completed
 
     def __post_init__(self):
-        require(is_int(self.seed) and self.seed >= 0, "seed", self.seed, "must be an integer >= 0")
+        check(self, {"seed": Rule("int", low=0)})
         require(
             type(self.agent) in AGENT_CONFIGS.values(),
             "agent",

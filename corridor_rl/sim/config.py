@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from corridor_rl.common.checks import is_int, is_number, require
+from corridor_rl.common.checks import Rule, check
 from corridor_rl.sim.obstacles import check_obstacles
 
 ACTIONS = ("discrete", "continuous")
@@ -34,6 +34,47 @@ class EnvConfig:
         check_arguments(**self.__dict__, prefix="env.")
 
 
+# In an order where a bound that another key sets comes after that key's own check.
+ENV_RULES = {
+    "robot_radius": Rule(low=0, closed="right"),
+    "width": Rule(
+        low=lambda c: 2 * c.robot_radius,
+        closed="right",
+        reason=lambda c: f"must be > 2*robot_radius = {2 * c.robot_radius}",
+    ),
+    "length": Rule(low=0, closed="right"),
+    "speed": Rule(low=0, closed="right"),
+    "reward_depth": Rule(
+        low=0,
+        high=lambda c: c.length,
+        closed="neither",
+        reason=lambda c: f"must be in (0, length={c.length})",
+    ),
+    "goal_reward": Rule(),
+    "start_x": Rule(
+        low=lambda c: c.robot_radius,
+        high=lambda c: c.width - c.robot_radius,
+        reason=lambda c: (
+            "must be in [robot_radius, width - robot_radius] = "
+            f"[{c.robot_radius}, {c.width - c.robot_radius}], or the robot starts inside a wall"
+        ),
+    ),
+    "start_y": Rule(
+        low=lambda c: c.robot_radius,
+        high=lambda c: c.length - c.reward_depth,
+        closed="left",
+        reason=lambda c: (
+            "must be in [robot_radius, length - reward_depth) = "
+            f"[{c.robot_radius}, {c.length - c.reward_depth}), inside the corridor and short of "
+            "the reward area"
+        ),
+    ),
+    "n_actions": Rule("int", low=2),
+    "max_steps": Rule("int", low=1),
+    "actions": Rule("str", choices=ACTIONS),
+}
+
+
 def env_defaults() -> dict:
     """Every EnvConfig key with its default: CorridorEnv's keyword arguments."""
     return {
@@ -58,60 +99,8 @@ def check_arguments(
     prefix: str = "",
 ) -> None:
     """Reject impossible corridors up front, naming the argument and what is allowed."""
-    finite = {
-        "width": width,
-        "length": length,
-        "robot_radius": robot_radius,
-        "speed": speed,
-        "reward_depth": reward_depth,
-        "goal_reward": goal_reward,
-        "start_x": start_x,
-        "start_y": start_y,
-    }
-    for name, value in finite.items():
-        require(is_number(value), prefix + name, value, "must be a finite number")
-    require(robot_radius > 0, prefix + "robot_radius", robot_radius, "must be > 0")
-    require(
-        width > 2 * robot_radius,
-        prefix + "width",
-        width,
-        f"must be > 2*robot_radius = {2 * robot_radius}",
-    )
-    require(length > 0, prefix + "length", length, "must be > 0")
-    require(speed > 0, prefix + "speed", speed, "must be > 0")
-    require(
-        0 < reward_depth < length,
-        prefix + "reward_depth",
-        reward_depth,
-        f"must be in (0, length={length})",
-    )
-    require(
-        is_int(n_actions) and n_actions >= 2,
-        prefix + "n_actions",
-        n_actions,
-        "must be an integer >= 2",
-    )
-    require(
-        is_int(max_steps) and max_steps >= 1,
-        prefix + "max_steps",
-        max_steps,
-        "must be an integer >= 1",
-    )
-    require(actions in ACTIONS, prefix + "actions", actions, f"must be one of {', '.join(ACTIONS)}")
-    require(
-        robot_radius <= start_x <= width - robot_radius,
-        prefix + "start_x",
-        start_x,
-        f"must be in [robot_radius, width - robot_radius] = [{robot_radius}, "
-        f"{width - robot_radius}], or the robot starts inside a wall",
-    )
-    require(
-        robot_radius <= start_y < length - reward_depth,
-        prefix + "start_y",
-        start_y,
-        f"must be in [robot_radius, length - reward_depth) = [{robot_radius}, "
-        f"{length - reward_depth}), inside the corridor and short of the reward area",
-    )
+    arguments = dict(locals())
+    check(arguments, ENV_RULES, prefix)
     check_obstacles(
         obstacles, width, length, robot_radius, speed, reward_depth, start_x, start_y, prefix
     )
