@@ -25,17 +25,17 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from corridor_rl.common.checks import ConfigError, config_error_from
 from corridor_rl.learn.registry import check_agent
 from corridor_rl.learn.teachers import check_teacher
-from corridor_rl.run import files
-from corridor_rl.run.config import (
-    PRESENTATION_KEYS,
-    TrainConfig,
-    agent_schema,
-    build,
-    register_configs,
-)
+from corridor_rl.run.config import TrainConfig, build, register_configs
 from corridor_rl.run.experiment import run_experiment
-from corridor_rl.run.files import SUMMARY, write_summary
+from corridor_rl.run.files import SUMMARY
 from corridor_rl.run.job_failure import log_in_job
+from corridor_rl.run.resume import (  # noqa: F401 (same_config: part of this module's API)
+    RunDirError,
+    comparable_config,
+    completed_run,
+    record_completed,
+    same_config,
+)
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
@@ -51,10 +51,6 @@ def find_conf_dir() -> Path:
         if (candidate / "config.yaml").is_file():
             return candidate
     raise FileNotFoundError(f"no conf/config.yaml beside {here}: the installation is broken")
-
-
-class RunDirError(RuntimeError):
-    """The run directory holds a completed run that this run must not touch."""
 
 
 class Refusal(BaseException):
@@ -90,54 +86,6 @@ def interruption(ex: BaseException | None) -> str | None:
     return None
 
 
-def comparable_config(cfg: DictConfig) -> dict:
-    """The config that decides a run's results (without how it is shown or resumed)."""
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    for key in PRESENTATION_KEYS:
-        plain.pop(key, None)
-    return plain
-
-
-def same_config(old: dict, new: dict) -> bool:
-    """Whether a completed run's config is this one. A key the completed run did not have yet
-    (an option added since) counts as the same when this run leaves it at its default: every
-    new option defaults to the behaviour that came before it, bit for bit."""
-    kind = agent_schema((new.get("agent") or {}).get("name", "hedger"))
-    defaults = OmegaConf.to_container(OmegaConf.structured(TrainConfig(agent=kind())))
-    return _same(old, new, defaults)
-
-
-def _same(old, new, defaults) -> bool:
-    if not (isinstance(old, dict) and isinstance(new, dict)):
-        return old == new
-    for key, value in new.items():
-        if key not in old:
-            if not (isinstance(defaults, dict) and defaults.get(key) == value):
-                return False
-        elif not _same(old[key], value, defaults.get(key) if isinstance(defaults, dict) else None):
-            return False
-    return set(old) <= set(new)
-
-
-def hydra_files(run_dir: Path) -> dict[str, str]:
-    hydra_dir = run_dir / ".hydra"
-    return {p.name: p.read_text() for p in sorted(hydra_dir.glob("*.yaml"))}
-
-
-def read_summary(run_dir: Path) -> dict | None:
-    """The summary of the completed run in `run_dir`, or None when it holds none."""
-    summary_path = run_dir / SUMMARY
-    if not summary_path.exists():
-        return None
-    try:
-        summary = files.read_summary(summary_path)
-    except files.RunFileError as ex:
-        raise RunDirError(f"{summary_path}: {ex}; move it away to rerun") from None
-    if not {"config", "hydra_files"} <= summary.keys():
-        raise RunDirError(f"{summary_path}: no config in it; move it away to rerun")
-    return summary
-
-
 def check_completed_run(run_dir: Path, summary: dict, cfg: DictConfig, resume: bool) -> bool:
     """True when the completed run in `run_dir` is to be skipped; RunDirError when refused."""
     same = same_config(summary["config"], comparable_config(cfg))
@@ -158,7 +106,7 @@ def guard_completed_run(run_dir: Path, cfg: DictConfig, resume: bool) -> dict | 
     """A completed run is kept as it is: skipped on resume with the same config, else refused.
 
     Hydra has already rewritten `.hydra/` when a job starts, so its files are put back."""
-    summary = read_summary(run_dir)
+    summary = completed_run(run_dir)
     if summary is None:
         return None
     for name, text in summary["hydra_files"].items():
@@ -185,7 +133,7 @@ def check_job(cfg: DictConfig, run_dir: Path) -> None:
     config = build(task)
     check_teacher(config)  # demonstrations: missing, malformed, another corridor, diverging
     check_agent(config)  # a peer without the `peers` extra
-    summary = read_summary(run_dir)
+    summary = completed_run(run_dir)
     if summary is not None:
         check_completed_run(run_dir, summary, task, config.resume)
 
@@ -269,10 +217,7 @@ def train(cfg: DictConfig) -> dict:
     on_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, raise_interrupted) if on_main_thread else None
     try:
-        summary = run_experiment(config, run_dir)
-        summary["config"] = comparable_config(cfg)
-        summary["hydra_files"] = hydra_files(run_dir)
-        write_summary(run_dir / SUMMARY, summary)
+        summary = record_completed(run_dir, run_experiment(config, run_dir), cfg)
     except BaseException as ex:
         name = interruption(ex)
         if name is None:

@@ -18,38 +18,34 @@ must pass the experiment's own checks, so a malformed space is refused before an
 from __future__ import annotations
 
 import copy
-import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from corridor_rl.common.checks import (
-    ConfigError,
-    config_error_from,
-    is_int,
-    is_number,
-    require,
-)
+from corridor_rl.common.checks import ConfigError, Rule, check, config_error_from, first_line
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, build, register_configs
 
 SAMPLERS = ("tpe", "random", "cmaes")
 PRUNERS = ("successive_halving", "hyperband", "none")
+CLUSTERS = ("slurm", "local")
 PARAM_TYPES = ("float", "int", "categorical")
-PARAM_FIELDS = {
-    "float": {"type", "low", "high", "log", "step"},
-    "int": {"type", "low", "high", "log", "step"},
-    "categorical": {"type", "choices"},
-}
 # Groups of the experiment: `G=V` on the command line chooses a file, which best.yaml can only
 # name in its defaults list.
 EXPERIMENT_GROUPS = ("env", "agent", "policy", "schedule", "eval", "teacher")
 
-
-CLUSTERS = ("slurm", "local")
+SUBMIT_RULES = {
+    "jobs": Rule("int", low=0),
+    "cluster": Rule("str", choices=CLUSTERS),
+    "partition": Rule("str", null=True),
+    **dict.fromkeys(("timeout_min", "cpus_per_task"), Rule("int", low=1)),
+    "mem_gb": Rule(low=0, closed="right"),
+}
 
 
 @dataclass
@@ -65,14 +61,31 @@ class SubmitConfig:
     mem_gb: float = 2.0
 
     def __post_init__(self):
-        require(is_int(self.jobs) and self.jobs >= 0, "tune.submit.jobs", self.jobs, "must be >= 0")
-        require(self.cluster in CLUSTERS, "tune.submit.cluster", self.cluster, f"one of {CLUSTERS}")
-        for key in ("timeout_min", "cpus_per_task"):
-            value = getattr(self, key)
-            require(is_int(value) and value >= 1, f"tune.submit.{key}", value, "must be >= 1")
-        require(
-            is_number(self.mem_gb) and self.mem_gb > 0, "tune.submit.mem_gb", self.mem_gb, "> 0"
-        )
+        check(self, SUBMIT_RULES, "tune.submit.")
+
+
+def rising(values) -> bool:
+    return all(a < b for a, b in zip(values, values[1:], strict=False))
+
+
+TUNE_RULES = {
+    "trials": Rule("int", low=1),
+    "stages": Rule(
+        "int",
+        low=1,
+        form="list",
+        test=rising,
+        reason="must be a rising list of seed counts >= 1, e.g. [4,10,20]",
+    ),
+    "first_seed": Rule("int", low=0),
+    "sampler": Rule("str", choices=SAMPLERS),
+    "pruner": Rule("str", choices=PRUNERS),
+    "reduction_factor": Rule("int", low=2),
+    "jobs": Rule("int", low=0, note="0: every core"),
+    **dict.fromkeys(("timeout_s", "grace_s"), Rule(low=0, closed="right")),
+    "late_penalty": Rule(low=0),
+    "space": Rule("any", test=bool, reason="is empty: declare at least one parameter"),
+}
 
 
 @dataclass
@@ -102,43 +115,7 @@ class TuneConfig:
     submit: SubmitConfig = field(default_factory=SubmitConfig)
 
     def __post_init__(self):
-        require(
-            is_int(self.trials) and self.trials >= 1, "tune.trials", self.trials, "must be >= 1"
-        )
-        stages = list(self.stages)
-        require(
-            bool(stages)
-            and all(is_int(s) and s >= 1 for s in stages)
-            and all(a < b for a, b in zip(stages, stages[1:], strict=False)),
-            "tune.stages",
-            stages,
-            "must be a rising list of seed counts >= 1, e.g. [4,10,20]",
-        )
-        require(
-            is_int(self.first_seed) and self.first_seed >= 0,
-            "tune.first_seed",
-            self.first_seed,
-            "must be an integer >= 0",
-        )
-        require(self.sampler in SAMPLERS, "tune.sampler", self.sampler, f"one of {SAMPLERS}")
-        require(self.pruner in PRUNERS, "tune.pruner", self.pruner, f"one of {PRUNERS}")
-        require(
-            is_int(self.reduction_factor) and self.reduction_factor >= 2,
-            "tune.reduction_factor",
-            self.reduction_factor,
-            "must be an integer >= 2",
-        )
-        require(is_int(self.jobs) and self.jobs >= 0, "tune.jobs", self.jobs, "must be >= 0")
-        for key in ("timeout_s", "grace_s"):
-            value = getattr(self, key)
-            require(is_number(value) and value > 0, f"tune.{key}", value, "must be > 0")
-        require(
-            is_number(self.late_penalty) and self.late_penalty >= 0,
-            "tune.late_penalty",
-            self.late_penalty,
-            "must be >= 0",
-        )
-        require(bool(self.space), "tune.space", {}, "is empty: declare at least one parameter")
+        check(self, TUNE_RULES, "tune.")
 
     @property
     def workers(self) -> int:
@@ -257,35 +234,30 @@ def train_config(plain: dict, values: dict[str, Any], seed: int) -> tuple[TrainC
     """The checked TrainConfig of one run of a trial, and its comparable config."""
     from corridor_rl.run.config import structured
 
-    run = copy.deepcopy(plain)
+    run = OmegaConf.create(copy.deepcopy(plain))
     for key, value in values.items():
-        set_key(run, key, value)
-    run["seed"] = seed
-    comparable = copy.deepcopy(run)
-    cfg = structured(OmegaConf.create({**run, "progress": False}))
-    return build(cfg), comparable
-
-
-def set_key(plain: dict, dotted: str, value) -> None:
-    *parents, last = dotted.split(".")
-    node = plain
-    for part in parents:
-        node = node[part]
-    node[last] = value
-
-
-def get_key(plain: dict, dotted: str, default=KeyError):
-    node = plain
-    for part in dotted.split("."):
-        if not isinstance(node, dict) or part not in node:
-            if default is KeyError:
-                raise KeyError(dotted)
-            return default
-        node = node[part]
-    return node
+        OmegaConf.update(run, key, value, merge=False)
+    run.seed = seed
+    comparable = OmegaConf.to_container(run)
+    return build(structured(OmegaConf.merge(run, {"progress": False}))), comparable
 
 
 # -- the space ---------------------------------------------------------------------------------
+ABSENT = object()  # OmegaConf.select's answer for a key the experiment lacks
+BOUNDS = {  # float and int parameters; Optuna's distributions refuse the rest of what is off
+    kind: {
+        "low": Rule(kind),
+        "high": Rule(
+            kind, low=lambda c: c.low, closed="neither", reason=lambda c: f"must be > low ({c.low})"
+        ),
+        "log": Rule("bool"),
+        "step": Rule(kind, null=True),
+    }
+    for kind in ("number", "int")
+}
+CHOICES = {"choices": Rule("any", form="list", reason="must be a non-empty list")}
+
+
 @dataclass
 class Param:
     """One parameter of the space: its Optuna name and distribution, and the keys it sets."""
@@ -297,11 +269,10 @@ class Param:
 
     def suggest(self, trial):
         d = self.distribution
-        if self.kind == "float":
-            return trial.suggest_float(self.name, d.low, d.high, step=d.step, log=d.log)
-        if self.kind == "int":
-            return trial.suggest_int(self.name, d.low, d.high, step=d.step, log=d.log)
-        return trial.suggest_categorical(self.name, list(d.choices))
+        if self.kind == "categorical":
+            return trial.suggest_categorical(self.name, list(d.choices))
+        suggest = trial.suggest_float if self.kind == "float" else trial.suggest_int
+        return suggest(self.name, d.low, d.high, step=d.step, log=d.log)
 
     def assignments(self, value) -> dict[str, Any]:
         """The experiment keys this parameter's Optuna value sets."""
@@ -313,10 +284,11 @@ class Param:
 
     def value_of(self, plain: dict):
         """The experiment's own setting as this parameter's Optuna value (for baseline)."""
+        cfg = OmegaConf.create(plain)
         if self.labels is None:
-            return get_key(plain, self.name)
+            return OmegaConf.select(cfg, self.name)
         for label, sets in self.labels.items():
-            if all(get_key(plain, f"{self.name}.{k}", None) == v for k, v in sets.items()):
+            if all(OmegaConf.select(cfg, f"{self.name}.{k}") == v for k, v in sets.items()):
                 return label
         raise ConfigError(
             "tune.baseline",
@@ -336,99 +308,64 @@ def label_of(choice: dict) -> str:
 
 def parse_space(space: dict, experiment: dict) -> dict[str, Param]:
     """The YAML space as Params; a ConfigError naming the first malformed parameter."""
+    params = {name: parse_param(name, spec) for name, spec in space.items()}
+    check_space_against(params, experiment)
+    return params
+
+
+def parse_param(name: str, spec) -> Param:
+    """One parameter: its fields' types here, the rest by building Optuna's distribution,
+    whose ValueError (or warning, where it would move `high` onto the grid) is the refusal."""
     from optuna.distributions import (
         CategoricalDistribution,
         FloatDistribution,
         IntDistribution,
     )
 
-    params = {}
-    for name, spec in space.items():
-        where = f"tune.space.{name}"
-        if not isinstance(spec, dict):
-            raise ConfigError(where, spec, "must be a mapping with type: float, int or categorical")
-        kind = spec.get("type")
-        require(kind in PARAM_TYPES, f"{where}.type", kind, f"must be one of {PARAM_TYPES}")
-        extra = sorted(set(spec) - PARAM_FIELDS[kind])
-        if extra:
-            allowed = ", ".join(sorted(PARAM_FIELDS[kind]))
-            raise ConfigError(f"{where}.{extra[0]}", spec[extra[0]], f"unknown; allowed: {allowed}")
-        if kind == "categorical":
-            choices = spec.get("choices")
-            require(
-                isinstance(choices, list) and len(choices) >= 1,
-                f"{where}.choices",
-                choices,
-                "must be a non-empty list",
-            )
-            if all(isinstance(c, dict) for c in choices):
-                labels = {label_of(c): c for c in choices}
-                require(len(labels) == len(choices), f"{where}.choices", choices, "has duplicates")
-                params[name] = Param(name, kind, CategoricalDistribution(list(labels)), labels)
-                continue
-            require(
-                all(c is None or isinstance(c, bool | int | float | str) for c in choices),
-                f"{where}.choices",
-                choices,
-                "must be all scalars, or all mappings of keys to set together",
-            )
-            require(
-                len(set(choices)) == len(choices), f"{where}.choices", choices, "has duplicates"
-            )
-            params[name] = Param(name, kind, CategoricalDistribution(choices))
-            continue
-        number = is_number if kind == "float" else is_int
-        low, high = spec.get("low"), spec.get("high")
-        require(
-            number(low),
-            f"{where}.low",
-            low,
-            f"must be {'a number' if kind == 'float' else 'an integer'}",
-        )
-        require(
-            number(high),
-            f"{where}.high",
-            high,
-            f"must be {'a number' if kind == 'float' else 'an integer'}",
-        )
-        require(low < high, f"{where}.high", high, f"must be > low ({low})")
-        log = spec.get("log", False)
-        require(isinstance(log, bool), f"{where}.log", log, "must be true or false")
-        require(not log or low > 0, f"{where}.low", low, "must be > 0 when log: true")
-        step = spec.get("step")
-        if step is not None:
-            require(number(step) and step > 0, f"{where}.step", step, "must be > 0")
-            require(not log, f"{where}.step", step, "cannot be combined with log: true")
-        if kind == "float":
-            require(
-                step is None or _divides(step, high - low),
-                f"{where}.step",
-                step,
-                f"must divide high - low ({high - low:g})",
-            )
-            dist = FloatDistribution(float(low), float(high), log=log, step=step)
-        else:
-            step = 1 if step is None else step
-            require((high - low) % step == 0, f"{where}.step", step, "must divide high - low")
-            dist = IntDistribution(low, high, log=log, step=step)
-        params[name] = Param(name, kind, dist)
-    check_space_against(params, experiment)
-    return params
-
-
-def _divides(step: float, span: float) -> bool:
-    n = span / step
-    return math.isclose(n, round(n), rel_tol=0, abs_tol=1e-6)
+    where = f"tune.space.{name}"
+    if not isinstance(spec, dict):
+        raise ConfigError(where, spec, "must be a mapping with type: float, int or categorical")
+    kind = spec.get("type")
+    check({"type": kind}, {"type": Rule("str", choices=PARAM_TYPES)}, f"{where}.")
+    rules = CHOICES if kind == "categorical" else BOUNDS["number" if kind == "float" else "int"]
+    extra = sorted(set(spec) - {"type", *rules})
+    if extra:
+        allowed = ", ".join(["type", *rules])
+        raise ConfigError(f"{where}.{extra[0]}", spec[extra[0]], f"unknown; allowed: {allowed}")
+    fields = {**dict.fromkeys(rules), "log": False, **spec}
+    check(fields, rules, f"{where}.")
+    if kind == "categorical" and all(isinstance(c, dict) for c in spec["choices"]):
+        labels = {label_of(c): c for c in spec["choices"]}
+        if len(labels) < len(spec["choices"]):
+            raise ConfigError(f"{where}.choices", spec["choices"], "has duplicates")
+        return Param(name, kind, CategoricalDistribution(list(labels)), labels)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            if kind == "categorical":
+                dist = CategoricalDistribution(spec["choices"])
+            elif kind == "float":
+                dist = FloatDistribution(
+                    fields["low"], fields["high"], fields["log"], fields["step"]
+                )
+            else:
+                step = 1 if fields["step"] is None else fields["step"]
+                dist = IntDistribution(fields["low"], fields["high"], fields["log"], step)
+    except (ValueError, Warning) as ex:
+        flow = yaml.safe_dump(spec, default_flow_style=True, sort_keys=False).strip()
+        raise ConfigError(None, None, f"{where}={flow}: {first_line(ex)}") from None
+    return Param(name, kind, dist)
 
 
 def check_space_against(params: dict[str, Param], experiment: dict) -> None:
     """Every key the space sets exists in the experiment, and every bound and choice passes
     the experiment's checks (one run config built with each, the others left as they are)."""
+    cfg = OmegaConf.create(experiment)
     for param in params.values():
         where = f"tune.space.{param.name}"
         for corner in param.corners():
             for key in param.assignments(corner):
-                if get_key(experiment, key, None) is None and not _has_key(experiment, key):
+                if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
                     agent = experiment["agent"]["name"]
                     raise ConfigError(
                         None, None, f"{where}: no key {key} in the experiment (agent={agent})"
@@ -441,11 +378,6 @@ def check_space_against(params: dict[str, Param], experiment: dict) -> None:
                 ) from None
             except Exception as ex:  # a wrong type, caught by OmegaConf
                 raise ConfigError(where, corner, f"{config_error_from(ex)}") from None
-
-
-def _has_key(plain: dict, dotted: str) -> bool:
-    sentinel = object()
-    return get_key(plain, dotted, sentinel) is not sentinel
 
 
 def baseline_params(search: Search) -> dict[str, Any]:

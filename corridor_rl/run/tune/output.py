@@ -17,33 +17,37 @@ from corridor_rl.run.tune.config import EXPERIMENT_GROUPS, Search
 PLOTS = ("optimization_history", "intermediate_values", "param_importances", "slice")
 
 
-def stopped_by(trial) -> str:
-    if trial.state.name != "PRUNED":
-        return ""
-    return "time limit" if trial.user_attrs.get("timed_out") else "pruner"
-
-
 def trials_table(search: Search, study) -> pd.DataFrame:
-    rows = []
-    steps = {search.settings.reduction_factor**i: n for i, n in enumerate(search.settings.stages)}
-    for t in study.get_trials(deepcopy=False):
-        if t.state.name == "WAITING":
-            continue
-        runs = t.user_attrs.get("runs", [])
-        row = {
-            "number": t.number,
-            "state": t.state.name,
-            "score": t.value,
-            "seeds": len({r["seed"] for r in runs}),
-            "stopped_by": stopped_by(t),
-            "retry_of": t.user_attrs.get("retry_of", ""),
-            "wall_s": t.user_attrs.get("wall_s", ""),
+    """One row per trial that has started, from Optuna's own table of the study."""
+    attrs = ("number", "value", "state", "intermediate_values", "params", "user_attrs")
+    df = study.trials_dataframe(attrs=(*attrs, "system_attrs"), multi_index=True)
+    if df.empty:
+        return df
+
+    def column(group: str, key="", default=math.nan) -> pd.Series:
+        return df[group, key] if (group, key) in df.columns else pd.Series(default, df.index)
+
+    runs, state = column("user_attrs", "runs", None), column("state")
+    timed_out = column("user_attrs", "timed_out", False).fillna(False).astype(bool)
+    table = pd.DataFrame(
+        {
+            "number": column("number"),
+            "state": state,
+            "score": column("value"),
+            "seeds": runs.map(lambda r: len({x["seed"] for x in r}) if isinstance(r, list) else 0),
+            "stopped_by": (state == "PRUNED").map({True: "pruner", False: ""}),
+            # RetryHeartbeatStaleTrialCallback.retried_trial_number: the first of a series
+            "retry_of": column("system_attrs", "failed_trial").astype("Int64"),
+            "wall_s": column("user_attrs", "wall_s"),
         }
-        for step, seeds in steps.items():
-            row[f"score_{seeds}_seeds"] = t.intermediate_values.get(step, math.nan)
-        row.update(t.params)
-        rows.append(row)
-    return pd.DataFrame(rows)
+    )
+    table.loc[timed_out, "stopped_by"] = "time limit"
+    rungs = {search.settings.reduction_factor**i: n for i, n in enumerate(search.settings.stages)}
+    for step, seeds in rungs.items():
+        table[f"score_{seeds}_seeds"] = column("intermediate_values", step)
+    params = [key for group, key in df.columns if group == "params"]
+    table[params] = df[[("params", key) for key in params]].to_numpy()
+    return table[state != "WAITING"].reset_index(drop=True)
 
 
 def runs_table(study) -> pd.DataFrame:
@@ -64,7 +68,7 @@ def write_csv(table: pd.DataFrame, path: Path) -> None:
 def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> str:
     """best.yaml: the trial's settings on top of the plain overrides every task shares, the
     shared group choices in its defaults list."""
-    defaults, body, other = [], {}, []
+    defaults, body, other = [], OmegaConf.create(), []
     values = override_values(search.shared_overrides)
     for text in search.shared_overrides:
         key = text.lstrip("+").partition("=")[0]
@@ -75,10 +79,10 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
         elif key in EXPERIMENT_GROUPS:
             defaults.append(f"override /{key}: {values[key]}")
         else:
-            nested_set(body, key, values[key])
+            OmegaConf.update(body, key, values[key])
     for name, value in trial.params.items():
         for key, v in search.space[name].assignments(value).items():
-            nested_set(body, key, v)
+            OmegaConf.update(body, key, v)
     s = search.settings
     seeds = f"{s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
     tasks = (
@@ -101,14 +105,6 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
     if defaults:
         text += OmegaConf.to_yaml({"defaults": [*defaults, "_self_"]})
     return text + OmegaConf.to_yaml(body)
-
-
-def nested_set(body: dict, dotted: str, value) -> None:
-    node = body
-    *parents, last = dotted.split(".")
-    for part in parents:
-        node = node.setdefault(part, {})
-    node[last] = value
 
 
 def plot(study, out: Path) -> tuple[list[Path], list[str]]:

@@ -9,9 +9,10 @@ of successive halving (the best 1/reduction_factor of a rung go on).
 Workers (tune.jobs processes here, or other commands on the same storage, on other machines)
 share one study. Under a lock file in tune.out each worker counts the study's trials and asks
 for a new one only while complete + pruned + running < tune.trials, so the study ends with
-exactly tune.trials. A trial whose process is gone (a dead pid on this host, or no heartbeat for
-tune.grace_s) is marked failed and put back in the queue with the same settings and the same
-trial directory, so an interrupted study resumes where it stopped.
+exactly tune.trials. A trial whose process is gone is marked failed and queued again with the
+same settings and trial directory (Optuna's RetryHeartbeatStaleTrialCallback), so an interrupted
+study resumes where it stopped: a dead pid on this host at once, or else no heartbeat for
+tune.grace_s (Optuna's own heartbeat on a database; a user attribute on a journal file).
 """
 
 from __future__ import annotations
@@ -19,11 +20,13 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import math
 import os
 import signal
 import socket
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +34,8 @@ import pandas as pd
 
 from corridor_rl.common.checks import ConfigError, first_line
 from corridor_rl.common.schema import reached_goal_late
-from corridor_rl.run.files import write_summary
+from corridor_rl.run.files import SUMMARY
+from corridor_rl.run.resume import record_completed, same_completed_run
 from corridor_rl.run.tune.config import Search, baseline_params, check_enqueued, train_config
 
 SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
@@ -50,10 +54,15 @@ def finished_states():
 
 
 # -- storage and study --------------------------------------------------------------------------
-def open_storage(where: str):
-    """An SQLAlchemy URL (anything with ://), else a journal file (several processes, NFS)."""
+def open_storage(search: Search):
+    """An SQLAlchemy URL (anything with ://), with Optuna's heartbeat, else a journal file
+    (several processes, NFS)."""
     import optuna
 
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    # Beats come from our own thread (Heartbeat) around ask and tell, as optimize's would.
+    warnings.filterwarnings("ignore", "Heartbeat of storage is supposed to be used with")
+    where = search.storage
     try:
         if "://" in where:
             kwargs = {"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {}
@@ -61,7 +70,13 @@ def open_storage(where: str):
                 parent = Path(where[len("sqlite:///") :]).parent
                 if not parent.is_dir():
                     raise ConfigError("tune.storage", where, f"no directory {parent}")
-            return optuna.storages.RDBStorage(where, engine_kwargs=kwargs)
+            return optuna.storages.RDBStorage(
+                where,
+                engine_kwargs=kwargs,
+                heartbeat_interval=heartbeat_every(search),
+                grace_period=math.ceil(search.settings.grace_s),
+                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(),
+            )
         path = Path(where)
         if not path.parent.is_dir():
             raise ConfigError("tune.storage", where, f"no directory {path.parent}")
@@ -72,6 +87,11 @@ def open_storage(where: str):
         raise
     except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
         raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
+
+
+def heartbeat_every(search: Search) -> int:
+    """Seconds between a running trial's heartbeats: five or more in tune.grace_s."""
+    return max(1, min(30, int(search.settings.grace_s / 5)))
 
 
 def signature(search: Search) -> dict:
@@ -133,7 +153,7 @@ def make_pruner(search: Search):
 def load(search: Search, storage=None):
     import optuna
 
-    storage = storage if storage is not None else open_storage(search.storage)
+    storage = storage if storage is not None else open_storage(search)
     return optuna.load_study(
         study_name=search.study_name,
         storage=storage,
@@ -143,22 +163,51 @@ def load(search: Search, storage=None):
 
 
 def check_out_dir(search: Search) -> None:
-    """tune.out holds one study's trial directories: refuse one that holds another's."""
-    marker = search.out / MARKER
-    if not marker.is_file():
-        if search.out.exists() and not search.out.is_dir():
-            raise ConfigError("tune.out", str(search.out), "exists and is not a directory")
-        return
+    """tune.out is absent, empty, or this study's own folder (its marker names this study)."""
+    out, marker = search.out, search.out / MARKER
+    if out.exists() and not out.is_dir():
+        raise ConfigError("tune.out", str(out), "exists and is not a directory")
     try:
-        owner = json.loads(marker.read_text())
+        owner = json.loads(marker.read_text()) if marker.is_file() else None
     except ValueError:
-        owner = None
-    if owner != {"storage": search.storage, "study_name": search.study_name}:
+        owner = "unreadable"
+    if owner == {"storage": search.storage, "study_name": search.study_name}:
+        return
+    if owner is not None:
         raise ConfigError(
             "tune.out",
-            str(search.out),
+            str(out),
             f"holds the trials of another study ({marker}: {owner}); choose another tune.out",
         )
+    ours = {LOCK} | ({"study.db"} if search.settings.storage is None else set())
+    others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
+    if others:
+        raise ConfigError(
+            "tune.out",
+            str(out),
+            f"holds files of its own ({', '.join(others[:3])}, ...), not a study's; "
+            "choose an empty or new folder",
+        )
+
+
+@contextlib.contextmanager
+def out_made(out: Path):
+    """tune.out made (refused in one line when it cannot be), and taken away again if the
+    command is refused before its study is open."""
+    new = [p for p in (out, *out.parents) if not p.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as ex:
+        raise ConfigError("tune.out", str(out), f"cannot be made ({ex.strerror})") from None
+    try:
+        yield
+    except BaseException:
+        if new:
+            (out / LOCK).unlink(missing_ok=True)
+            for path in new:
+                with contextlib.suppress(OSError):
+                    path.rmdir()
+        raise
 
 
 def open_study(search: Search):
@@ -179,25 +228,25 @@ def open_study(search: Search):
     if search.settings.baseline:
         queued.insert(0, baseline_params(search))
     check_out_dir(search)
-    if search.settings.storage is None:
-        search.out.mkdir(parents=True, exist_ok=True)
-    storage = open_storage(search.storage)
-    try:
-        study = optuna.create_study(
-            study_name=search.study_name, storage=storage, direction="minimize"
-        )
-    except optuna.exceptions.DuplicatedStudyError:
-        study = load(search, storage)
-        check_signature(search, study)
-    except Exception as ex:
-        raise ConfigError(
-            "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
-        ) from None
-    else:
-        study.set_user_attr(SIGNATURE, signature(search))
-        for params in queued:
-            study.enqueue_trial(params, user_attrs={"queued": True})
-    search.out.mkdir(parents=True, exist_ok=True)
+    with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
+        storage = open_storage(search)
+        try:
+            study = optuna.create_study(
+                study_name=search.study_name,
+                storage=storage,
+                direction="minimize",
+                load_if_exists=True,
+            )
+        except Exception as ex:
+            raise ConfigError(
+                "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
+            ) from None
+        if SIGNATURE in study.user_attrs or study.get_trials(deepcopy=False):
+            check_signature(search, study)
+        else:
+            study.set_user_attr(SIGNATURE, signature(search))
+            for params in queued:
+                study.enqueue_trial(params, user_attrs={"queued": True})
     marker = search.out / MARKER
     if not marker.is_file():
         owner = {"storage": search.storage, "study_name": search.study_name}
@@ -248,29 +297,30 @@ def pid_alive(pid: int) -> bool:
 
 def requeue(study, trial) -> None:
     """Mark a lost trial failed and queue its settings again, for the same directory."""
+    import optuna
     from optuna.trial import TrialState
 
     study.tell(trial.number, state=TrialState.FAIL, skip_if_finished=True)
-    study.enqueue_trial(
-        trial.params, user_attrs={"retry_of": trial.user_attrs.get("retry_of", trial.number)}
+    optuna.storages.RetryHeartbeatStaleTrialCallback()(
+        study, study.get_trials(deepcopy=False)[trial.number]
     )
 
 
-def requeue_lost(study, search: Search) -> int:
-    """Running trials whose process is gone: on this host a dead pid, anywhere a heartbeat
-    older than tune.grace_s."""
+def requeue_lost(study, search: Search) -> None:
+    """Running trials whose process is gone: on this host a dead pid; anywhere a heartbeat
+    older than tune.grace_s (Optuna's own on a database, which retries them itself)."""
+    import optuna
     from optuna.trial import TrialState
 
-    host, now, lost = socket.gethostname(), time.time(), 0
+    optuna.storages.fail_stale_trials(study)
+    journal = isinstance(study._storage, optuna.storages.JournalStorage)
+    host, now = socket.gethostname(), time.time()
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         owner = trial.user_attrs.get("owner") or {}
-        start = trial.datetime_start.timestamp() if trial.datetime_start else now
-        beat = trial.user_attrs.get("heartbeat", start)
+        beat = trial.user_attrs.get("heartbeat", now)
         gone = owner.get("host") == host and not pid_alive(int(owner.get("pid", -1)))
-        if gone or now - beat > search.settings.grace_s:
+        if gone or (journal and now - beat > search.settings.grace_s):
             requeue(study, trial)
-            lost += 1
-    return lost
 
 
 def next_trial(study, search: Search):
@@ -310,19 +360,28 @@ def work(search: Search, worker: int = 0) -> int:
 
 
 class Heartbeat:
-    """Writes the time to the trial every few seconds while it runs, from a thread."""
+    """While a trial runs, a thread beats every few seconds: Optuna's heartbeat on a database,
+    the time in a user attribute on a journal file (which has none)."""
 
-    def __init__(self, trial, every: float):
-        self.trial, self.every = trial, every
+    def __init__(self, study, trial, every: float):
+        import optuna
+
+        self.every = every
+        if isinstance(study._storage, optuna.storages.JournalStorage):
+            self.record = lambda: trial.set_user_attr("heartbeat", time.time())
+        else:
+            self.record = lambda: study._storage.record_heartbeat(trial._trial_id)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.beat, daemon=True)
 
     def beat(self) -> None:
-        while not self.stop.wait(self.every):
+        while True:
             try:
-                self.trial.set_user_attr("heartbeat", time.time())
+                self.record()
             except Exception:  # finished meanwhile, or the storage is busy: try again later
                 pass
+            if self.stop.wait(self.every):
+                return
 
     def __enter__(self):
         self.thread.start()
@@ -366,8 +425,16 @@ def timed_out(ex: BaseException | None) -> bool:
     return False
 
 
-def trial_dir(search: Search, trial) -> Path:
-    return search.out / "trials" / str(trial.user_attrs.get("retry_of", trial.number))
+def retry_of(trial) -> int | None:
+    """The number of the trial this one retries (the first of a series), or None."""
+    import optuna
+
+    return optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(trial)
+
+
+def trial_dir(search: Search, study, trial) -> Path:
+    first = retry_of(study.get_trials(deepcopy=False)[trial.number])
+    return search.out / "trials" / str(trial.number if first is None else first)
 
 
 def run_trial(study, trial, values: dict, search: Search) -> None:
@@ -379,11 +446,11 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
 
     s = search.settings
     deadline = time.monotonic() + s.timeout_s
-    where = trial_dir(search, trial)
+    where = trial_dir(search, study, trial)
     rows: list[dict] = []
     state, score = TrialState.COMPLETE, None
     try:
-        with Heartbeat(trial, every=min(30.0, s.grace_s / 5)):
+        with Heartbeat(study, trial, every=heartbeat_every(search)):
             for stage, seeds in enumerate(s.stages):
                 for seed in range(
                     s.first_seed + len(rows) // len(search.tasks), s.first_seed + seeds
@@ -422,30 +489,20 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
 
 
 def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> dict:
-    """One run of the trial, or the finished one already in run_dir with the same config."""
+    """One run of the trial, or this run already completed in run_dir (the check `train`'s
+    resume makes too)."""
     from omegaconf import OmegaConf
 
     from corridor_rl.run.experiment import run_experiment
 
     config, comparable = train_config(plain, values, seed)
-    summary_path = run_dir / "summary.json"
-    summary = None
-    if summary_path.is_file():
-        try:
-            summary = json.loads(summary_path.read_text())
-        except ValueError:
-            summary = None
-        if not isinstance(summary, dict) or summary.get("config") != comparable:
-            summary = None
+    summary = same_completed_run(run_dir, comparable)
     if summary is None:
         (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
-        summary_path.unlink(missing_ok=True)
-        (run_dir / ".hydra" / "config.yaml").write_text(
-            OmegaConf.to_yaml({**comparable, "progress": False, "resume": False})
-        )
-        summary = run_experiment(config, run_dir)
-        summary["config"] = comparable
-        write_summary(summary_path, summary)
+        (run_dir / SUMMARY).unlink(missing_ok=True)
+        cfg = OmegaConf.create({**comparable, "progress": False, "resume": False})
+        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")  # what `train` would keep
+        summary = record_completed(run_dir, run_experiment(config, run_dir), cfg)
     evals = pd.read_csv(run_dir / "eval.csv", usecols=["round", "success"])
     return {
         "task": task,
