@@ -205,22 +205,19 @@ def compose_search(
     return Search(name, settings, tasks, space, shared)
 
 
+REFUSED = {  # the experiment's keys a search sets itself
+    "seed": "set by the search (tune.first_seed, tune.stages)",
+    "hydra": "tune runs its own workers (tune.jobs), or cluster jobs (tune.submit)",
+    "sweep": "tune takes one experiment, no sweep",
+}
+
+
 def check_overrides(overrides: list[str]) -> None:
     for text in overrides:
-        key = text.lstrip("~+").partition("=")[0]
-        if key == "seed":
-            raise ConfigError(
-                "seed", text.partition("=")[2], "set by the search (tune.first_seed, tune.stages)"
-            )
-        if key.startswith("hydra"):
-            raise ConfigError(
-                key,
-                text.partition("=")[2],
-                "tune runs its own workers (tune.jobs); on a cluster, start several `corridor-rl "
-                "tune` on one journal file (README, Tuning)",
-            )
-        if key == "sweep" or key.startswith("sweep/"):
-            raise ConfigError(key, text.partition("=")[2], "tune takes one experiment, no sweep")
+        key, _, value = text.lstrip("~+").partition("=")
+        root = key.partition(".")[0].partition("/")[0]
+        if root in REFUSED:
+            raise ConfigError(key, value, REFUSED[root])
 
 
 def experiment_plain(cfg: DictConfig) -> dict:
@@ -389,22 +386,17 @@ def check_enqueued(search: Search) -> list[dict]:
     """tune.enqueue's trials as Optuna params (each key a parameter of the space)."""
     out = []
     for i, trial in enumerate(search.settings.enqueue):
-        if not isinstance(trial, dict):
-            raise ConfigError(f"tune.enqueue[{i}]", trial, "must be a mapping of parameter: value")
-        unknown = [k for k in trial if k not in search.space]
-        if unknown:
+        if not isinstance(trial, dict) or not set(trial) <= set(search.space):
             raise ConfigError(
                 f"tune.enqueue[{i}]",
-                unknown[0],
-                f"not a parameter of tune.space ({', '.join(search.space)})",
+                trial,
+                f"must be a mapping of parameters of tune.space ({', '.join(search.space)})",
             )
         params = {}
         for k, v in trial.items():
             p = search.space[k]
-            if p.labels is not None and isinstance(v, dict):
-                v = label_of(v)
-            if p.kind == "categorical" and v not in p.distribution.choices:
+            params[k] = label_of(v) if p.labels is not None and isinstance(v, dict) else v
+            if p.kind == "categorical" and params[k] not in p.distribution.choices:
                 raise ConfigError(f"tune.enqueue[{i}].{k}", v, "not one of its choices")
-            params[k] = v
         out.append(params)
     return out

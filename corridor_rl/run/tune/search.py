@@ -3,48 +3,39 @@ trials, then write tune.out's files from the whole study."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
 from corridor_rl.run.tune.config import Search
 from corridor_rl.run.tune.output import write_outputs
-from corridor_rl.run.tune.study import (
-    finished_states,
-    load,
-    open_study,
-    run_workers,
-    submit_workers,
-)
+from corridor_rl.run.tune.study import FINISHED, load, open_study, run_workers, submit_workers
 
 
-class ProgressBar:
+@contextlib.contextmanager
+def progress_bar(search: Search, show: bool):
     """A bar over the study's finished trials (every worker's, read from the storage)."""
+    stop = threading.Event()
 
-    def __init__(self, search: Search, show: bool):
-        self.search, self.show = search, show
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self.poll, daemon=True)
-
-    def poll(self) -> None:
+    def poll() -> None:
         from tqdm import tqdm
 
-        study = load(self.search)
-        done = lambda: len(study.get_trials(deepcopy=False, states=finished_states()))  # noqa: E731
-        bar = tqdm(total=self.search.settings.trials, initial=done(), desc="tune", unit="trial")
-        while not self.stop.wait(2.0):
+        study = load(search)
+        done = lambda: len(study.get_trials(deepcopy=False, states=FINISHED))  # noqa: E731
+        with tqdm(total=search.settings.trials, initial=done(), desc="tune", unit="trial") as bar:
+            while not stop.wait(2.0):
+                bar.update(min(done(), bar.total) - bar.n)
             bar.update(min(done(), bar.total) - bar.n)
-        bar.update(min(done(), bar.total) - bar.n)
-        bar.close()
 
-    def __enter__(self):
-        if self.show:
-            self.thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.stop.set()
-        if self.show:
-            self.thread.join()
+    thread = threading.Thread(target=poll, daemon=True)
+    if show:
+        thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if show:
+            thread.join()
 
 
 def run_search(search: Search, command: str) -> dict:
@@ -53,7 +44,7 @@ def run_search(search: Search, command: str) -> dict:
     start = time.monotonic()
     open_study(search)  # every refusal happens here, before a trial runs
     try:
-        with ProgressBar(search, search.settings.progress):
+        with progress_bar(search, search.settings.progress):
             ran = submit_workers(search) if search.settings.submit.jobs else run_workers(search)
     finally:
         # Also after an interruption: the files then show the study as far as it got.

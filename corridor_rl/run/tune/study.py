@@ -1,23 +1,24 @@
 """The study: storage, the trials' loop in every worker, and one trial's seeds in stages.
 
 A trial draws its settings, then runs seeds first_seed.. in stages (tune.stages, e.g. 4, 10 and
-20 seeds in all), each seed a full `run_experiment` in tune.out/trials/<n>/seed<k>/ (with
-summary.json written last, so a finished seed is never run again). After each stage it reports
-its score so far to the pruner at step reduction_factor**stage, which makes every stage one rung
-of successive halving (the best 1/reduction_factor of a rung go on).
+20 seeds in all), each seed a full `run_experiment` in tune.out/trials/<n>/seed<k>/, skipped
+when that run already completed there (run/resume.py, as `train`'s resume). After each stage it
+reports its score so far to the pruner at step reduction_factor**stage, which makes every stage
+one rung of successive halving (the best 1/reduction_factor of a rung go on).
 
-Workers (tune.jobs processes here, or other commands on the same storage, on other machines)
-share one study. Under a lock file in tune.out each worker counts the study's trials and asks
-for a new one only while complete + pruned + running < tune.trials, so the study ends with
-exactly tune.trials. A trial whose process is gone is marked failed and queued again with the
-same settings and trial directory (Optuna's RetryHeartbeatStaleTrialCallback), so an interrupted
-study resumes where it stopped: a dead pid on this host at once, or else no heartbeat for
-tune.grace_s (Optuna's own heartbeat on a database; a user attribute on a journal file).
+Workers (tune.jobs processes here, cluster jobs, or other commands on the same storage) share one
+study. Under a lock file in tune.out each worker counts the study's trials and asks for a new one
+only while complete + pruned + running < tune.trials, so the study ends with exactly tune.trials.
+A trial whose process is gone is failed and queued again with the same settings and directory
+(Optuna's RetryHeartbeatStaleTrialCallback): at once for a dead pid on this host, else after
+tune.grace_s without a heartbeat (Optuna's own on a database; a user attribute on a journal file,
+which has none), so an interrupted study resumes where it stopped.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import json
 import math
@@ -30,7 +31,11 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import optuna
 import pandas as pd
+from omegaconf import OmegaConf
+from optuna.storages import JournalStorage, RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
 from corridor_rl.common.schema import reached_goal_late
@@ -41,50 +46,48 @@ from corridor_rl.run.tune.config import Search, baseline_params, check_enqueued,
 SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
 MARKER = "study.json"  # in tune.out: which study its trial directories belong to
 LOCK = ".ask.lock"
+FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
+# What a study's numbers depend on (resuming with any of it changed is refused), and its name.
+SIGNATURE_NAMES = {
+    "space": "another search space (tune.space)",
+    "experiment": "another experiment (its overrides or tune.tasks)",
+    "stages": "other stages (tune.stages)",
+    "first_seed": "other seeds (tune.first_seed)",
+    "late_penalty": "another late-goal penalty (tune.late_penalty)",
+    "reduction_factor": "another tune.reduction_factor",
+}
+SAMPLERS = {
+    "tpe": optuna.samplers.TPESampler,
+    "random": optuna.samplers.RandomSampler,
+    "cmaes": lambda seed: optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False),
+}
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+# Our Heartbeat beats around ask and tell as optimize's own thread would.
+warnings.filterwarnings("ignore", "Heartbeat of storage is supposed to be used with")
 
 
 class TrialTimeout(Exception):
     """A trial ran past tune.timeout_s."""
 
 
-def finished_states():
-    from optuna.trial import TrialState
-
-    return (TrialState.COMPLETE, TrialState.PRUNED)
-
-
-# -- storage and study --------------------------------------------------------------------------
+# -- storage, study and tune.out -----------------------------------------------------------------
 def open_storage(search: Search):
-    """An SQLAlchemy URL (anything with ://), with Optuna's heartbeat, else a journal file
-    (several processes, NFS)."""
-    import optuna
-
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    # Beats come from our own thread (Heartbeat) around ask and tell, as optimize's would.
-    warnings.filterwarnings("ignore", "Heartbeat of storage is supposed to be used with")
+    """An SQLAlchemy URL (anything with ://), with Optuna's heartbeat and retry of stale trials,
+    else a journal file (several processes, NFS)."""
     where = search.storage
+    path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
+    if path != Path() and not path.parent.is_dir():
+        raise ConfigError("tune.storage", where, f"no directory {path.parent}")
     try:
-        if "://" in where:
-            kwargs = {"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {}
-            if where.startswith("sqlite:///"):
-                parent = Path(where[len("sqlite:///") :]).parent
-                if not parent.is_dir():
-                    raise ConfigError("tune.storage", where, f"no directory {parent}")
-            return optuna.storages.RDBStorage(
-                where,
-                engine_kwargs=kwargs,
-                heartbeat_interval=heartbeat_every(search),
-                grace_period=math.ceil(search.settings.grace_s),
-                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(),
-            )
-        path = Path(where)
-        if not path.parent.is_dir():
-            raise ConfigError("tune.storage", where, f"no directory {path.parent}")
-        from optuna.storages.journal import JournalFileBackend
-
-        return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
-    except ConfigError:
-        raise
+        if "://" not in where:
+            return JournalStorage(optuna.storages.journal.JournalFileBackend(where))
+        return optuna.storages.RDBStorage(
+            where,
+            engine_kwargs={"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {},
+            heartbeat_interval=heartbeat_every(search),
+            grace_period=math.ceil(search.settings.grace_s),
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
+        )
     except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
         raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
 
@@ -95,70 +98,28 @@ def heartbeat_every(search: Search) -> int:
 
 
 def signature(search: Search) -> dict:
-    """What a study's numbers depend on; resuming with any of it changed is refused."""
     s = search.settings
-    return json.loads(
-        json.dumps(
-            {
-                "space": s.space,
-                "experiment": search.tasks,
-                "stages": list(s.stages),
-                "first_seed": s.first_seed,
-                "late_penalty": s.late_penalty,
-                "reduction_factor": s.reduction_factor,
-            },
-            sort_keys=True,
-        )
-    )
-
-
-SIGNATURE_NAMES = {
-    "space": "another search space (tune.space)",
-    "experiment": "another experiment (its overrides or tune.tasks)",
-    "stages": "other stages (tune.stages)",
-    "first_seed": "other seeds (tune.first_seed)",
-    "late_penalty": "another late-goal penalty (tune.late_penalty)",
-    "reduction_factor": "another tune.reduction_factor",
-}
-
-
-def make_sampler(search: Search, seed: int):
-    import optuna
-
-    kind = search.settings.sampler
-    if kind == "random":
-        return optuna.samplers.RandomSampler(seed=seed)
-    if kind == "cmaes":
-        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
-    return optuna.samplers.TPESampler(seed=seed)
+    ours = {"space": s.space, "experiment": search.tasks, "stages": list(s.stages)}
+    ours.update(first_seed=s.first_seed, late_penalty=s.late_penalty)
+    ours.update(reduction_factor=s.reduction_factor)
+    return json.loads(json.dumps(ours, sort_keys=True))
 
 
 def make_pruner(search: Search):
-    import optuna
-
     s = search.settings
     if s.pruner == "none" or len(s.stages) == 1:
         return optuna.pruners.NopPruner()
     if s.pruner == "hyperband":
-        return optuna.pruners.HyperbandPruner(
-            min_resource=1,
-            max_resource=s.reduction_factor ** (len(s.stages) - 1),
-            reduction_factor=s.reduction_factor,
-        )
-    return optuna.pruners.SuccessiveHalvingPruner(
-        min_resource=1, reduction_factor=s.reduction_factor, min_early_stopping_rate=0
-    )
+        top = s.reduction_factor ** (len(s.stages) - 1)
+        return optuna.pruners.HyperbandPruner(1, top, reduction_factor=s.reduction_factor)
+    return optuna.pruners.SuccessiveHalvingPruner(1, s.reduction_factor, 0)
 
 
 def load(search: Search, storage=None):
-    import optuna
-
     storage = storage if storage is not None else open_storage(search)
+    sampler = SAMPLERS[search.settings.sampler](seed=search.settings.seed)
     return optuna.load_study(
-        study_name=search.study_name,
-        storage=storage,
-        sampler=make_sampler(search, search.settings.seed),
-        pruner=make_pruner(search),
+        study_name=search.study_name, storage=storage, sampler=sampler, pruner=make_pruner(search)
     )
 
 
@@ -174,20 +135,13 @@ def check_out_dir(search: Search) -> None:
     if owner == {"storage": search.storage, "study_name": search.study_name}:
         return
     if owner is not None:
-        raise ConfigError(
-            "tune.out",
-            str(out),
-            f"holds the trials of another study ({marker}: {owner}); choose another tune.out",
-        )
-    ours = {LOCK} | ({"study.db"} if search.settings.storage is None else set())
+        why = f"holds the trials of another study ({marker}: {owner}); choose another tune.out"
+        raise ConfigError("tune.out", str(out), why)
+    ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
     others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
     if others:
-        raise ConfigError(
-            "tune.out",
-            str(out),
-            f"holds files of its own ({', '.join(others[:3])}, ...), not a study's; "
-            "choose an empty or new folder",
-        )
+        why = f"holds other files ({', '.join(others[:3])}...), not this study's; choose a new one"
+        raise ConfigError("tune.out", str(out), why)
 
 
 @contextlib.contextmanager
@@ -213,8 +167,6 @@ def out_made(out: Path):
 def open_study(search: Search):
     """The study, created with its first trials queued, or loaded and checked against this
     search. Every refusal comes before anything is written (the storage aside, when new)."""
-    import optuna
-
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sub = search.settings.submit
     if sub.jobs and sub.cluster == "slurm" and search.storage.startswith("sqlite"):
@@ -232,45 +184,33 @@ def open_study(search: Search):
         storage = open_storage(search)
         try:
             study = optuna.create_study(
-                study_name=search.study_name,
-                storage=storage,
-                direction="minimize",
-                load_if_exists=True,
+                study_name=search.study_name, storage=storage, load_if_exists=True
             )
         except Exception as ex:
-            raise ConfigError(
-                "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
-            ) from None
+            why = f"cannot open: {first_line(ex)}"
+            raise ConfigError("tune.storage", search.storage, why) from None
         if SIGNATURE in study.user_attrs or study.get_trials(deepcopy=False):
-            check_signature(search, study)
+            check_signature(search, study.user_attrs.get(SIGNATURE))
         else:
             study.set_user_attr(SIGNATURE, signature(search))
             for params in queued:
                 study.enqueue_trial(params, user_attrs={"queued": True})
-    marker = search.out / MARKER
-    if not marker.is_file():
+    if not (search.out / MARKER).is_file():
         owner = {"storage": search.storage, "study_name": search.study_name}
-        marker.write_text(json.dumps(owner, indent=2) + "\n")
+        (search.out / MARKER).write_text(json.dumps(owner, indent=2) + "\n")
     return study
 
 
-def check_signature(search: Search, study) -> None:
-    theirs = study.user_attrs.get(SIGNATURE)
+def check_signature(search: Search, theirs: dict | None) -> None:
     ours = signature(search)
+    where = f"exists in {search.storage}"
     if theirs is None:
-        raise ConfigError(
-            "tune.study_name",
-            search.study_name,
-            f"exists in {search.storage} but was not made by corridor-rl tune; choose another",
-        )
+        why = f"{where} but was not made by corridor-rl tune; choose another"
+        raise ConfigError("tune.study_name", search.study_name, why)
     for key, what in SIGNATURE_NAMES.items():
         if theirs.get(key) != ours.get(key):
-            raise ConfigError(
-                "tune.study_name",
-                search.study_name,
-                f"exists in {search.storage} with {what}; choose another tune.study_name or "
-                "tune.storage to start a new study",
-            )
+            why = f"{where} with {what}; choose another tune.study_name or tune.storage"
+            raise ConfigError("tune.study_name", search.study_name, f"{why} to start a new study")
 
 
 # -- the workers --------------------------------------------------------------------------------
@@ -291,52 +231,53 @@ def pid_alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
+        pass
     return True
 
 
-def requeue(study, trial) -> None:
+def requeue(study, number: int) -> None:
     """Mark a lost trial failed and queue its settings again, for the same directory."""
-    import optuna
-    from optuna.trial import TrialState
-
-    study.tell(trial.number, state=TrialState.FAIL, skip_if_finished=True)
-    optuna.storages.RetryHeartbeatStaleTrialCallback()(
-        study, study.get_trials(deepcopy=False)[trial.number]
-    )
+    study.tell(number, state=TrialState.FAIL, skip_if_finished=True)
+    RetryHeartbeatStaleTrialCallback()(study, study.get_trials(deepcopy=False)[number])
 
 
 def requeue_lost(study, search: Search) -> None:
     """Running trials whose process is gone: on this host a dead pid; anywhere a heartbeat
-    older than tune.grace_s (Optuna's own on a database, which retries them itself)."""
-    import optuna
-    from optuna.trial import TrialState
-
+    older than tune.grace_s (on a database, Optuna's fail_stale_trials finds and retries them)."""
     optuna.storages.fail_stale_trials(study)
-    journal = isinstance(study._storage, optuna.storages.JournalStorage)
+    journal = isinstance(study._storage, JournalStorage)
     host, now = socket.gethostname(), time.time()
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         owner = trial.user_attrs.get("owner") or {}
-        beat = trial.user_attrs.get("heartbeat", now)
         gone = owner.get("host") == host and not pid_alive(int(owner.get("pid", -1)))
-        if gone or (journal and now - beat > search.settings.grace_s):
-            requeue(study, trial)
+        silent = journal and now - trial.user_attrs.get("heartbeat", now) > search.settings.grace_s
+        if gone or silent:
+            requeue(study, trial.number)
+
+
+def owner() -> dict:
+    """Who runs a trial: this host and process, and the SLURM job when in one."""
+    env = os.environ
+    job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
+    if "SLURM_ARRAY_TASK_ID" in env:
+        job = f"{job}_{env['SLURM_ARRAY_TASK_ID']}"
+    return {"host": socket.gethostname(), "pid": os.getpid(), **({"slurm_job": job} if job else {})}
 
 
 def next_trial(study, search: Search):
     """A new trial, or None when the study has its tune.trials (counted under the lock)."""
-    from optuna.trial import TrialState
-
     with ask_lock(search.out):
         requeue_lost(study, search)
         trials = study.get_trials(deepcopy=False)
-        taken = sum(t.state in (*finished_states(), TrialState.RUNNING) for t in trials)
-        if taken >= search.settings.trials:
+        if (
+            sum(t.state in (*FINISHED, TrialState.RUNNING) for t in trials)
+            >= search.settings.trials
+        ):
             return None, None
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
-        study.sampler = make_sampler(search, search.settings.seed + len(trials))
+        study.sampler = SAMPLERS[search.settings.sampler](seed=search.settings.seed + len(trials))
         trial = study.ask()
-        trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid()})
+        trial.set_user_attr("owner", owner())
         trial.set_user_attr("heartbeat", time.time())
         values = {}
         for param in search.space.values():
@@ -346,50 +287,38 @@ def next_trial(study, search: Search):
 
 def work(search: Search, worker: int = 0) -> int:
     """One worker: trials until the study has its total. Returns how many it ran."""
-    import optuna
-
     optuna.logging.set_verbosity(optuna.logging.ERROR)
-    study = load(search)
-    ran = 0
-    while True:
-        trial, values = next_trial(study, search)
-        if trial is None:
-            return ran
-        run_trial(study, trial, values, search)
+    study, ran = load(search), 0
+    while (asked := next_trial(study, search))[0] is not None:
+        run_trial(study, *asked, search)
         ran += 1
+    return ran
 
 
-class Heartbeat:
+@contextlib.contextmanager
+def heartbeat(study, trial, every: float):
     """While a trial runs, a thread beats every few seconds: Optuna's heartbeat on a database,
-    the time in a user attribute on a journal file (which has none)."""
+    the time in a user attribute on a journal file."""
+    if isinstance(study._storage, JournalStorage):
+        record = lambda: trial.set_user_attr("heartbeat", time.time())  # noqa: E731
+    else:
+        record = lambda: study._storage.record_heartbeat(trial._trial_id)  # noqa: E731
+    stop = threading.Event()
 
-    def __init__(self, study, trial, every: float):
-        import optuna
-
-        self.every = every
-        if isinstance(study._storage, optuna.storages.JournalStorage):
-            self.record = lambda: trial.set_user_attr("heartbeat", time.time())
-        else:
-            self.record = lambda: study._storage.record_heartbeat(trial._trial_id)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self.beat, daemon=True)
-
-    def beat(self) -> None:
+    def beat():
         while True:
-            try:
-                self.record()
-            except Exception:  # finished meanwhile, or the storage is busy: try again later
-                pass
-            if self.stop.wait(self.every):
+            with contextlib.suppress(Exception):  # finished meanwhile, or the storage busy
+                record()
+            if stop.wait(every):
                 return
 
-    def __enter__(self):
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.stop.set()
-        self.thread.join()
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
 
 
 @contextlib.contextmanager
@@ -417,49 +346,36 @@ def timed_out(ex: BaseException | None) -> bool:
     """Whether `ex` is, or was raised from, a TrialTimeout (numba wraps it in a SystemError
     when the alarm fires while a kernel calls back into Python)."""
     seen = set()
-    while ex is not None and id(ex) not in seen:
-        if isinstance(ex, TrialTimeout):
-            return True
+    while ex is not None and id(ex) not in seen and not isinstance(ex, TrialTimeout):
         seen.add(id(ex))
         ex = ex.__cause__ or ex.__context__
-    return False
-
-
-def retry_of(trial) -> int | None:
-    """The number of the trial this one retries (the first of a series), or None."""
-    import optuna
-
-    return optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(trial)
+    return isinstance(ex, TrialTimeout)
 
 
 def trial_dir(search: Search, study, trial) -> Path:
-    first = retry_of(study.get_trials(deepcopy=False)[trial.number])
+    """trials/<n>, n the first trial of a series of retries."""
+    frozen = study.get_trials(deepcopy=False)[trial.number]
+    first = RetryHeartbeatStaleTrialCallback.retried_trial_number(frozen)
     return search.out / "trials" / str(trial.number if first is None else first)
 
 
 def run_trial(study, trial, values: dict, search: Search) -> None:
     """The trial's seeds, stage by stage, each stage reported to the pruner; it ends complete,
     pruned (by the pruner or the time limit), or queued again when interrupted."""
-    from optuna.trial import TrialState
-
     from corridor_rl.run.app import interruption
 
-    s = search.settings
+    s, tasks = search.settings, search.tasks
     deadline = time.monotonic() + s.timeout_s
     where = trial_dir(search, study, trial)
     rows: list[dict] = []
     state, score = TrialState.COMPLETE, None
     try:
-        with Heartbeat(study, trial, every=heartbeat_every(search)):
+        with heartbeat(study, trial, every=heartbeat_every(search)):
             for stage, seeds in enumerate(s.stages):
-                for seed in range(
-                    s.first_seed + len(rows) // len(search.tasks), s.first_seed + seeds
-                ):
-                    for task, plain in search.tasks.items():
-                        run_dir = (
-                            where / f"seed{seed}"
-                            if len(search.tasks) == 1
-                            else where / task / f"seed{seed}"
+                for seed in range(s.first_seed + len(rows) // len(tasks), s.first_seed + seeds):
+                    for task, plain in tasks.items():
+                        run_dir = where / (
+                            f"seed{seed}" if len(tasks) == 1 else f"{task}/seed{seed}"
                         )
                         with time_limit(deadline - time.monotonic()):
                             rows.append(run_seed(plain, values, seed, run_dir, task))
@@ -470,29 +386,22 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
                     state = TrialState.PRUNED
                     break
     except BaseException as ex:
-        if timed_out(ex):
-            trial.set_user_attr("runs", rows)
-            trial.set_user_attr("timed_out", True)
-            state = TrialState.PRUNED
-        elif interruption(ex) is not None:
-            with ask_lock(search.out):  # so no worker counts the study between the two steps
-                requeue(study, trial)
+        if not timed_out(ex):
+            if interruption(ex) is None:
+                study.tell(trial, state=TrialState.FAIL)
+            else:
+                with ask_lock(search.out):  # so no worker counts the study between the steps
+                    requeue(study, trial.number)
             raise
-        else:
-            study.tell(trial, state=TrialState.FAIL)
-            raise
+        trial.set_user_attr("runs", rows)
+        trial.set_user_attr("timed_out", True)
+        state = TrialState.PRUNED
     trial.set_user_attr("wall_s", round(s.timeout_s - (deadline - time.monotonic()), 3))
-    if state == TrialState.PRUNED:
-        study.tell(trial, state=TrialState.PRUNED)
-    else:
-        study.tell(trial, score)
+    study.tell(trial, score if state == TrialState.COMPLETE else None, state=state)
 
 
 def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> dict:
-    """One run of the trial, or this run already completed in run_dir (the check `train`'s
-    resume makes too)."""
-    from omegaconf import OmegaConf
-
+    """One run of the trial, or this run completed in run_dir already (as `train` resumes)."""
     from corridor_rl.run.experiment import run_experiment
 
     config, comparable = train_config(plain, values, seed)
@@ -501,7 +410,7 @@ def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> 
         (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
         (run_dir / SUMMARY).unlink(missing_ok=True)
         cfg = OmegaConf.create({**comparable, "progress": False, "resume": False})
-        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")  # what `train` would keep
+        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")  # what `train` keeps there
         summary = record_completed(run_dir, run_experiment(config, run_dir), cfg)
     evals = pd.read_csv(run_dir / "eval.csv", usecols=["round", "success"])
     return {
@@ -530,9 +439,8 @@ def objective(rows: list[dict], late_penalty: float) -> float:
 def run_workers(search: Search) -> int:
     """tune.jobs workers on the study (this process alone when one is enough); returns how
     many trials they ran."""
-    study = load(search)
-    left = search.settings.trials - len(study.get_trials(deepcopy=False, states=finished_states()))
-    workers = max(1, min(search.settings.workers, left))
+    done = len(load(search).get_trials(deepcopy=False, states=FINISHED))
+    workers = max(1, min(search.settings.workers, search.settings.trials - done))
     if workers == 1:
         return work(search)
     from joblib import Parallel, delayed
@@ -548,8 +456,6 @@ class SubmittedJobFailed(RuntimeError):
 def submit_workers(search: Search) -> int:
     """tune.submit.jobs cluster jobs through submitit, each running tune.submit.cpus_per_task
     workers on the study; waits for them all and returns how many trials they ran."""
-    import dataclasses
-
     import submitit
 
     sub = search.settings.submit
@@ -561,17 +467,15 @@ def submit_workers(search: Search) -> int:
         if sub.partition:
             params["slurm_partition"] = sub.partition
     executor.update_parameters(**params)
-    job_search = dataclasses.replace(
-        search,
-        settings=dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False),
+    settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
+    jobs = executor.map_array(
+        run_workers, [dataclasses.replace(search, settings=settings)] * sub.jobs
     )
-    jobs = executor.map_array(run_workers, [job_search] * sub.jobs)
     ran = 0
     for job in jobs:
         try:
             ran += job.result()
         except Exception as ex:
-            raise SubmittedJobFailed(
-                f"job {job.job_id} failed ({first_line(ex)}); log: {job.paths.stderr}"
-            ) from None
+            why = f"job {job.job_id} failed ({first_line(ex)}); log: {job.paths.stderr}"
+            raise SubmittedJobFailed(why) from None
     return ran
