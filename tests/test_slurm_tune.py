@@ -32,9 +32,9 @@ def test_submitted_search_runs_its_trials_as_slurm_jobs_on_one_storage(tmp_path,
     )
     assert f"this command ran {TRIALS} trials" in proc.stdout, proc.stdout
 
-    logs = sorted((out / ".submitit").glob("*_*"))
-    arrays = {p.name.partition("_")[0] for p in logs if p.is_dir()}
-    assert len(arrays) == 1, logs
+    logs = sorted((out / ".submitit").glob("*_*_log.out"))  # ARRAY_TASK_0_log.out
+    arrays = {p.name.partition("_")[0] for p in logs}
+    assert len(logs) == 2 and len(arrays) == 1, logs
     (array,) = arrays
     jobs = {f"{array}_0", f"{array}_1"}
     assert accounting(array) == dict.fromkeys(jobs, "COMPLETED")
