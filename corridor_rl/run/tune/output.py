@@ -51,12 +51,10 @@ def trials_table(search: Search, study) -> pd.DataFrame:
 
 
 def runs_table(study) -> pd.DataFrame:
-    rows = [
-        {"trial": t.number, **r}
-        for t in study.get_trials(deepcopy=False)
-        for r in t.user_attrs.get("runs", [])
-    ]
-    return pd.DataFrame(rows)
+    trials = study.get_trials(deepcopy=False)
+    return pd.DataFrame(
+        [{"trial": t.number, **r} for t in trials for r in t.user_attrs.get("runs", [])]
+    )
 
 
 def write_csv(table: pd.DataFrame, path: Path) -> None:
@@ -86,7 +84,7 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
     s = search.settings
     seeds = f"{s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
     tasks = (
-        "" if list(search.tasks) == ["default"] else f" over the tasks {', '.join(search.tasks)}"
+        f" over the tasks {', '.join(search.tasks)}" if list(search.tasks) != ["default"] else ""
     )
     queued = " (queued: tune.baseline or tune.enqueue)" if trial.user_attrs.get("queued") else ""
     complete, pruned = counts["COMPLETE"], counts["PRUNED"]
@@ -139,26 +137,16 @@ def write_outputs(search: Search, study, command: str) -> dict:
     out = search.out
     out.mkdir(parents=True, exist_ok=True)
     trials = trials_table(search, study)
-    counts = {
-        k: int((trials["state"] == k).sum()) if len(trials) else 0
-        for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")
-    }
+    states = trials["state"] if len(trials) else pd.Series(dtype=str)
+    counts = {k: int((states == k).sum()) for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
     counts["timed_out"] = int((trials["stopped_by"] == "time limit").sum()) if len(trials) else 0
-    written = []
     write_csv(trials, out / "trials.csv")
     write_csv(runs_table(study), out / "runs.csv")
-    written += [out / "trials.csv", out / "runs.csv"]
-    best = None
+    written, best = [out / "trials.csv", out / "runs.csv"], None
     if counts["COMPLETE"]:
         best = study.best_trial
-        tmp = out / "best.yaml.tmp"
-        tmp.write_text(best_preset(search, best, command, counts))
-        tmp.replace(out / "best.yaml")
+        (out / "best.yaml.tmp").write_text(best_preset(search, best, command, counts))
+        (out / "best.yaml.tmp").replace(out / "best.yaml")
         written.append(out / "best.yaml")
     plots, skipped = plot(study, out)
-    return {
-        "counts": counts,
-        "best": best,
-        "written": written + plots,
-        "skipped": skipped,
-    }
+    return {"counts": counts, "best": best, "written": written + plots, "skipped": skipped}
