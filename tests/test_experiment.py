@@ -216,6 +216,9 @@ PRESETS = {
     ("+sweep=best_scripted",): (
         30, 50, 2000, {"+experiment": "best", "teacher": "scripted", "seed": "range(20,40)"},
     ),
+    ("+sweep=best_scratch",): (
+        0, 80, 500, {"+experiment": "best", "env": "default,pillar", "seed": "range(20,40)"},
+    ),
     # the peers' long budgets (docs/design.md §8): composed without the extra
     ("+sweep=peers_dqn",): (30, 970, 2000, {"seed": "range(0,10)"}),
     ("+sweep=peers_sac",): (30, 970, 2000, {"seed": "range(0,10)"}),
