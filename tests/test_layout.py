@@ -2,8 +2,8 @@
 
 kernels (compiled) < common < sim < learn < run < report < cli: a module may import its own
 wing and the wings below it, never one above, and no chain of imports comes back to where it
-started (lazy imports inside functions count too). The package's __init__ only registers the
-environment with Gymnasium and is left out.
+started (lazy imports inside functions count too). The package's __init__ (the version, the
+env's registration) and __main__ (`python -m corridor_rl`, the command line) are left out.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ def wing(module: str) -> str:
 def graph() -> dict[str, set[str]]:
     mods = modules()
     known = set(mods)
-    return {m: imports_of(p, known) - {m} for m, p in mods.items() if m != "corridor_rl"}
+    outside = ("corridor_rl", "corridor_rl.__main__")
+    return {m: imports_of(p, known) - {m} for m, p in mods.items() if m not in outside}
 
 
 def test_every_module_sits_in_a_wing():

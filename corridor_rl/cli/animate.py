@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 
 FORMATS = (".gif", ".mp4")
 
@@ -151,28 +152,12 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     return n
 
 
-def build_parser():
-    p = Parser(
-        prog="corridor-rl animate",
-        label="animate",
-        description="Animate an evaluation episode of a run (from its paths.csv) or an episode "
-        "of a demonstration file, one frame per pose.",
-    )
-    p.add_argument("source", type=Path, metavar="RUN_DIR_OR_DEMO_FILE")
-    p.add_argument("--round", type=int, default=None, help="evaluation round (default: the last)")
-    p.add_argument("--episode", type=int, default=None, help="episode (default: 0)")
-    p.add_argument(
-        "--out", type=Path, default=None, help="FILE.gif or FILE.mp4 (default: beside the source)"
-    )
-    p.add_argument("--fps", type=int, default=15, help="frames a second (default 15)")
-    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
-    return p
-
-
 def animate_command(argv: list[str]) -> int:
-    args = parse(build_parser(), argv)
-    if isinstance(args, int):
-        return args
+    args = parse(command_parser("animate"), argv)
+    return args if isinstance(args, int) else run(args)
+
+
+def run(args) -> int:
     source = args.source
     try:
         if not source.exists():

@@ -7,13 +7,11 @@ compared with human ones. Mistakes end in one line on stderr and exit code 2.
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
-from corridor_rl.cli.args import Parser, UsageError, fail
-
-CONTROLLERS = ("scripted", "supplied")
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 
 
 def env_config(overrides: list[str]):
@@ -49,40 +47,19 @@ def refuse_existing(path: Path, force: bool) -> None:
         raise ConfigError(None, None, f"--out {path}: no such folder {path.parent}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="corridor-rl demos", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="action", required=True, parser_class=Parser)
-    rec = sub.add_parser("record", help="demonstrations by a controller")
-    rec.add_argument("--teacher", choices=CONTROLLERS, required=True)
-    rec.add_argument("--episodes", type=int, required=True, help="how many runs down the corridor")
-    rec.add_argument("--out", type=Path, required=True, help="the file to write (.npz)")
-    rec.add_argument(
-        "--noise",
-        type=float,
-        default=0.0,
-        help="probability of a uniformly random action at each step (default 0)",
-    )
-    rec.add_argument("--seed", type=int, default=0, help="start headings and noise (default 0)")
-    rec.add_argument("--force", action="store_true", help="overwrite --out if it exists")
-    rec.add_argument("env", nargs="*", metavar="env.KEY=VALUE", help="corridor settings")
-    show = sub.add_parser("show", help="the episodes of a demonstration file")
-    show.add_argument("file", type=Path, metavar="FILE")
-    return parser
-
-
 def demos_command(argv: list[str]) -> int:
+    args = parse(command_parser("demos"), argv)
+    return args if isinstance(args, int) else run(args)
+
+
+def run(args) -> int:
     from corridor_rl.common.checks import ConfigError
     from corridor_rl.learn.demos import DemoError
 
     try:
-        args = build_parser().parse_args(argv)
         if args.action == "record":
             return record(args)
         return show(args.file)
-    except UsageError as ex:
-        return fail(str(ex))
-    except SystemExit as ex:  # --help
-        return int(ex.code or 0)
     except (ConfigError, DemoError) as ex:
         return fail(str(ex))
 
@@ -95,12 +72,8 @@ def record(args) -> int:
     from corridor_rl.learn.teachers import Noisy, Scripted, Supplied
     from corridor_rl.sim.env import CorridorEnv
 
-    if args.episodes < 1:
-        raise ConfigError("--episodes", args.episodes, "must be an integer >= 1")
     if not (math.isfinite(args.noise) and 0 <= args.noise <= 1):
         raise ConfigError("--noise", args.noise, "must be in [0, 1]")
-    if args.seed < 0:
-        raise ConfigError("--seed", args.seed, "must be an integer >= 0")
     env_cfg = env_config(args.env)
     refuse_existing(args.out, args.force)
     teacher = Scripted() if args.teacher == "scripted" else Supplied()

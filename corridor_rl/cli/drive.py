@@ -16,7 +16,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from corridor_rl.cli.args import Parser, UsageError, fail
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 from corridor_rl.learn.demos import Demo, DemoSet, demo_from, env_record, save
 from corridor_rl.sim.actions import avoid_bump
 from corridor_rl.sim.env import CorridorEnv
@@ -177,42 +178,20 @@ def drive(
     return recorder.episodes
 
 
-def build_parser():
-    p = Parser(
-        prog="corridor-rl drive",
-        label="drive",
-        description="Drive the robot down the corridor with the keyboard; every finished run "
-        "is written to --out (left/right arrows or a/d: turn 30 degrees, with shift 60; up, w "
-        "or no key: straight; Enter or space: end the run; Esc, q or closing the window: quit).",
-    )
-    p.add_argument("--out", type=Path, required=True, help="the file to write, e.g. demos/me.npz")
-    p.add_argument("--fps", type=int, default=8, help="steps a second (default 8)")
-    p.add_argument("--zoom", type=float, default=1.0, help="window scale (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="start headings (default: random)")
-    p.add_argument("--wait", action="store_true", help="step only while a key is held")
-    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
-    p.add_argument("env", nargs="*", metavar="env.KEY=VALUE", help="corridor settings")
-    return p
-
-
 def drive_command(argv: list[str]) -> int:
+    args = parse(command_parser("drive"), argv)
+    return args if isinstance(args, int) else run(args)
+
+
+def run(args) -> int:
     from corridor_rl.cli.demos import env_config, refuse_existing
     from corridor_rl.common.checks import ConfigError
 
     try:
-        args = build_parser().parse_args(argv)
-        if args.fps < 1:
-            raise ConfigError("--fps", args.fps, "must be an integer >= 1")
         if not args.zoom > 0:
             raise ConfigError("--zoom", args.zoom, "must be > 0")
-        if args.seed is not None and args.seed < 0:
-            raise ConfigError("--seed", args.seed, "must be an integer >= 0")
         env_cfg = env_config(args.env)
         refuse_existing(args.out, args.force)
-    except UsageError as ex:
-        return fail(str(ex))
-    except SystemExit as ex:  # --help
-        return int(ex.code or 0)
     except ConfigError as ex:
         return fail(str(ex))
     try:

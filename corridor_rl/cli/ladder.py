@@ -12,38 +12,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(
-        prog="corridor-rl ladder",
-        label="ladder",
-        description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (discrete actions), each evaluated like the learner.",
-    )
-    parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
-    parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
-    parser.add_argument(
-        "--fqi-seeds",
-        type=int,
-        default=None,
-        metavar="N",
-        help="Rung 2 (fitted Q iteration, the slow rung) on the N lowest seeds of each group "
-        "only (default: every seed; 0: none)",
-    )
-    parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
-    parser.add_argument("--jobs", type=int, default=-1, help="parallel runs (joblib; -1: all)")
-    return parser
-
-
 def ladder_command(argv: list[str]) -> int:
-    args = parse(build_parser(), argv)
-    if isinstance(args, int):
-        return args
-    if args.episodes < 1:
-        return fail(f"ladder: --episodes={args.episodes}: must be >= 1")
+    args = parse(command_parser("ladder"), argv)
+    return args if isinstance(args, int) else run(args)
+
+
+def run(args: argparse.Namespace) -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 

@@ -1,4 +1,5 @@
-"""The `corridor-rl` command: `train` (a Hydra app), `tune`, `plot`, `drive`, `demos`, `animate`.
+"""The `corridor-rl` command: `train` (a Hydra app), `tune`, `plot`, `ladder`, `drive`, `demos`,
+`animate`, `completion`; the parser is cli/parser.py.
 
 User mistakes end in one line on stderr and exit code 2, never a traceback; real bugs still show
 theirs.
@@ -12,60 +13,41 @@ import signal
 import sys
 import traceback
 
-USAGE = """usage: corridor-rl train [OVERRIDES ...]      run the experiment (--help: Hydra's help)
-       corridor-rl train +sweep [OVERRIDES ...]    the 10-seed sweep, on every core
-       corridor-rl tune tune=NAME [tune.KEY=VALUE ...] [OVERRIDES ...]   a search with Optuna
-       corridor-rl plot DIR [--out OUT] [--format png|pdf|svg]
-       corridor-rl drive --out demos/NAME.npz      drive the robot yourself, with the keyboard
-       corridor-rl demos record --teacher scripted|supplied --episodes N --out FILE
-       corridor-rl demos show FILE
-       corridor-rl animate RUN_DIR_OR_DEMO_FILE [--round R] [--episode E] [--out FILE.gif]
-       corridor-rl ladder DIR [--episodes N] [--fqi-seeds N]  where the steps are lost
-"""
-
 USER_ERROR = 2
 JOB_FAILED = 1  # a job of a sweep ended without its result
 
 
 def main(argv: list[str] | None = None) -> int:
+    from corridor_rl.cli.args import parse
+    from corridor_rl.cli.parser import PASSTHROUGH, RUNNERS, build_parser
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help"):
-        print(USAGE, end="")
-        return 0 if argv else USER_ERROR
-    command, rest = argv[0], argv[1:]
-    if command == "train":
-        return train_command(rest)
-    if command == "tune":
+    parser = build_parser()
+    if "_ARGCOMPLETE" in os.environ:  # the shell asks for completions (argcomplete's protocol)
+        from corridor_rl.cli.completion import autocomplete
+
+        autocomplete(parser)
+    if not argv:
+        parser.print_help(sys.stderr)
+        return USER_ERROR
+    if argv[0] in PASSTHROUGH:  # Hydra's overrides, as they are
+        command, rest = argv[0], argv[1:]
+        if command == "train":
+            return train_command(rest)
         from corridor_rl.cli.tune import tune_command
 
         return tune_command(rest)
-    if command == "plot":
-        from corridor_rl.cli.plot import plot_command
-
-        return plot_command(rest)
-    if command == "drive":
-        from corridor_rl.cli.drive import drive_command
-
-        return drive_command(rest)
-    if command == "demos":
-        from corridor_rl.cli.demos import demos_command
-
-        return demos_command(rest)
-    if command == "ladder":
-        from corridor_rl.cli.ladder import ladder_command
-
-        return ladder_command(rest)
-    if command == "animate":
-        from corridor_rl.cli.animate import animate_command
-
-        return animate_command(rest)
-    print(
-        f"corridor-rl: unknown command {command!r}; use train, tune, plot, drive, demos, "
-        f"animate or ladder\n{USAGE}",
-        end="",
-        file=sys.stderr,
-    )
-    return USER_ERROR
+    args = parse(parser, argv)
+    if isinstance(args, int):
+        return args
+    module, _, function = RUNNERS[args.command].partition(":")
+    try:
+        runner = getattr(importlib.import_module(module), function)
+    except ImportError as ex:  # an extra not installed (pygame for drive): say which
+        if "pip install" not in str(ex):
+            raise
+        return fail(f"{args.command}: {ex}")
+    return runner(args)
 
 
 def expand_sweep_shorthand(overrides: list[str]) -> list[str]:
@@ -84,6 +66,14 @@ def expand_sweep_shorthand(overrides: list[str]) -> list[str]:
 
 
 def train_command(overrides: list[str]) -> int:
+    from corridor_rl.cli.train_help import refuse_hydra_completion, train_help, wants_help
+
+    if wants_help(overrides):
+        print(train_help(), end="")
+        return 0
+    refused = refuse_hydra_completion(overrides)
+    if refused:
+        return fail(refused)
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 

@@ -11,36 +11,21 @@ import os
 import sys
 from pathlib import Path
 
-from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
-
-FORMATS = ("png", "pdf", "svg")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(
-        prog="corridor-rl plot",
-        label="plot",
-        description="Plot every completed run (a directory with summary.json) under DIR: runs "
-        "whose configs differ only in seed are one group.",
-    )
-    parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
-    parser.add_argument(
-        "--out", type=Path, default=None, help="where the figures go (default: DIR/plots)"
-    )
-    parser.add_argument("--format", choices=FORMATS, default="png", help="figure format")
-    return parser
 
 
 def plot_command(argv: list[str]) -> int:
-    args = parse(build_parser(), argv)
-    if isinstance(args, int):
-        return args
+    args = parse(command_parser("plot"), argv)
+    return args if isinstance(args, int) else run(args)
 
+
+def run(args: argparse.Namespace) -> int:
     from corridor_rl.report.analysis import PlotError
 
     try:
-        written, table = make_plots(args.dir, args.out, args.format)
+        written, table = make_plots(args.dir, args.out, args.format, x=args.x)
     except PlotError as ex:
         return fail(str(ex))
     try:
@@ -52,7 +37,7 @@ def plot_command(argv: list[str]) -> int:
     return 0
 
 
-def make_plots(root: Path, out: Path | None, fmt: str) -> tuple[list[Path], str]:
+def make_plots(root: Path, out: Path | None, fmt: str, x: str = "round") -> tuple[list[Path], str]:
     """Everything `corridor-rl plot` draws; returns the files written and the Markdown table."""
     from corridor_rl.report import analysis as an
 

@@ -46,7 +46,7 @@ def split_overrides(argv: list[str]) -> tuple[str | None, list[str], list[str]]:
 
 
 def tune_command(argv: list[str]) -> int:
-    if not argv or argv[0] in ("-h", "--help"):
+    if argv and argv[0] in ("-h", "--help"):
         print(USAGE, end="")
         return 0
     name, search_overrides, experiment_overrides = split_overrides(argv)

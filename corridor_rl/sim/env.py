@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from corridor_rl import kernels
+from corridor_rl import kernels, register_env
 from corridor_rl.common.signals import held
 from corridor_rl.kernels import TWO_PI, Geometry
 from corridor_rl.sim.config import EnvConfig, check_arguments, env_defaults
@@ -233,3 +233,6 @@ class CorridorEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+register_env()  # whoever imports the env can make it by its id, whatever they imported first

@@ -12,8 +12,13 @@ import os
 
 import numpy as np
 
+INSTALL_PYGAME = "rendering needs pygame: pip install 'corridor-rl[drive]'"
+
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-import pygame  # noqa: E402 (after the variable that silences its greeting)
+try:
+    import pygame  # noqa: E402 (after the variable that silences its greeting)
+except ImportError as ex:  # an extra, as Gymnasium's classic-control one
+    raise ImportError(f"{INSTALL_PYGAME} ({ex})") from None
 
 CORRIDOR_PIXELS = 600  # the corridor's length on screen; its width follows, to scale
 MARGIN = 12  # px around the corridor, where the walls are drawn
