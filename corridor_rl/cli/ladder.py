@@ -15,6 +15,12 @@ from pathlib import Path
 from corridor_rl.cli.args import fail, parse
 from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
+from corridor_rl.common.signals import (
+    EXIT_CODES,
+    interruption,
+    sigterm_raises,
+    stop_joblib_workers,
+)
 
 
 def ladder_command(argv: list[str]) -> int:
@@ -36,7 +42,14 @@ def run(args: argparse.Namespace) -> int:
         return fail(str(ex))
     for message in warnings + more:
         print(f"corridor-rl: warning: {message}", file=sys.stderr)
-    climbing = [r for r in runs if ld.can_climb(r)]
+    climbing = []
+    for run_ in (r for r in runs if ld.can_climb(r)):
+        try:
+            an.check_agent_data(run_)  # plot reads hedger.npz only where it draws; so here
+        except an.RunError as ex:
+            print(f"corridor-rl: warning: {ex}; skipped", file=sys.stderr)
+            continue
+        climbing.append(run_)
     fqi_runs = set()
     for group in groups:
         seeds = [r for r in group.runs if ld.can_climb(r)]
@@ -46,14 +59,27 @@ def run(args: argparse.Namespace) -> int:
     if not climbing:
         return fail(f"{args.dir}: no completed HEDGER run with discrete actions to climb")
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
-    work = Parallel(n_jobs=args.jobs, return_as="generator")(
-        delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
-        for r in climbing
-    )
     frames = {}
-    for run, frame in zip(climbing, work, strict=True):
-        frames[run.path] = frame
-        bar.update()
+    try:
+        with sigterm_raises():
+            work = Parallel(n_jobs=args.jobs, return_as="generator")(
+                delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
+                for r in climbing
+            )
+            for run_, frame in zip(climbing, work, strict=True):
+                frames[run_.path] = frame
+                bar.update()
+    except BaseException as ex:
+        name = interruption(ex)
+        if name is None:
+            raise
+        bar.close()
+        stop_joblib_workers()
+        fail(
+            f"ladder: interrupted by {name} after {len(frames)} of {len(climbing)} runs; each "
+            "finished run keeps its ladder.csv, which a rerun reuses"
+        )
+        return EXIT_CODES[name]
     bar.close()
     summary = ld.summarize_ladder(groups, frames)
     out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None

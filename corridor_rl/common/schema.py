@@ -8,7 +8,17 @@ import numpy as np
 
 from corridor_rl import kernels
 
-EVAL_COLUMNS = ("round", "phase", "episode", "steps", "success", "return")
+EVAL_COLUMNS = (
+    "round",
+    "phase",
+    "episode",
+    "steps",
+    "success",
+    "return",
+    "env_steps",  # training transitions taken before this evaluation (the usual RL x-axis)
+)
+# eval.csv of runs made before env_steps: still read (the column then comes from train.csv)
+EVAL_COLUMNS_BEFORE_ENV_STEPS = EVAL_COLUMNS[:-1]
 TRAIN_COLUMNS = (
     "round",
     "phase",

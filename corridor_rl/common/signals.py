@@ -1,4 +1,6 @@
-"""Hold SIGINT and SIGTERM while a kernel is called, and deliver them once it has returned.
+"""Hold SIGINT and SIGTERM while a kernel is called, and deliver them once it has returned;
+and what every command does on them (SIGTERM raised as `Interrupted`, workers stopped, the
+shell's exit codes).
 
 numba types a named-tuple or Generator argument by running Python code inside its C dispatcher;
 a KeyboardInterrupt raised there (Ctrl-C, or SIGTERM turned into an exception by train_app) can
@@ -25,3 +27,49 @@ def held():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
+
+
+class Interrupted(Exception):
+    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the same cleanup runs."""
+
+
+def raise_interrupted(signum, frame):
+    raise Interrupted(signal.Signals(signum).name)
+
+
+def interruption(ex: BaseException | None) -> str | None:
+    """The signal behind `ex`, if any: KeyboardInterrupt (SIGINT) or Interrupted (SIGTERM),
+    raised directly or as the cause of another error. A signal that arrives while numba calls
+    back into Python (it does so to box every array a kernel returns) surfaces as a SystemError
+    raised from the KeyboardInterrupt."""
+    seen = set()
+    while ex is not None and id(ex) not in seen:
+        seen.add(id(ex))
+        if isinstance(ex, KeyboardInterrupt):
+            return "SIGINT"
+        if isinstance(ex, Interrupted):
+            return ex.args[0] if ex.args else "SIGTERM"
+        ex = ex.__cause__ if ex.__cause__ is not None or ex.__suppress_context__ else ex.__context__
+    return None
+
+
+@contextlib.contextmanager
+def sigterm_raises():
+    """SIGTERM raises Interrupted in the main thread for the block, as Ctrl-C raises
+    KeyboardInterrupt, so that one `except` stops a command's workers for both."""
+    previous = signal.signal(signal.SIGTERM, raise_interrupted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def stop_joblib_workers() -> None:
+    """End joblib's worker processes (loky's reusable pool) at once, mid-task or idle: an
+    interrupted command must not leave them computing."""
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor().shutdown(wait=True, kill_workers=True)

@@ -26,7 +26,13 @@ from scipy import stats
 
 from corridor_rl import kernels
 from corridor_rl.common.checks import ConfigError, is_number, one_line
-from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, final_steps, reached_goal_late
+from corridor_rl.common.schema import (
+    EVAL_COLUMNS,
+    EVAL_COLUMNS_BEFORE_ENV_STEPS,
+    PATH_COLUMNS,
+    final_steps,
+    reached_goal_late,
+)
 from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
@@ -34,6 +40,7 @@ from corridor_rl.sim.env import CorridorEnv, observe, optimal_steps
 from corridor_rl.sim.obstacles import hits_obstacle
 
 NOT_GROUPED = ("seed", *PRESENTATION_KEYS)  # keys that never split runs into groups
+SWEEP_FILE = "multirun.yaml"  # Hydra writes it in a sweep's folder: its runs are one sweep
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 CI_SEED = 0  # the bootstrap's own seed: the same band on every call
@@ -58,7 +65,8 @@ class Run:
     config: TrainConfig
     flat: dict  # the config as dotted keys (agent.bandwidth, ...), types normalised
     summary: dict
-    eval: pd.DataFrame  # eval.csv
+    eval: pd.DataFrame  # eval.csv (env_steps added from train.csv for runs made before it)
+    told: tuple[str, ...] | None = None  # its overrides (.hydra/overrides.yaml) but the seed's
 
     @property
     def seed(self) -> int:
@@ -75,6 +83,8 @@ class Group:
 
     label: str
     runs: list[Run]
+    sweep: str = ""  # the folder of its sweep, relative to the folder plotted ("" for itself)
+    local: str = ""  # its label among its own sweep's groups, when `label` names the sweep too
 
     @property
     def config(self) -> TrainConfig:
@@ -147,10 +157,29 @@ def load_run(path: Path) -> Run:
     config, flat = read_config(config_path)
     summary = read_summary(path / files.SUMMARY, config)
     eval_df = read_eval(path / "eval.csv", config)
-    read_paths(path / "paths.csv", eval_df)  # checked now, so a bad run is skipped up front
-    if config.agent.name == "hedger":
-        read_agent_data(path / "hedger.npz")
-    return Run(path, config, flat, summary, eval_df)
+    # paths.csv and hedger.npz are read (and checked) only for the figures that show them.
+    return Run(path, config, flat, summary, eval_df, read_told(path / ".hydra" / "overrides.yaml"))
+
+
+def read_told(path: Path) -> tuple[str, ...] | None:
+    """The overrides a run was given, without those that never split groups (seed, progress,
+    resume, Hydra's own); None when the file is missing or unreadable (the label then comes
+    from the config)."""
+    try:
+        told = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    if not isinstance(told, list) or not all(isinstance(o, str) for o in told):
+        return None
+    return tuple(o for o in told if override_key(o) not in NOT_GROUPED and not hydra_override(o))
+
+
+def override_key(override: str) -> str:
+    return override.lstrip("+~").partition("=")[0]
+
+
+def hydra_override(override: str) -> bool:
+    return override_key(override).startswith(("hydra.", "hydra/"))
 
 
 def read_config(path: Path) -> tuple[TrainConfig, dict]:
@@ -180,8 +209,11 @@ def read_summary(path: Path, config: TrainConfig) -> dict:
     return summary
 
 
-def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
-    """A results CSV with exactly these columns, all numeric and complete."""
+def read_csv(
+    path: Path, columns: tuple[str, ...], older: tuple[tuple[str, ...], ...] = ()
+) -> pd.DataFrame:
+    """A results CSV with exactly these columns (or those of an `older` version of the file),
+    all numeric and complete."""
     if not path.is_file():
         raise RunError(path, "missing")
     try:
@@ -192,6 +224,8 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
         raise RunError(path, f"malformed CSV ({one_line(ex)})") from None
     except OSError as ex:
         raise RunError(path, f"unreadable ({one_line(ex)})") from None
+    if tuple(df.columns) in older:
+        columns = tuple(df.columns)
     if tuple(df.columns) != columns:
         raise RunError(
             path,
@@ -213,7 +247,7 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
 
 
 def read_eval(path: Path, config: TrainConfig) -> pd.DataFrame:
-    df = read_csv(path, EVAL_COLUMNS)
+    df = read_csv(path, EVAL_COLUMNS, older=(EVAL_COLUMNS_BEFORE_ENV_STEPS,))
     if (df["steps"] < 1).any() or not df["success"].isin((0, 1)).all():
         raise RunError(path, "malformed: steps must be >= 1 and success 0 or 1")
     per_round = df.groupby("round")["episode"].count()
@@ -276,6 +310,31 @@ def load_paths(run: Run) -> pd.DataFrame:
     return read_paths(run.path / "paths.csv", run.eval)
 
 
+def env_steps_of(run: Run) -> pd.Series:
+    """eval.csv's env_steps (the training transitions before each evaluation); for a run made
+    before that column, the same numbers from train.csv: the steps of every round up to it."""
+    if "env_steps" in run.eval.columns:
+        return run.eval["env_steps"]
+    path = run.path / "train.csv"
+    if not path.is_file():
+        raise RunError(path, "missing (needed for env_steps, which this eval.csv lacks)")
+    try:
+        train = pd.read_csv(path, usecols=["round", "steps"])
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as ex:
+        raise RunError(path, f"malformed CSV ({one_line(ex)})") from None
+    before = train.set_index("round")["steps"].sort_index().cumsum()
+    before.loc[0] = 0
+    steps = before.reindex(run.eval["round"].to_numpy())
+    if steps.isna().any():
+        raise RunError(path, "truncated: it lacks a round that eval.csv evaluated")
+    return pd.Series(steps.to_numpy(dtype=np.int64), index=run.eval.index, name="env_steps")
+
+
+def check_agent_data(run: Run) -> None:
+    """hedger.npz of a run whose learned values are drawn, checked first (one line if bad)."""
+    read_agent_data(run.path / "hedger.npz")
+
+
 def load_run_agent(run: Run):
     """The run's learned Hedger, rebuilt from hedger.npz."""
     return load_agent(run.path, run.config)
@@ -311,23 +370,19 @@ def _sort_key(values: tuple) -> tuple:
 
 
 def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
-    """Runs grouped by their config without `seed` (and `progress`, `resume`); a label names
-    the keys that differ between groups, or is `default` for one group. A second run with a
-    seed already in its group is left out, with a warning."""
+    """Runs grouped by their config without `seed` (and `progress`, `resume`), each labelled
+    by `group_labels`, or `default` for one group. A second run with a seed already in its
+    group is left out, with a warning."""
     by_config: dict[tuple, list[Run]] = {}
     for run in sorted(runs, key=lambda r: (r.seed, str(r.path))):
         key = tuple(sorted((k, _hashable(v)) for k, v in run.flat.items() if k not in NOT_GROUPED))
         by_config.setdefault(key, []).append(run)
     configs = [dict(k) for k in by_config]
-    all_keys = sorted(set().union(*configs))
-    missing = object()
-    differing = [k for k in all_keys if len({repr(c.get(k, missing)) for c in configs}) > 1]
+    told = [_told_by_all(members) for members in by_config.values()]
+    labels = group_labels(configs, told)
+    differing = differing_keys(configs)
     groups, warnings = [], []
-    for config, members in zip(configs, by_config.values(), strict=True):
-        if differing:
-            label = ", ".join(f"{k}={as_override(config.get(k, '(unset)'))}" for k in differing)
-        else:
-            label = "default"
+    for label, members in zip(labels, by_config.values(), strict=True):
         kept, seen = [], {}
         for run in members:
             if run.seed in seen:
@@ -340,6 +395,85 @@ def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
             kept.append(run)
         groups.append(Group(label, kept))
     groups.sort(key=lambda g: _sort_key(tuple(g.runs[0].flat.get(k) for k in differing)))
+    return groups, warnings
+
+
+def _told_by_all(members: list[Run]) -> tuple[str, ...] | None:
+    """The overrides every run of a group was given, if they were all given the same."""
+    told = {run.told for run in members}
+    return told.pop() if len(told) == 1 else None
+
+
+MISSING = "(unset)"
+
+
+def differing_keys(configs: list[dict]) -> list[str]:
+    keys = sorted(set().union(*configs)) if configs else []
+    return [k for k in keys if len({repr(c.get(k, MISSING)) for c in configs}) > 1]
+
+
+def group_labels(configs: list[dict], told: list[tuple[str, ...] | None]) -> list[str]:
+    """A short name per group: the overrides its runs were given, without those every group
+    shares (`+sweep=ablation agent.ivh=False`), when they tell the groups apart; otherwise the
+    fewest config keys that do (`agent.bandwidth=0.05`)."""
+    if len(configs) == 1:
+        return ["default"]
+    if all(t is not None for t in told):
+        common = set.intersection(*(set(t) for t in told))
+        labels = [" ".join(o for o in t if o not in common) for t in told]
+        if all(labels) and len(set(labels)) == len(labels):
+            return labels
+    keys = fewest_keys(configs)
+    return [", ".join(f"{k}={as_override(c.get(k, MISSING))}" for k in keys) for c in configs]
+
+
+def fewest_keys(configs: list[dict]) -> list[str]:
+    """Keys whose values tell every pair of configs apart, chosen greedily (each time the key
+    that separates the most pairs not yet told apart), in the order of the config's keys."""
+    differing = differing_keys(configs)
+    values = {k: [repr(c.get(k, MISSING)) for c in configs] for k in differing}
+    pairs = {(i, j) for i in range(len(configs)) for j in range(i + 1, len(configs))}
+    chosen = []
+    while pairs:
+        key = max(differing, key=lambda k: sum(values[k][i] != values[k][j] for i, j in pairs))
+        chosen.append(key)
+        pairs = {(i, j) for i, j in pairs if values[key][i] == values[key][j]}
+    return [k for k in differing if k in chosen]
+
+
+def sweep_of(run: Run, root: Path) -> str:
+    """The folder of the sweep a run belongs to (the nearest one holding multirun.yaml), as a
+    path relative to `root`; "" for runs outside any sweep under root."""
+    root = Path(root)
+    for folder in run.path.parents:
+        if folder == root or root not in folder.parents:
+            break
+        if (folder / SWEEP_FILE).is_file():
+            return folder.relative_to(root).as_posix()
+    return ""
+
+
+def group_by_sweep(runs: list[Run], root: Path) -> tuple[list[Group], list[str]]:
+    """Runs grouped within each sweep under `root`, each group labelled among its sweep's, and
+    named `SWEEP: label` when the folder holds several sweeps."""
+    by_sweep: dict[str, list[Run]] = {}
+    for run in runs:
+        by_sweep.setdefault(sweep_of(run, root), []).append(run)
+    if len(by_sweep) == 1:
+        groups, warnings = group_runs(runs)
+        for group in groups:
+            group.sweep = next(iter(by_sweep))
+        return groups, warnings
+    groups, warnings = [], []
+    for sweep in sorted(by_sweep):
+        found, more = group_runs(by_sweep[sweep])
+        for group in found:
+            group.sweep = sweep
+            name = sweep or "."
+            group.local = group.label
+            group.label = name if group.label == "default" else f"{name}: {group.label}"
+        groups += found
+        warnings += more
     return groups, warnings
 
 
@@ -439,20 +573,28 @@ def improvement_ci(x, y, confidence: float = CONFIDENCE, n_resamples: int = N_RE
     return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
-def steps_table(group: Group) -> pd.DataFrame:
-    """Mean steps of each evaluation: one row per seed, one column per evaluation round."""
-    frames = [run.eval.assign(seed=run.seed) for run in group.runs]
+def steps_table(group: Group, values: str = "steps") -> pd.DataFrame:
+    """Mean steps of each evaluation: one row per seed, one column per evaluation round
+    (`values="env_steps"`: the training transitions each seed had taken by then)."""
+    frames = [
+        run.eval.assign(seed=run.seed, env_steps=env_steps_of(run))
+        if values == "env_steps"
+        else run.eval.assign(seed=run.seed)
+        for run in group.runs
+    ]
     table = pd.concat(frames).pivot_table(
-        index="seed", columns="round", values="steps", aggfunc="mean"
+        index="seed", columns="round", values=values, aggfunc="mean"
     )
     return table.dropna(axis=1)  # rounds every seed evaluated (the same config: all of them)
 
 
-def learning_curve(group: Group) -> pd.DataFrame:
-    """Figure 4's line for a group: round, mean over seeds, CI low, CI high, seeds."""
+def learning_curve(group: Group, x: str = "round") -> pd.DataFrame:
+    """Figure 4's line for a group: round, mean over seeds, CI low, CI high, seeds; with
+    `x="env_steps"` also env_steps, the mean over seeds of the training transitions taken
+    before each evaluation."""
     table = steps_table(group)
     low, high = bootstrap_ci(table.to_numpy())
-    return pd.DataFrame(
+    curve = pd.DataFrame(
         {
             "round": table.columns.to_numpy(),
             "mean": table.mean(axis=0).to_numpy(),
@@ -461,6 +603,10 @@ def learning_curve(group: Group) -> pd.DataFrame:
             "seeds": len(table),
         }
     )
+    if x == "env_steps":
+        steps = steps_table(group, "env_steps")[table.columns]
+        curve["env_steps"] = steps.mean(axis=0).to_numpy()
+    return curve
 
 
 def first_round_within(row: pd.Series, limit: float) -> float:

@@ -42,6 +42,20 @@ def save(fig: Figure, path: Path) -> Path:
     return path
 
 
+def wrap_title(text: str, width: int = 70) -> str:
+    """A title in lines that fit the figure, however long the group's name."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width=width, break_on_hyphens=False)) or text
+
+
+MANY_LINES = 6  # more groups than this: the legend goes beside the axes, not over the lines
+X_LABELS = {
+    "round": "training round (episodes trained)",
+    "env_steps": "environment steps of training (mean over seeds)",
+}
+
+
 def _as_list(value) -> list:
     return list(value) if isinstance(value, Sequence) and not isinstance(value, str) else [value]
 
@@ -54,8 +68,11 @@ def plot_steps_to_goal(
     cutoff: int | None = None,
     episodes: int | None = None,
     ax=None,
+    x: str = "round",
+    title: str = "",
 ):
-    """Steps to goal against training round, one line per group.
+    """Steps to goal against training round (or `x="env_steps"`: the training transitions
+    taken before each evaluation, a curve's `env_steps` column), one line per group.
 
     `curves` maps a group's label to its learning curve (columns round, mean, low, high,
     seeds); the band is drawn where low/high are finite (two seeds or more). `phase_switch`:
@@ -69,7 +86,7 @@ def plot_steps_to_goal(
         color = f"C{i % 10}"
         seeds = int(curve["seeds"].iloc[0])
         ax.plot(
-            curve["round"],
+            curve[x],
             curve["mean"],
             marker="o",
             markersize=4,
@@ -82,7 +99,7 @@ def plot_steps_to_goal(
         band = np.isfinite(curve["low"]) & np.isfinite(curve["high"])
         if band.any():
             ax.fill_between(
-                curve["round"],
+                curve[x],
                 curve["low"].where(band),
                 curve["high"].where(band),
                 color=color,
@@ -116,7 +133,7 @@ def plot_steps_to_goal(
                 label=f"episode cut off ({cutoff:g} steps, goal not reached)",
             )
         )
-    for switch in sorted(set(_as_list(phase_switch))):
+    for switch in sorted(set(_as_list(phase_switch))) if x == "round" else ():
         handles.append(
             ax.axvline(
                 switch,
@@ -137,11 +154,17 @@ def plot_steps_to_goal(
     ax.set_ylabel(f"steps to goal (steps{log})")
     per = f"the mean of {episodes} evaluation episodes" if episodes else "each evaluation's mean"
     ax.set_title(
-        f"Steps to goal during training\n(each point: the mean over seeds of {per})", fontsize=10
+        f"Steps to goal during training{title}\n(each point: the mean over seeds of {per})",
+        fontsize=10,
     )
-    ax.set_xlabel("training round (episodes trained)")
+    ax.set_xlabel(X_LABELS[x])
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)
+    if len(curves) > MANY_LINES:  # beside the axes, the figure widened to hold it
+        fig = ax.figure
+        fig.set_size_inches(fig.get_figwidth() + 4.5, max(fig.get_figheight(), 0.2 * len(handles)))
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=7)
+    else:
+        ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)
     return ax
 
 

@@ -10,19 +10,28 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import itertools
+import os
 import signal
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
 import hydra
-from hydra._internal.hydra import Hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
-from corridor_rl.common.checks import ConfigError, config_error_from
+from corridor_rl.common.checks import ConfigError, config_error_from, one_line
+from corridor_rl.common.conf_dir import find_conf_dir
+from corridor_rl.common.signals import (  # Interrupted: re-exported for its old importers
+    EXIT_CODES,
+    Interrupted,  # noqa: F401
+    interruption,
+    raise_interrupted,
+)
 from corridor_rl.learn.registry import check_agent
 from corridor_rl.learn.teachers import check_teacher
 from corridor_rl.run import files
@@ -38,19 +47,9 @@ from corridor_rl.run.files import SUMMARY, write_summary
 from corridor_rl.run.job_failure import log_in_job
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
-EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
 
 # Where the current run or sweep writes, for the message when it is interrupted.
 output_location: Path | None = None
-
-
-def find_conf_dir() -> Path:
-    """`conf/` ships inside the installed package; in a source checkout it sits beside it."""
-    here = Path(__file__).resolve().parent.parent  # the package, corridor_rl/
-    for candidate in (here / "conf", here.parent / "conf"):
-        if (candidate / "config.yaml").is_file():
-            return candidate
-    raise FileNotFoundError(f"no conf/config.yaml beside {here}: the installation is broken")
 
 
 class RunDirError(RuntimeError):
@@ -64,30 +63,6 @@ class Refusal(BaseException):
     @property
     def error(self) -> Exception:
         return self.args[0]
-
-
-class Interrupted(Exception):
-    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the same cleanup runs."""
-
-
-def raise_interrupted(signum, frame):
-    raise Interrupted(signal.Signals(signum).name)
-
-
-def interruption(ex: BaseException | None) -> str | None:
-    """The signal behind `ex`, if any: KeyboardInterrupt (SIGINT) or Interrupted (SIGTERM),
-    raised directly or as the cause of another error. A signal that arrives while numba calls
-    back into Python (it does so to box every array a kernel returns) surfaces as a SystemError
-    raised from the KeyboardInterrupt."""
-    seen = set()
-    while ex is not None and id(ex) not in seen:
-        seen.add(id(ex))
-        if isinstance(ex, KeyboardInterrupt):
-            return "SIGINT"
-        if isinstance(ex, Interrupted):
-            return ex.args[0] if ex.args else "SIGTERM"
-        ex = ex.__cause__ if ex.__cause__ is not None or ex.__suppress_context__ else ex.__context__
-    return None
 
 
 def comparable_config(cfg: DictConfig) -> dict:
@@ -190,31 +165,67 @@ def check_job(cfg: DictConfig, run_dir: Path) -> None:
         check_completed_run(run_dir, summary, task, config.resume)
 
 
+def job_overrides(params: list[str]) -> list[list[str]]:
+    """Every job's overrides, in the basic sweeper's order: one value of each key's sweep, the
+    keys in the order they first appear (a key given again takes its later values), the last
+    key varying fastest."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    choices: dict[str, list[str]] = {}
+    for override in OverridesParser.create().parse_overrides(params):
+        key = override.get_key_element()
+        if override.is_sweep_override():
+            if not override.is_discrete_sweep():
+                raise ConfigError(key, None, "the basic sweeper takes lists of values only")
+            choices[key] = [f"{key}={v}" for v in override.sweep_string_iterator()]
+        else:
+            choices[key] = [f"{key}={override.get_value_element_as_str()}"]
+    return [list(job) for job in itertools.product(*choices.values())]
+
+
 def sweep_jobs(config: DictConfig):
     """(job config, run dir, overrides) of every job the basic sweeper will launch, composed
-    as its launchers compose them."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    as its launchers compose them (Hydra's config loader, `load_sweep_config`)."""
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
 
     sweeper = config.hydra.sweeper
     loader = GlobalHydra.instance().config_loader()
     params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
     params += list(config.hydra.overrides.task)
-    parsed = OverridesParser.create(config_loader=loader).parse_overrides(params)
+    try:
+        jobs = job_overrides(params)
+    except Exception as ex:  # an override that does not parse
+        raise config_error_from(ex, params) from None
     joblib = "joblib" in str(config.hydra.launcher.get("_target_", ""))
-    num = 0
-    for batch in BasicSweeper.split_arguments(parsed, sweeper.get("max_batch_size")):
-        for overrides in batch:
-            try:
-                job = loader.load_sweep_config(config, list(overrides))
-            except Exception as ex:  # composition errors: unknown key, wrong type, ...
-                raise config_error_from(ex, overrides) from None
-            with open_dict(job):
-                job.hydra.job.id = f"{job.hydra.job.name}_{num}" if joblib else num
-                job.hydra.job.num = num
-            yield job, Path(str(job.hydra.sweep.dir)) / str(job.hydra.sweep.subdir), overrides
-            num += 1
+    for num, overrides in enumerate(jobs):
+        try:
+            job = loader.load_sweep_config(config, list(overrides))
+        except Exception as ex:  # composition errors: unknown key, wrong type, ...
+            raise config_error_from(ex, overrides) from None
+        with open_dict(job):
+            job.hydra.job.id = f"{job.hydra.job.name}_{num}" if joblib else num
+            job.hydra.job.num = num
+        yield job, Path(str(job.hydra.sweep.dir)) / str(job.hydra.sweep.subdir), overrides
+
+
+def check_can_make(folder: Path, key: str) -> None:
+    """Refuse, before anything is written, an output folder that cannot be made: its nearest
+    existing ancestor must be a folder this process can create a folder in (tried, then
+    removed)."""
+    folder = Path(folder)
+    ancestor = folder
+    while not os.path.lexists(ancestor) and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise RunDirError(f"{key}={folder}: {ancestor} is not a folder; choose another {key}")
+    if ancestor == folder and os.access(folder, os.W_OK | os.X_OK):
+        return
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".corridor-rl-probe-", dir=ancestor))
+    except OSError as ex:
+        raise RunDirError(
+            f"{key}={folder}: cannot be made in {ancestor} ({one_line(ex)}); choose another {key}"
+        ) from None
 
 
 class Preflight(Callback):
@@ -226,10 +237,13 @@ class Preflight(Callback):
         output_location = Path(str(config.hydra.run.dir))
         with refused_on_error(), hydra_config_set(config):
             check_job(config, output_location)
+            check_can_make(output_location, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         global output_location
         output_location = Path(str(config.hydra.sweep.dir))
+        with refused_on_error():
+            check_can_make(output_location, "hydra.sweep.dir")
         if config.hydra.sweeper.get("_target_") != BASIC_SWEEPER:
             return  # other sweepers choose their jobs as they go: each is checked in `train`
         with refused_on_error():
@@ -306,36 +320,6 @@ def train_task(cfg: DictConfig) -> dict:
         raise
 
 
-def plainly_one_run(args: list[str], conf_dir: Path) -> bool:
-    """True when nothing in `args` can make this a sweep: no --multirun, no sweep preset, no
-    hydra.mode, and no experiment preset that sets hydra.mode. Hydra otherwise composes the
-    whole config once more, before the run's own composition, only to learn its mode."""
-    for arg in args:
-        if arg in ("-m", "--multirun") or "sweep" in arg or "hydra.mode" in arg:
-            return False
-        key, _, value = arg.lstrip("+~").partition("=")
-        if key == "experiment":
-            preset = OmegaConf.load(conf_dir / "experiment" / f"{value}.yaml")
-            if OmegaConf.select(preset, "hydra.mode") is not None:
-                return False
-    return True
-
-
-def _mode_of(original):
-    def get_mode(self, config_name, overrides):
-        args = sys.argv[1:]
-        if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
-            try:
-                if plainly_one_run(args, find_conf_dir()):
-                    return None  # Hydra then runs with hydra.mode=RUN
-            except OSError:  # a preset that does not exist: Hydra's own composition says so
-                pass
-        return original(self, config_name, overrides)
-
-    return get_mode
-
-
-Hydra.get_mode = _mode_of(Hydra.get_mode)
 register_configs()
 hydra_main = hydra.main(version_base="1.3", config_path=str(find_conf_dir()), config_name="config")(
     train_task

@@ -77,8 +77,9 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
             first = len(eval_rows)
             for episode in range(cfg.eval.episodes):
                 ep = agent.eval_episode(eval_env, cfg.eval.noise, streams.evaluation, record)
+                phase = schedule.phase(round_)
                 eval_log.write(
-                    (round_, schedule.phase(round_), episode, ep.steps, int(ep.success), ep.ret)
+                    (round_, phase, episode, ep.steps, int(ep.success), ep.ret, env_steps)
                 )
                 if record:
                     path_log.write_many(
@@ -87,8 +88,8 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                 eval_rows.append((round_, ep.steps))
             return float(np.mean([steps for _, steps in eval_rows[first:]]))
 
+        env_steps, rounds = 0, 0  # env_steps: training transitions so far, for eval.csv
         evaluate(0)
-        env_steps, rounds = 0, 0
         for round_ in range(1, schedule.total + 1):
             phase = schedule.phase(round_)
             reasons_before = agent.reason_counts.copy()

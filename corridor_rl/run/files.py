@@ -4,6 +4,8 @@ completed) and the agent's own file (`Agent.saved_as`)."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 from pathlib import Path
 
@@ -15,36 +17,46 @@ from corridor_rl.learn.registry import make_agent
 SUMMARY = "summary.json"
 
 
-def format_value(value) -> str:
-    """The same bytes for the same value on every machine: repr for floats, plain ints."""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+def plain(value):
+    """A value as the csv module should write it: numpy scalars as the Python int, float or
+    bool they hold, so that a float is always written as its repr (`1.5`, never
+    `np.float64(1.5)`), the same bytes on every machine."""
+    if isinstance(value, np.generic):
+        return value.item()
+    return "None" if value is None else value  # as str() wrote it, not the csv module's ""
 
 
 class CsvLog:
-    """A CSV file with a header, flushed after every row (or batch of rows)."""
+    """A CSV file with a header, written by the csv module (strings quoted where they must be;
+    floats as repr, ints plain) and flushed after every row (or batch of rows)."""
 
     def __init__(self, path: Path, columns: tuple[str, ...]):
         self.path = Path(path)
         self.columns = columns
         self._file = open(self.path, "w", newline="", encoding="utf-8")  # noqa: SIM115
-        self._file.write(",".join(columns) + "\n")
+        self._writer = csv.writer(self._file, lineterminator="\n")
+        self._writer.writerow(columns)
         self._file.flush()
 
-    def _line(self, row) -> str:
+    def _row(self, row) -> list:
+        row = [plain(v) for v in row]
         if len(row) != len(self.columns):
             raise ValueError(f"{self.path.name}: row {row!r} does not match {self.columns}")
-        return ",".join(format_value(v) for v in row) + "\n"
+        return row
 
     def write(self, row) -> None:
-        self._file.write(self._line(row))
+        self._writer.writerow(self._row(row))
         self._file.flush()
 
     def write_many(self, rows) -> None:
         """Rows in one write: a kill leaves all of them or none but a last partial line."""
-        self._file.write("".join(self._line(r) for r in rows))
+        self._file.write(self._text([self._row(r) for r in rows]))
         self._file.flush()
+
+    def _text(self, rows: list[list]) -> str:
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerows(rows)
+        return buffer.getvalue()
 
     def close(self) -> None:
         self._file.close()
