@@ -14,6 +14,7 @@ from pathlib import Path
 from corridor_rl.cli.args import fail, parse
 from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
+from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
 
 
 def plot_command(argv: list[str]) -> int:
@@ -25,9 +26,17 @@ def run(args: argparse.Namespace) -> int:
     from corridor_rl.report.analysis import PlotError
 
     try:
-        written, table = make_plots(args.dir, args.out, args.format, x=args.x)
+        with sigterm_raises():
+            written, table = make_plots(args.dir, args.out, args.format, x=args.x)
     except PlotError as ex:
         return fail(str(ex))
+    except BaseException as ex:  # Ctrl-C or SIGTERM: one line and the shell's code (plot
+        # computes in this one process: no worker to stop)
+        name = interruption(ex)
+        if name is None:
+            raise
+        fail(f"plot: interrupted by {name}; figures already written in --out are complete")
+        return EXIT_CODES[name]
     try:
         print(table)
         print(f"\nwrote {', '.join(str(p) for p in written)}")
@@ -40,10 +49,13 @@ def run(args: argparse.Namespace) -> int:
 def make_plots(root: Path, out: Path | None, fmt: str, x: str = "round") -> tuple[list[Path], str]:
     """Everything `corridor-rl plot` draws; returns the files written and the Markdown table.
 
-    A folder of several sweeps gets a set of figures per sweep, in OUT/SWEEP/, its groups
-    named among that sweep's; summary.csv and the table cover every group. Everything is read
-    and drawn before anything is written, so bad input leaves nothing behind."""
+    A folder of several sweeps gets Figure 4 as one panel per sweep, its groups named among
+    that sweep's (a layout that stays legible at 30 groups); Figure 5 and the Q map show one
+    run, as for a single sweep; summary.csv and the table cover every group, improvement.csv
+    the pairs within each sweep. Everything is read and drawn before anything is written, so
+    bad input leaves nothing behind."""
     from corridor_rl.report import analysis as an
+    from corridor_rl.report import figures as pl
 
     runs, warnings = an.load_runs(root)
     groups, duplicate_warnings = an.group_by_sweep(runs, root)
@@ -52,55 +64,52 @@ def make_plots(root: Path, out: Path | None, fmt: str, x: str = "round") -> tupl
     out = Path(root) / "plots" if out is None else Path(out)
     if out.exists() and not out.is_dir():
         raise an.PlotError(f"{out}: exists and is not a directory (--out)")
-    sweeps = sorted({g.sweep for g in groups})
+    sweeps: dict[str, list] = {}
+    for group in groups:
+        sweeps.setdefault(group.sweep, []).append(group)
     if len(sweeps) == 1:
-        sets = [(out, groups)]
+        figures = {"steps_to_goal": steps_to_goal(groups, x).figure}
     else:
-        sets = [(out / (s or "runs"), [g for g in groups if g.sweep == s]) for s in sweeps]
-    drawn = [(folder, members, figures_of(members, x)) for folder, members in sets]
+        fig = pl.panels(len(sweeps))
+        for ax, (sweep, members) in zip(fig.axes, sweeps.items(), strict=False):
+            steps_to_goal(members, x, ax=ax, title=f": {sweep or '.'}")
+        figures = {"steps_to_goal": fig}
+    figures.update(run_figures(groups))
     summary = an.summarize(groups)
-    from corridor_rl.report import figures as pl
+    pairs = [an.improvements(members) for members in sweeps.values() if len(members) > 1]
 
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as ex:
+        raise an.PlotError(f"{out}: cannot create the output directory ({one_line(ex)})") from None
     written = []
     try:
-        for folder, members, figures in drawn:
-            folder.mkdir(parents=True, exist_ok=True)
-            for name, fig in figures.items():
-                written.append(pl.save(fig, folder / f"{name}.{fmt}"))
-            if len(members) > 1:
-                an.improvements(members).to_csv(folder / "improvement.csv", index=False)
-                written.append(folder / "improvement.csv")
+        for name, fig in figures.items():
+            written.append(pl.save(fig, out / f"{name}.{fmt}"))
         summary.to_csv(out / "summary.csv", index=False)
         written.append(out / "summary.csv")
+        if pairs:
+            improvement = pairs[0] if len(pairs) == 1 else pd_concat(pairs)
+            improvement.to_csv(out / "improvement.csv", index=False)
+            written.append(out / "improvement.csv")
     except OSError as ex:
         raise an.PlotError(f"{out}: cannot write ({one_line(ex)})") from None
     return written, an.markdown_table(summary)
 
 
-def figures_of(groups, x: str) -> dict:
-    """Figure 4, Figure 5 and the Q map of one sweep's groups (named as in that sweep)."""
+def pd_concat(frames):
+    import pandas as pd
+
+    return pd.concat(frames, ignore_index=True)
+
+
+def steps_to_goal(groups, x: str, ax=None, title: str = ""):
+    """Figure 4 over `groups` (one sweep's), each line named as in its sweep."""
     from corridor_rl.report import analysis as an
     from corridor_rl.report import figures as pl
 
-    named = {g.local or g.label: g for g in groups}
-    representative = groups[0].runs[0]  # the lowest seed of the first group
-    paths = an.load_paths(representative)
-    # The Q map needs HEDGER's training set: the lowest seed of the first HEDGER group, if any.
-    learners = [g for g in groups if g.config.agent.name == "hedger"]
-    qmap_group = learners[0] if learners else None
-    qmap = None
-    if qmap_group is not None:
-        an.check_agent_data(qmap_group.runs[0])
-        qmap = an.q_map(qmap_group.runs[0])
-    curves = {name: an.learning_curve(g, x) for name, g in named.items()}
-    where = f" ({groups[0].sweep})" if groups[0].sweep else ""
-
-    def who(group) -> str:
-        name = group.local or group.label
-        return f"seed {group.runs[0].seed}" + (f", {name}" if name != "default" else "")
-
-    env = representative.config.env
-    ax = pl.plot_steps_to_goal(
+    curves = {g.local or g.label: an.learning_curve(g, x) for g in groups}
+    return pl.plot_steps_to_goal(
         curves,
         optimal_steps=[g.optimal_steps for g in groups],
         phase_switch=[
@@ -110,21 +119,34 @@ def figures_of(groups, x: str) -> dict:
         episodes=groups[0].config.eval.episodes
         if len({g.config.eval.episodes for g in groups}) == 1
         else None,
+        ax=ax,
         x=x,
-        title=where,
+        title=title,
     )
-    figures = {"steps_to_goal": ax.figure}
-    axes = pl.plot_paths_early_late(
-        paths,
-        representative.eval,
-        env,
-        title=pl.wrap_title(f"Evaluation paths early and late{where} ({who(groups[0])})"),
-    )
-    figures["paths"] = axes[0].figure
-    if qmap is not None:
-        title = f"Learned value at the end of training{where} ({who(qmap_group)})"
-        ax = pl.plot_q_map(qmap, env, title=pl.wrap_title(title))
-        figures["q_map"] = ax.figure
+
+
+def run_figures(groups) -> dict:
+    """Figure 5 (the first group's lowest seed) and the Q map (the first HEDGER group's): the
+    only runs whose paths.csv and hedger.npz are read."""
+    from corridor_rl.report import analysis as an
+    from corridor_rl.report import figures as pl
+
+    def who(group) -> str:
+        return f"seed {group.runs[0].seed}" + (
+            f", {group.label}" if group.label != "default" else ""
+        )
+
+    representative = groups[0].runs[0]
+    env = representative.config.env
+    paths = an.load_paths(representative)
+    title = pl.wrap_title(f"Evaluation paths early and late ({who(groups[0])})")
+    figures = {"paths": pl.plot_paths_early_late(paths, representative.eval, env, title)[0].figure}
+    learners = [g for g in groups if g.config.agent.name == "hedger"]
+    if learners:
+        an.check_agent_data(learners[0].runs[0])
+        qmap = an.q_map(learners[0].runs[0])
+        title = pl.wrap_title(f"Learned value at the end of training ({who(learners[0])})")
+        figures["q_map"] = pl.plot_q_map(qmap, learners[0].config.env, title=title).figure
     return figures
 
 

@@ -91,7 +91,8 @@ def config_error_from(ex: BaseException, overrides: Sequence[str] = (), config=N
 
     if isinstance(ex, MissingConfigException) and ex.missing_cfg_file and ex.options is not None:
         group, _, name = ex.missing_cfg_file.rpartition("/")
-        available = ", ".join(ex.options) or "none"
+        # not the base_* schemas (run/config.py's ConfigStore entries): nobody picks those
+        available = ", ".join(o for o in ex.options if not o.startswith("base_")) or "none"
         hint = ""
         if group == "hydra/launcher":
             hint = f"; launchers come from plugins, e.g. pip install hydra-{name}-launcher"

@@ -11,8 +11,10 @@ Every problem with the input is a `PlotError` whose message is one line naming t
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -182,7 +184,30 @@ def hydra_override(override: str) -> bool:
     return override_key(override).startswith(("hydra.", "hydra/"))
 
 
+SEED_LINE = re.compile(r"^seed: (\d+)\n", re.MULTILINE)
+_CHECKED: dict[str, tuple[TrainConfig, dict]] = {}  # config text without its seed -> its reading
+
+
 def read_config(path: Path) -> tuple[TrainConfig, dict]:
+    """The run's config, checked against the schema. Runs of one group differ only in their
+    `seed:` line, so each other text is checked once and its seeds share that reading."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as ex:
+        raise RunError(path, f"unreadable config ({one_line(ex)})") from None
+    seeds = SEED_LINE.findall(text)
+    key = SEED_LINE.sub("", text) if len(seeds) == 1 else None
+    if key is not None and key in _CHECKED:
+        config, flat = _CHECKED[key]
+        seed = int(seeds[0])
+        return dataclasses.replace(config, seed=seed), {**flat, "seed": seed}
+    config, flat = _read_config(path)
+    if key is not None and config.seed == int(seeds[0]):
+        _CHECKED[key] = config, flat
+    return config, flat
+
+
+def _read_config(path: Path) -> tuple[TrainConfig, dict]:
     try:
         loaded = OmegaConf.load(path)
         merged = structured(loaded)
@@ -470,7 +495,8 @@ def group_by_sweep(runs: list[Run], root: Path) -> tuple[list[Group], list[str]]
         for group in found:
             group.sweep = sweep
             name = sweep or "."
-            group.local = group.label
+            told = _told_by_all(group.runs) if len(found) == 1 else None
+            group.local = " ".join(told) if told else group.label  # a lone group: what it was told
             group.label = name if group.label == "default" else f"{name}: {group.label}"
         groups += found
         warnings += more

@@ -49,6 +49,16 @@ def wrap_title(text: str, width: int = 70) -> str:
     return "\n".join(textwrap.wrap(text, width=width, break_on_hyphens=False)) or text
 
 
+def panels(n: int, columns: int = 2) -> Figure:
+    """A figure of n panels of Figure 4's size, `columns` wide (one per sweep)."""
+    rows = -(-n // columns)
+    fig = new_figure(7.5 * min(n, columns), 4.6 * rows)
+    fig.subplots(rows, min(n, columns), squeeze=False)
+    for ax in fig.axes[n:]:
+        ax.set_visible(False)
+    return fig
+
+
 MANY_LINES = 6  # more groups than this: the legend goes beside the axes, not over the lines
 X_LABELS = {
     "round": "training round (episodes trained)",
@@ -161,7 +171,10 @@ def plot_steps_to_goal(
     ax.grid(True, which="major", alpha=0.3)
     if len(curves) > MANY_LINES:  # beside the axes, the figure widened to hold it
         fig = ax.figure
-        fig.set_size_inches(fig.get_figwidth() + 4.5, max(fig.get_figheight(), 0.2 * len(handles)))
+        if len(fig.axes) == 1:  # a figure of its own (a panel's figure keeps its size)
+            fig.set_size_inches(
+                fig.get_figwidth() + 4.5, max(fig.get_figheight(), 0.2 * len(handles))
+            )
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=7)
     else:
         ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)

@@ -224,7 +224,8 @@ def check_can_make(folder: Path, key: str) -> None:
         os.rmdir(tempfile.mkdtemp(prefix=".corridor-rl-probe-", dir=ancestor))
     except OSError as ex:
         raise RunDirError(
-            f"{key}={folder}: cannot be made in {ancestor} ({one_line(ex)}); choose another {key}"
+            f"{key}={folder}: cannot be made in {ancestor} ({ex.strerror or one_line(ex)}); "
+            f"choose another {key}"
         ) from None
 
 

@@ -1,0 +1,102 @@
+"""Ctrl-C and SIGTERM stop `corridor-rl ladder` and `corridor-rl plot` mid-way: the shell's
+exit code (130, 143), one line on stderr, and no worker process left running."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+
+CLI = [sys.executable, "-m", "corridor_rl"]
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    """Four smoke runs: enough work that ladder and plot are still busy when signalled."""
+    out = tmp_path_factory.mktemp("signals") / "sweep"
+    run_cli("train", "-m", "+experiment=smoke", "seed=0,1,2,3", f"hydra.sweep.dir={out}")
+    return out
+
+
+def descendants(pid: int) -> set[int]:
+    """Every process below `pid`, from /proc (each process's parent)."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat.rpartition(")")[2].split()[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[0] != "Z"
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def interrupt(args: list[str], sig: signal.Signals, wait_for_workers: int) -> tuple[int, str, set]:
+    """Start the command, wait until it has `wait_for_workers` child processes (for one that
+    has none: until it has computed 2 CPU seconds, past its imports), signal it, and return
+    its code, stderr and the processes it had started."""
+    proc = subprocess.Popen(
+        [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    workers: set[int] = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers |= descendants(proc.pid)
+        if wait_for_workers and len(workers) >= wait_for_workers:
+            time.sleep(1.0)  # the workers are computing
+            break
+        if not wait_for_workers and cpu_seconds(proc.pid) > 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, f"ended before the signal: {proc.stderr.read()}"
+    workers |= descendants(proc.pid)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err, workers
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_ladder_stops_its_workers(sweep, sig, code):
+    returncode, err, workers = interrupt(
+        ["ladder", str(sweep), "--jobs", "2", "--episodes", "30", "--fresh"], sig, 2
+    )
+    assert len(workers) >= 2
+    assert returncode == code, err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith(f"corridor-rl: ladder: interrupted by {sig.name}"), err
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    assert not [p for p in workers if alive(p)], "workers outlived ladder"
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_plot_stops_on_a_signal(sweep, tmp_path, sig, code):
+    returncode, err, workers = interrupt(["plot", str(sweep), "--out", str(tmp_path)], sig, 0)
+    assert returncode == code, err
+    assert err.strip().splitlines()[-1].startswith(f"corridor-rl: plot: interrupted by {sig.name}")
+    assert "Traceback" not in err
+    assert not [p for p in workers if alive(p)]
