@@ -18,6 +18,9 @@ hydra:
     # Ends a run with one line (final steps, where it is, how to plot it), a sweep with a table.
     closing:
       _target_: corridor_rl.cli.closing.ClosingReport
+    # A task that fails inside a cluster job names the job and its log on its error.
+    job_report:
+      _target_: corridor_rl.run.job_failure.JobReport
   job:
     name: train
     chdir: false

@@ -31,7 +31,8 @@ class ConfigError(ValueError):
         super().__init__(allowed if key is None else f"{key}={value!r}: {allowed}")
 
     def __reduce__(self):  # picklable, so errors cross process boundaries (joblib, submitit)
-        return (type(self), (self.key, self.value, self.allowed))
+        # with their attributes (the failed job JobReport names on it travels along)
+        return (type(self), (self.key, self.value, self.allowed), self.__dict__)
 
 
 def require(ok: bool, key: str, value, allowed: str) -> None:

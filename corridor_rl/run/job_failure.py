@@ -1,10 +1,11 @@
 """Which job of a cluster sweep failed, and where its log is, for a one-line report.
 
 A sweep through the submitit launchers fails in the submitting process in one of two ways:
-submitit's `Job.results()` raises when a job ended without a result (cancelled, killed, out of
-memory or time, or crashed before the task ran), and Hydra's `JobReturn.return_value` re-raises
-an error that the task raised inside its job. Neither error names the job, so the job is found
-among the objects of the frames the error passed through.
+Hydra's `JobReturn.return_value` re-raises an error that the task raised inside its job, which
+the job's own `JobReport` callback (`on_job_end`) has named; and submitit's `Job.results()`
+raises when a job ended without a result (cancelled, killed, out of memory or time, or crashed
+before the task ran), where no callback ran: that job is submitit's Job object, found among the
+frames its error passed through.
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ import sys
 import traceback
 from pathlib import Path
 
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
 from corridor_rl.common.checks import first_line
+
+FAILED_JOB = "corridor_rl_failed_job"  # the attribute JobReport sets on a job's error
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,14 +41,52 @@ class FailedJob:
         )
 
 
+class JobReport(Callback):
+    """A Hydra callback (conf/config.yaml): when a task fails inside a submitit job, the job
+    names itself on the error (`FAILED_JOB`), which travels back to the submitting process
+    with Hydra's JobReturn; the sweeper there re-raises it and `failed_job` reads it."""
+
+    def on_job_end(self, config: DictConfig, job_return=None, **kwargs) -> None:
+        from hydra.core.utils import JobStatus
+
+        if job_return is None or job_return.status != JobStatus.FAILED:
+            return
+        where = current_submitit_job()
+        if where is None:  # a local or joblib job: its error reaches the user as it is
+            return
+        from corridor_rl.common.checks import ConfigError
+
+        ex = job_return._return_value  # noqa: SLF001 (JobReturn.return_value would raise it)
+        job_id, log, on_slurm = where
+        config_error = isinstance(ex, ConfigError)
+        reason = f"config error: {ex}" if config_error else f"{type(ex).__name__}: {ex}"
+        try:
+            setattr(
+                ex, FAILED_JOB, FailedJob(job_id, log, first_line(reason), config_error, on_slurm)
+            )
+        except (AttributeError, TypeError):  # an error that takes no attributes: unnamed
+            pass
+
+
+def current_submitit_job() -> tuple[str, Path, bool] | None:
+    """(job id, its stderr log, on SLURM) of the submitit job this process is, if any."""
+    if not os.environ.get("SUBMITIT_FOLDER"):
+        return None
+    import submitit
+
+    env = submitit.JobEnvironment()
+    return str(env.job_id), Path(env.paths.stderr), env.name() == "slurm"
+
+
 def failed_job(ex: BaseException) -> FailedJob | None:
-    """The cluster job behind `ex`, or None when `ex` did not come from one."""
-    frames = [frame for frame, _ in traceback.walk_tb(ex.__traceback__)]
-    owners = [frame.f_locals.get("self") for frame in frames]
-    for owner in reversed(owners):  # innermost first
-        found = from_submitit_job(owner, ex)
-        if found is None:
-            found = from_job_return(owner, owners, ex)
+    """The cluster job behind `ex`, or None when `ex` did not come from one: named by the job
+    itself (JobReport), or, for a job that ended without a result (killed, cancelled, out of
+    time), by submitit's Job, found among the frames its error passed through."""
+    named = getattr(ex, FAILED_JOB, None)
+    if isinstance(named, FailedJob):
+        return named
+    for frame, _ in reversed(list(traceback.walk_tb(ex.__traceback__))):  # innermost first
+        found = from_submitit_job(frame.f_locals.get("self"), ex)
         if found is not None:
             return found
     return None
@@ -64,30 +108,6 @@ def from_submitit_job(job, ex: BaseException) -> FailedJob | None:
         reason = last_error_line(str(ex)) or f"ended {state}"
     on_slurm = type(job).__name__ == "SlurmJob"
     return FailedJob(str(job.job_id), job.paths.stderr, reason, on_slurm=on_slurm)
-
-
-def from_job_return(job_return, owners: list, ex: BaseException) -> FailedJob | None:
-    """A task that raised inside a submitit job: Hydra re-raises its error in the sweeper,
-    whose launcher knows the folder of the job's log."""
-    from hydra.core.utils import JobReturn, JobStatus
-
-    if not isinstance(job_return, JobReturn) or job_return.status != JobStatus.FAILED:
-        return None
-    launchers = [getattr(o, "launcher", None) for o in owners]
-    submitit = [la for la in launchers if la and getattr(la, "params", {}).get("submitit_folder")]
-    if not submitit:
-        return None  # not a submitit sweep: the caller reports the error as it always has
-    folder = submitit[0].params["submitit_folder"]
-    on_slurm = getattr(submitit[0], "_EXECUTOR", "") == "slurm"
-    from submitit.core.utils import JobPaths
-
-    from corridor_rl.common.checks import ConfigError
-
-    job_id = str(job_return.hydra_cfg.hydra.job.id)
-    config_error = isinstance(ex, ConfigError)
-    reason = f"config error: {ex}" if config_error else f"{type(ex).__name__}: {ex}"
-    log = JobPaths(folder, job_id).stderr
-    return FailedJob(job_id, log, first_line(reason), config_error, on_slurm)
 
 
 def log_in_job(ex: Exception) -> None:
