@@ -50,6 +50,11 @@ def test_smoke_run_writes_every_output(smoke_run: Path):
     train = pd.read_csv(smoke_run / "train.csv")
     assert tuple(train.columns) == TRAIN_COLUMNS
     assert list(train["round"]) == list(range(1, rounds + 1))  # one row per round
+    # env_steps: the training transitions before each evaluation, train.csv's steps summed by hand
+    before = {0: 0}
+    for round_, steps in zip(train["round"], train["steps"], strict=True):
+        before[round_] = before[round_ - 1] + steps
+    assert list(evals["env_steps"]) == [before[r] for r in evals["round"]]
     assert list(train["phase"]) == [1] * 4 + [2] * 4
     # Every step adds one training point.
     assert list(train["training_points"]) == list(train["steps"].cumsum())

@@ -374,3 +374,43 @@ def test_out_that_is_a_file(grid, tmp_path, capsys):
     (tmp_path / "taken").write_text("")
     code, _, err = plot(capsys, grid, "--out", tmp_path / "taken")
     assert code == 2 and "not a directory" in err and str(tmp_path / "taken") in err
+
+
+# -- naming groups, several sweeps, env_steps -------------------------------------------------
+def test_fewest_keys_that_tell_groups_apart_by_hand():
+    configs = [{"a": 1, "b": 1, "c": 1}, {"a": 1, "b": 2, "c": 1}, {"a": 2, "b": 1, "c": 2}]
+    # no single key tells all three apart (b: the 1st and 3rd agree; a and c: the 1st and 2nd)
+    assert an.fewest_keys(configs) == ["a", "b"]
+    assert an.group_labels(configs, [None] * 3) == ["a=1, b=1", "a=1, b=2", "a=2, b=1"]
+
+
+def test_groups_are_named_by_what_they_were_told():
+    told = [("+sweep=ablation", "agent.ivh=True"), ("+sweep=ablation", "agent.ivh=False")]
+    configs = [{"agent.ivh": True, "x": 1}, {"agent.ivh": False, "x": 2}]
+    assert an.group_labels(configs, told) == ["agent.ivh=True", "agent.ivh=False"]
+    # told the same (equivalent overrides): the keys name them instead
+    assert an.group_labels(configs, [told[0], told[0]]) == ["agent.ivh=true", "agent.ivh=false"]
+
+
+def test_several_sweeps_one_panel_each_and_env_steps(grid, tmp_path, capsys):
+    root = tmp_path / "outputs"
+    for sweep, bw in (("first", BANDWIDTHS[0]), ("second", BANDWIDTHS[1])):
+        shutil.copytree(grid / f"bw{bw}", root / sweep)
+        (root / sweep / "multirun.yaml").write_text("hydra: {}\n")
+    old = root / "second" / f"seed{SEEDS[0]}" / "eval.csv"  # a run made before env_steps
+    new_text = old.read_text()
+    old.write_text("".join(line.rsplit(",", 1)[0] + "\n" for line in new_text.splitlines()))
+    code, stdout, err = plot(capsys, root, "--out", tmp_path / "out", "--x", "env_steps")
+    assert code == 0, err
+    rows = [line.split("|")[1].strip() for line in stdout.splitlines() if line.startswith("| ")]
+    assert rows[1:] == ["first", "second"]  # one group per sweep: named by its sweep
+    from PIL import Image
+
+    width, height = Image.open(tmp_path / "out" / "steps_to_goal.png").size
+    assert width > 1.5 * height  # two panels side by side
+    runs, _ = an.load_runs(root)
+    by_path = {r.path: r for r in runs}
+    from_train = an.env_steps_of(by_path[old.parent])  # summed from train.csv
+    assert from_train.tolist() == [
+        int(line.rsplit(",", 1)[1]) for line in new_text.splitlines()[1:]
+    ]

@@ -1,0 +1,135 @@
+"""The command line as a user meets it: one parser (--version, --help with defaults, bad values
+refused in one line), `python -m corridor_rl`, a cheap start-up, tab completion, output folders
+that cannot be made refused before anything runs, and the run files' CSV writer."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+import corridor_rl
+from corridor_rl.cli.completion import complete_overrides
+from corridor_rl.cli.parser import build_parser
+from corridor_rl.run.files import CsvLog
+
+MODULE = [sys.executable, "-m", "corridor_rl"]
+
+
+def one_line_refusal(proc, *parts: str) -> None:
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("corridor-rl: ") and "Traceback" not in proc.stderr
+    for part in parts:
+        assert part in lines[0], lines[0]
+
+
+def test_python_m_and_version():
+    proc = subprocess.run([*MODULE, "--version"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"corridor-rl {corridor_rl.__version__}"
+    proc = subprocess.run([*MODULE, "--help"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0
+    for command in ("train", "tune", "plot", "ladder", "drive", "demos", "animate", "completion"):
+        assert command in proc.stdout
+
+
+def test_every_help_shows_its_defaults():
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices
+    texts = {name: sub.format_help() for name, sub in commands.items()}
+    assert "(default: 30)" in texts["ladder"] and "(default: -1)" in texts["ladder"]
+    assert "(default: png)" in texts["plot"] and "(default: round)" in texts["plot"]
+    assert "(default: 8)" in texts["drive"] and "(default: 15)" in texts["animate"]
+
+
+@pytest.mark.parametrize(
+    ("args", "parts"),
+    [
+        (["ladder", "x", "--fqi-seeds", "-1"], ["--fqi-seeds=-1", "must be an integer >= 0"]),
+        (["ladder", "x", "--jobs", "0"], ["--jobs=0", "an integer >= 1, or -1"]),
+        (["ladder", "x", "--episodes", "0"], ["--episodes=0", ">= 1"]),
+        (["animate", "x", "--fps", "0"], ["--fps=0"]),
+        (["plot", "x", "--x", "time"], ["invalid choice", "env_steps"]),
+        (["nope"], ["invalid choice: 'nope'"]),
+        (["tune"], ["tune=NAME", "available:"]),
+        (["train", "--shell-completion", "install=bash"], ["corridor-rl completion bash"]),
+    ],
+)
+def test_bad_values_are_refused_in_one_line(args, parts):
+    one_line_refusal(run_cli(*args, check=False, timeout=120), *parts)
+
+
+def test_no_command_is_a_mistake():
+    proc = run_cli(check=False)
+    assert proc.returncode == 2 and "COMMAND" in proc.stderr
+
+
+def test_import_and_help_load_neither_numba_nor_gymnasium():
+    code = (
+        "import sys, corridor_rl, corridor_rl.cli.main as m;"
+        "from corridor_rl.cli.train_help import train_help; train_help();"
+        "m.build_parser() if hasattr(m, 'build_parser') else None;"
+        "print(sorted(x for x in ('numba', 'gymnasium', 'hydra', 'pandas') if x in sys.modules))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == "[]", proc.stderr
+
+
+def test_the_env_is_registered_by_importing_it():
+    code = (
+        "import corridor_rl, gymnasium as gym; import corridor_rl.sim.env;"
+        "print(type(gym.make('corridor_rl/Corridor-v0').unwrapped).__name__)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.strip() == "CorridorEnv", proc.stderr
+
+
+def test_train_help_lists_the_groups_without_schemas():
+    proc = run_cli("train", "--help", timeout=60)
+    assert "agent=controller, dqn, [hedger], sac, tabular" in proc.stdout
+    assert "+experiment=" in proc.stdout and "+sweep=" in proc.stdout
+    assert "base_" not in proc.stdout
+
+
+def test_completion_offers_groups_choices_and_keys():
+    assert "agent=" in complete_overrides("ag")
+    assert complete_overrides("agent=t") == ["agent=tabular"]
+    assert "+experiment=smoke" in complete_overrides("+experiment=sm")
+    assert "agent.alpha=" in complete_overrides("agent.al")  # HEDGER's, the default agent
+    parsed = type("Args", (), {"overrides": ["agent=dqn"], "command": "train"})()
+    keys = complete_overrides("agent.", parsed_args=parsed)
+    assert "agent.learning_rate=" in keys and "agent.bandwidth=" not in keys
+    assert not any("base_" in k for k in complete_overrides(""))
+
+
+def test_the_completion_script_is_argcompletes():
+    proc = run_cli("completion", "bash", timeout=60)
+    assert "corridor-rl" in proc.stdout and "_python_argcomplete" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("key", "extra"),
+    [("hydra.run.dir", []), ("hydra.sweep.dir", ["-m", "seed=0,1"])],
+)
+def test_an_output_folder_that_cannot_be_made_is_refused_first(tmp_path, key, extra):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    for folder in ("/proc/corridor_rl_test/x", str(blocker / "run")):
+        proc = run_cli(
+            "train", *extra, "+experiment=smoke", f"{key}={folder}", check=False, cwd=tmp_path
+        )
+        one_line_refusal(proc, f"{key}={folder}", f"choose another {key}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing else written
+
+
+def test_csv_rows_are_the_reprs_of_their_values(tmp_path):
+    path = tmp_path / "t.csv"
+    with CsvLog(path, ("a", "b", "c", "d")) as log:
+        log.write((1, 0.1, np.float64(1.5), np.int64(7)))
+        log.write_many([(2, 1e-10, "x,y", True), (3, np.float32(0.25), 'say "hi"', None)])
+    assert path.read_text() == (
+        'a,b,c,d\n1,0.1,1.5,7\n2,1e-10,"x,y",True\n3,0.25,"say ""hi""",None\n'
+    )
