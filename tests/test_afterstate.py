@@ -152,8 +152,10 @@ DEFAULT_EVAL_SHA256 = {
 @pytest.mark.parametrize("seed", sorted(DEFAULT_EVAL_SHA256))
 def test_the_report_learner_is_unchanged_bit_for_bit(tmp_path, seed):
     run_cli("train", f"seed={seed}", "progress=false", f"hydra.run.dir={tmp_path}")
-    digest = hashlib.sha256((tmp_path / "eval.csv").read_bytes()).hexdigest()
-    assert digest == DEFAULT_EVAL_SHA256[seed]
+    lines = (tmp_path / "eval.csv").read_text().splitlines()
+    assert lines[0].endswith(",env_steps")  # the column added since; the rest byte for byte
+    before = "".join(line.rsplit(",", 1)[0] + "\n" for line in lines)
+    assert hashlib.sha256(before.encode()).hexdigest() == DEFAULT_EVAL_SHA256[seed]
 
 
 # -- the direction of motion as HEDGER's action input (agent.action_input=direction, §6.5) ------

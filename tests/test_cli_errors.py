@@ -85,4 +85,4 @@ def test_config_mistake_is_one_line_and_exit_2(outcomes, name):
 def test_usage_errors_exit_2():
     assert run_cli(check=False).returncode == 2
     proc = run_cli("trian", check=False)
-    assert proc.returncode == 2 and "unknown command" in proc.stderr
+    assert proc.returncode == 2 and "invalid choice: 'trian'" in proc.stderr
