@@ -2,6 +2,7 @@
 
 import sys
 
-from corridor_rl.cli.main import main
+if __name__ == "__main__":  # not when a tool imports every module (tests/test_structure.py)
+    from corridor_rl.cli.main import main
 
-sys.exit(main())
+    sys.exit(main())

@@ -109,7 +109,7 @@ def test_summaries_report_the_shortest_path_optimum(sweep):
 def test_plots_of_obstacle_runs(sweep, tmp_path):
     written, table = make_plots(sweep, tmp_path / "plots", "png")
     assert {p.name for p in written} >= {"paths.png", "q_map.png", "steps_to_goal.png"}
-    assert "env.obstacles=[[150,400,50]]" in table and "| 72 |" in table
+    assert "| env=pillar |" in table and "| 72 |" in table  # named by its override
     runs, _ = an.load_runs(sweep)
     for run in runs:
         qmap = an.q_map(run, nx=30, ny=80)
