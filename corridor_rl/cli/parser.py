@@ -115,7 +115,7 @@ def add_ladder(sub) -> None:
         label="ladder",
         help="where the steps are lost: the value ladder of HEDGER runs",
         description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (discrete actions), each evaluated like the learner.",
+        "DIR (of the value models that have one), each evaluated like the learner.",
     )
     p.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
     p.add_argument("--episodes", **int_at_least(1), default=30, help="evaluation episodes per rung")
