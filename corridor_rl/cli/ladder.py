@@ -1,10 +1,10 @@
 """`corridor-rl ladder DIR`: the value ladder (docs/design.md §7) of every HEDGER run under DIR.
 
-Each completed HEDGER run, of every kind (Q over (s, a), real actions, afterstates, directions;
-with or without obstacles), gets its `ladder.csv` (Rungs 0-3: the planner on Q*_ideal, the
-stored points with exact values, fitted Q or V iteration, the learned values), made once and
-reused; the table over seeds goes to stdout and to DIR/ladder.csv. Runs go through joblib, on
-every core. A HEDGER run of a kind without rungs is skipped with a warning.
+Each completed HEDGER run, of every kind that declares a ladder (Q over (s, a), real actions,
+afterstates, directions; with or without obstacles), gets its `ladder.csv` (Rungs 0-3: the
+planner on Q*_ideal, the stored points with exact values, fitted Q or V iteration, the learned
+values), made once and reused; a kind it cannot climb is named in one line. The table over seeds
+goes to stdout and to DIR/ladder.csv. Runs go through joblib, on every core.
 """
 
 from __future__ import annotations
@@ -13,38 +13,23 @@ import argparse
 import sys
 from pathlib import Path
 
-from corridor_rl.cli.args import Parser, fail, parse
+from corridor_rl.cli.args import fail, parse
+from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(
-        prog="corridor-rl ladder",
-        label="ladder",
-        description="Where the steps are lost: Rungs 0-3 of every completed HEDGER run under "
-        "DIR (every kind, with or without obstacles), each evaluated like the learner.",
-    )
-    parser.add_argument("dir", metavar="DIR", type=Path, help="a run, a sweep, or outputs/")
-    parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per rung")
-    parser.add_argument(
-        "--fqi-seeds",
-        type=int,
-        default=None,
-        metavar="N",
-        help="Rung 2 (fitted Q or V iteration, the slow rung) on the N lowest seeds of each group "
-        "only (default: every seed; 0: none)",
-    )
-    parser.add_argument("--fresh", action="store_true", help="remake every run's ladder.csv")
-    parser.add_argument("--jobs", type=int, default=-1, help="parallel runs (joblib; -1: all)")
-    return parser
+from corridor_rl.common.signals import (
+    EXIT_CODES,
+    interruption,
+    sigterm_raises,
+    stop_joblib_workers,
+)
 
 
 def ladder_command(argv: list[str]) -> int:
-    args = parse(build_parser(), argv)
-    if isinstance(args, int):
-        return args
-    if args.episodes < 1:
-        return fail(f"ladder: --episodes={args.episodes}: must be >= 1")
+    args = parse(command_parser("ladder"), argv)
+    return args if isinstance(args, int) else run(args)
+
+
+def run(args: argparse.Namespace) -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
@@ -58,7 +43,14 @@ def ladder_command(argv: list[str]) -> int:
         return fail(str(ex))
     for message in warnings + more:
         print(f"corridor-rl: warning: {message}", file=sys.stderr)
-    climbing = [r for r in runs if ld.can_climb(r)]
+    climbing = []
+    for run_ in (r for r in runs if ld.can_climb(r)):
+        try:
+            an.check_agent_data(run_)  # plot reads hedger.npz only where it draws; so here
+        except an.RunError as ex:
+            print(f"corridor-rl: warning: {ex}; skipped", file=sys.stderr)
+            continue
+        climbing.append(run_)
     fqi_runs = set()
     for group in groups:
         seeds = [r for r in group.runs if ld.can_climb(r)]
@@ -73,19 +65,31 @@ def ladder_command(argv: list[str]) -> int:
     for message in refused:  # a mixed directory: the runs of the kinds it can climb
         print(f"corridor-rl: warning: {message}: its runs are left out", file=sys.stderr)
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
-    work = Parallel(n_jobs=args.jobs, return_as="generator")(
-        delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
-        for r in climbing
-    )
     frames = {}
     try:
-        for run, frame in zip(climbing, work, strict=True):
-            frames[run.path] = frame
-            bar.update()
-    except ld.LadderError as ex:
-        return fail(str(ex))
-    finally:
+        with sigterm_raises():
+            work = Parallel(n_jobs=args.jobs, return_as="generator")(
+                delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
+                for r in climbing
+            )
+            for run_, frame in zip(climbing, work, strict=True):
+                frames[run_.path] = frame
+                bar.update()
+    except ld.LadderError as ex:  # a training set the ladder cannot read, in one line
         bar.close()
+        return fail(str(ex))
+    except BaseException as ex:
+        name = interruption(ex)
+        if name is None:
+            raise
+        bar.close()
+        stop_joblib_workers()
+        fail(
+            f"ladder: interrupted by {name} after {len(frames)} of {len(climbing)} runs; each "
+            "finished run keeps its ladder.csv, which a rerun reuses"
+        )
+        return EXIT_CODES[name]
+    bar.close()
     summary = ld.summarize_ladder(groups, frames)
     out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None
     try:
