@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl import kernels
 from corridor_rl.learn.agent import Agent

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 from PIL import Image
 
 from corridor_rl.cli.animate import animate_command

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import assert_refused, run_cli, train_refusals
+from helpers import assert_refused, run_cli, train_refusals
 
 # id -> (overrides, substrings the message must hold: the key, the value, what is allowed)
 CASES = {

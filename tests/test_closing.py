@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from conftest import run_cli
+from helpers import run_cli
 
 SHORT = ["+experiment=smoke", "progress=true"]  # smoke is quiet by default; ask for the line
 

@@ -393,7 +393,7 @@ def test_the_learner_records_the_u_actually_taken():
 def test_cli_trains_and_plots_continuous_runs(tmp_path):
     # The whole path a user takes: train with env.actions=continuous, then Figures 4, 5 and
     # the Q map (max over u by the learner's maximiser); paths.csv holds real headings.
-    from conftest import run_cli
+    from helpers import run_cli
 
     run = tmp_path / "run"
     run_cli("train", "+experiment=smoke", "env.actions=continuous", f"hydra.run.dir={run}")
@@ -406,7 +406,7 @@ def test_cli_trains_and_plots_continuous_runs(tmp_path):
 
 
 def test_bad_actions_value_is_a_one_line_config_error():
-    from conftest import run_cli
+    from helpers import run_cli
 
     proc = run_cli("train", "env.actions=real", check=False)
     assert proc.returncode == 2

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_refused, run_cli, train_refusals
+from helpers import assert_refused, run_cli, train_refusals
 
 from corridor_rl.learn import demos as dm
 from corridor_rl.learn.teachers import Noisy, Scripted

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl.cli.demos import demos_command
 from corridor_rl.learn import demos as dm

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import CLI, run_cli
+from helpers import CLI, run_cli
 
 from corridor_rl.run.config import TrainConfig
 from corridor_rl.run.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS

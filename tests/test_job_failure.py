@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from conftest import run_cli
+from helpers import run_cli
 
 REPORT = re.compile(r"corridor-rl: job (\d+) failed: (.*); log: (\S+); rerun the sweep with ")
 

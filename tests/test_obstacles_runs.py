@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import assert_refused, run_cli, train_refusals
+from helpers import assert_refused, run_cli, train_refusals
 from hydra import compose, initialize_config_dir
 
 from corridor_rl.cli.plot import make_plots

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl.learn.agent import Agent
 from corridor_rl.learn.teachers import Supplied

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl.cli.plot import plot_command
 from corridor_rl.report import analysis as an

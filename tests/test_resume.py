@@ -14,7 +14,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 from omegaconf import OmegaConf
 
 from corridor_rl.run.app import RunDirError, comparable_config, guard_completed_run

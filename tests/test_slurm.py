@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import CLI, run_cli
+from helpers import CLI, run_cli
 
 pytestmark = pytest.mark.slurm
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl.learn.config import ControllerConfig, TabularConfig
 from corridor_rl.report import analysis as an

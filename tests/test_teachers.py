@@ -150,7 +150,7 @@ def test_a_demonstration_longer_than_max_steps_is_cut_off_not_refused(tmp_path):
 def test_the_teachers_sweep_runs_every_teacher(tmp_path):
     from pathlib import Path
 
-    from conftest import run_cli
+    from helpers import run_cli
 
     repo = Path(__file__).resolve().parent.parent  # teacher.path is relative to it
     sweep_dir = tmp_path / "teachers"

@@ -15,7 +15,7 @@ from pathlib import Path
 import optuna
 import pandas as pd
 import pytest
-from conftest import CLI, run_cli
+from helpers import CLI, run_cli
 from omegaconf import OmegaConf
 
 from corridor_rl.cli.main import main
