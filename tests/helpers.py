@@ -1,10 +1,19 @@
-"""Shared helpers: run the real console script, as a user would."""
+"""Shared helpers: the `corridor-rl` command as a user runs it (in this process by default, the
+same entry point and exit codes without an interpreter's start-up each time), and the checks
+of a refused config."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
 import os
+import signal
 import subprocess
 import sys
+import threading
+import traceback
+import warnings
 from pathlib import Path
 
 CLI = [sys.executable, "-m", "corridor_rl.cli.main"]
@@ -16,12 +25,24 @@ def run_cli(
     timeout: float = 300,
     check: bool = True,
     env: dict | None = None,
+    new_process: bool = False,
 ) -> subprocess.CompletedProcess:
-    """`corridor-rl ARGS` in a subprocess; returns the completed process (text output)."""
-    full_env = {**os.environ, "PYTHONHASHSEED": "0", **(env or {})}
-    proc = subprocess.run(
-        [*CLI, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=full_env
-    )
+    """`corridor-rl ARGS`; returns the completed process (text output, exit code).
+
+    It runs in this process, through the command's own entry point (`corridor_rl.cli.main`),
+    which spares each call an interpreter's start-up and the loading of every compiled kernel.
+    A new process (`python -m corridor_rl.cli.main`) when asked (`new_process=True`: the tests
+    that keep the real console script end to end), when `env` is given (an environment is set
+    when an interpreter starts) and off the main thread (signal handlers, sys.stdout and the
+    working directory are the process's). `timeout` bounds only a new process."""
+    in_process = not new_process and env is None
+    if in_process and threading.current_thread() is threading.main_thread():
+        proc = _run_in_process(list(args), cwd)
+    else:
+        full_env = {**os.environ, "PYTHONHASHSEED": "0", **(env or {})}
+        proc = subprocess.run(
+            [*CLI, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=full_env
+        )
     if check and proc.returncode != 0:
         raise AssertionError(
             f"corridor-rl {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
@@ -29,13 +50,92 @@ def run_cli(
     return proc
 
 
-def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) -> dict:
-    """`corridor-rl train OVERRIDES +run/sweep dirs` for every case, `workers` at a time, each
-    in its own directory under root: {name: (process, directory)}."""
-    from concurrent.futures import ThreadPoolExecutor
+def _run_in_process(args: list[str], cwd: Path | None) -> subprocess.CompletedProcess:
+    """`main(args)` with stdout and stderr captured and the exit code as a process reports it
+    (SystemExit's code; 1 and the traceback on stderr for an uncaught exception), and the
+    process-wide state a command changes put back after: environment, sys.argv, working
+    directory, signal handlers, the root logger's handlers (Hydra points them at the run's
+    log), Hydra's global state. Output that child processes (joblib's or submitit's workers)
+    write to the file descriptors is not captured: such a test uses `new_process=True`."""
+    from hydra.core.global_hydra import GlobalHydra
 
-    def run(item):
-        name, overrides = item
+    from corridor_rl.cli.main import main
+    from corridor_rl.run import app
+
+    saved_env, saved_argv, saved_cwd = dict(os.environ), sys.argv[:], os.getcwd()
+    saved_signals = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    root = logging.getLogger()
+    saved_handlers, saved_level = root.handlers[:], root.level
+    os.environ["PYTHONHASHSEED"] = "0"  # as a new process would see it (for its children)
+    GlobalHydra.instance().clear()
+    app.output_location = None  # where a run writes: a new process starts without one
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            warnings.catch_warnings(),
+        ):
+            _warn_as_a_new_process_does()
+            try:
+                if cwd is not None:
+                    os.chdir(cwd)
+                code = main(args)
+            except SystemExit as ex:
+                code = _exit_code(ex)
+            except Exception:
+                traceback.print_exc()
+                code = 1
+    finally:
+        os.chdir(saved_cwd)
+        for key in set(os.environ) - set(saved_env):
+            del os.environ[key]
+        os.environ.update(saved_env)
+        sys.argv = saved_argv
+        for sig, handler in saved_signals.items():
+            signal.signal(sig, handler)
+        for handler in root.handlers[:]:
+            if handler not in saved_handlers:
+                root.removeHandler(handler)
+                handler.close()
+        for handler in saved_handlers:
+            if handler not in root.handlers:
+                root.addHandler(handler)
+        root.setLevel(saved_level)
+        GlobalHydra.instance().clear()
+    return subprocess.CompletedProcess([*CLI, *args], code, out.getvalue(), err.getvalue())
+
+
+def _warn_as_a_new_process_does() -> None:
+    """Python's default warning filters, and warnings printed on (the captured) stderr, where
+    pytest would otherwise collect them out of the test's sight."""
+    warnings.resetwarnings()
+    for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+        warnings.simplefilter("ignore", category)
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+    warnings.showwarning = show
+
+
+def _exit_code(ex: SystemExit) -> int:
+    """The exit status Python gives `sys.exit(ex.code)`: None is 0, a message is 1 (printed)."""
+    if ex.code is None:
+        return 0
+    if isinstance(ex.code, int):
+        return ex.code
+    print(ex.code, file=sys.stderr)
+    return 1
+
+
+def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) -> dict:
+    """`corridor-rl train OVERRIDES +run/sweep dirs` for every case, each in its own directory
+    under root: {name: (process, directory)}. In this process, one after the other (each is a
+    composition and a refusal, a fraction of a second); `workers` is kept for callers that
+    pass it."""
+
+    def run(name, overrides):
         where = root / name.replace(" ", "_")
         proc = run_cli(
             "train",
@@ -45,10 +145,9 @@ def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) ->
             check=False,
             timeout=120,
         )
-        return name, (proc, where)
+        return proc, where
 
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        return dict(pool.map(run, cases.items()))
+    return {name: run(name, overrides) for name, overrides in cases.items()}
 
 
 def assert_refused(proc, where: Path, starts: str, parts) -> None:

@@ -60,8 +60,9 @@ def test_run_episode_has_one_frame_per_pose(short_run, tmp_path):
 
 def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
     demos = dm.load(demo_file)
-    run_cli("animate", str(demo_file), "--episode", "2", "--out", str(tmp_path / "d.gif"))
-    assert frames(tmp_path / "d.gif") == demos.episodes[2].steps + 1
+    out = tmp_path / "d.gif"
+    run_cli("animate", str(demo_file), "--episode", "2", "--out", str(out), new_process=True)
+    assert frames(out) == demos.episodes[2].steps + 1
 
 
 @pytest.mark.parametrize(

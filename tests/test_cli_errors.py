@@ -1,8 +1,8 @@
 """Every config mistake ends before any work: one line on stderr naming the key, the value and
 what is allowed, exit code 2, no traceback, and no results written.
 
-Each case runs the real console script (two at a time) in its own directory, in single runs and
-in sweeps, with the basic and the joblib launcher.
+Each case runs the command's entry point (tests/helpers.py's run_cli, in process) in its own
+directory, in single runs and in sweeps, with the basic and the joblib launcher.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory) -> dict:
-    """Every case run once, two at a time: (process, its directory)."""
+    """Every case run once: (process, its directory)."""
     cases = {
         name: [*overrides, "+experiment=smoke" if "preset" not in name else "progress=false"]
         for name, (overrides, _) in CASES.items()

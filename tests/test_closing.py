@@ -12,7 +12,7 @@ SHORT = ["+experiment=smoke", "progress=true"]  # smoke is quiet by default; ask
 
 def test_a_run_ends_with_its_final_steps_and_the_plot_command(tmp_path):
     out = tmp_path / "run"
-    proc = run_cli("train", *SHORT, f"hydra.run.dir={out}")
+    proc = run_cli("train", *SHORT, f"hydra.run.dir={out}", new_process=True)  # end to end
     summary = json.loads((out / "summary.json").read_text())
     ratio = summary["final_steps"] / summary["optimal_steps"]
     line = proc.stdout.strip().splitlines()[-1]
@@ -26,7 +26,7 @@ def test_a_run_ends_with_its_final_steps_and_the_plot_command(tmp_path):
 def test_a_sweep_ends_with_the_table_plot_would_show(tmp_path):
     out = tmp_path / "sweep"
     proc = run_cli("train", "-m", *SHORT, "seed=0,1", f"hydra.sweep.dir={out}")
-    plot = run_cli("plot", str(out), "--out", str(tmp_path / "plots"))
+    plot = run_cli("plot", str(out), "--out", str(tmp_path / "plots"), new_process=True)
     table = [line for line in plot.stdout.splitlines() if line.startswith("|")]
     assert len(table) == 3  # header, rule, one group of two seeds
     assert "\n".join(table) in proc.stdout

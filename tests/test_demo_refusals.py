@@ -1,6 +1,6 @@
 """Every unusable demonstration file is refused before training: one line naming the file and
-the problem, exit code 2, no traceback and no run directory. Each case runs the real console
-script, two at a time."""
+the problem, exit code 2, no traceback and no run directory. Each case runs the command's entry
+point (tests/helpers.py's run_cli, in process)."""
 
 from __future__ import annotations
 

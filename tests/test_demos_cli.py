@@ -25,6 +25,7 @@ def test_record_then_show_then_replay(tmp_path):
         "4",
         "--out",
         str(out),
+        new_process=True,  # the command end to end, in its own process
     )
     assert f"wrote {out}: 4 episodes by the scripted controller, noise 0.2" in proc.stdout
     demos = dm.load(out)

@@ -125,7 +125,7 @@ def test_ladder_command_writes_each_runs_rungs(sweep):
     assert list(summary["seeds"]) == [2, 2, 2, 2]
     assert proc.stdout.count("| default |") == 4
     before = (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns
-    run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1")
+    run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1", new_process=True)
     assert (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns == before  # made once, reused
 
 

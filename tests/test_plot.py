@@ -7,7 +7,6 @@ import dataclasses
 import json
 import math
 import shutil
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -37,15 +36,15 @@ def train(run_dir: Path, *overrides: str) -> Path:
 
 @pytest.fixture(scope="module")
 def grid(tmp_path_factory) -> Path:
-    """Two bandwidths x two seeds: four completed runs, made two at a time."""
+    """Two bandwidths x two seeds: four completed runs."""
     root = tmp_path_factory.mktemp("grid")
     jobs = [
         (root / f"bw{bw}" / f"seed{seed}", f"agent.bandwidth={bw}", f"seed={seed}")
         for bw in BANDWIDTHS
         for seed in SEEDS
     ]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        list(pool.map(lambda job: train(*job), jobs))
+    for job in jobs:
+        train(*job)
     return root
 
 
