@@ -3,7 +3,7 @@ PY := .venv/bin/python
 VENV_STAMP := .venv/.installed
 export PYTHONHASHSEED := 0
 
-.PHONY: setup peers run smoke test test-slurm test-peers soak lint bench study study-peers clean
+.PHONY: setup peers run smoke test test-wheel test-slurm test-peers soak lint bench study study-peers clean
 
 setup: $(VENV_STAMP)
 
@@ -35,8 +35,15 @@ run: setup
 smoke: setup
 	.venv/bin/corridor-rl train +experiment=smoke
 
+# Two workers (pytest-xdist), each test module on one of them, so that a module's shared runs are
+# made once.
 test: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadscope
+
+# The wheel built from this tree, installed into a directory of its own and run from another one
+# (its kernels compile afresh there, which is most of its minute).
+test-wheel: setup
+	$(PY) -m pytest -q -m wheel
 
 # The tests marked slurm, on a one-node SLURM cluster stood up on this machine and taken down
 # after (needs root; installs slurm-wlm, munge, slurmdbd and MariaDB with apt where missing).

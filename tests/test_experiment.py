@@ -276,6 +276,7 @@ def test_train_help_lists_config_groups():
         assert group in proc.stdout
 
 
+@pytest.mark.wheel  # its kernels compile afresh where it is installed: `make test-wheel`
 def test_installed_package_finds_its_configs(tmp_path: Path):
     """A wheel built from the tree carries conf/, and runs from another directory."""
     subprocess.run(
