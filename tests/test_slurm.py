@@ -12,6 +12,7 @@ stands up a one-node one on this machine; the tests fail, never skip, without on
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import os
 import re
@@ -20,10 +21,14 @@ import subprocess
 import time
 from pathlib import Path
 
+import helpers
 import pytest
-from helpers import CLI, run_cli
+from helpers import CLI
 
 pytestmark = pytest.mark.slurm
+# The cluster's path end to end: each command in a process of its own, as a user starts it
+# (these run in `make test-slurm`, outside the suite's time).
+run_cli = functools.partial(helpers.run_cli, new_process=True)
 
 JOBS = ("0", "1", "2")
 SMOKE = ("-m", "+experiment=smoke", "seed=0,1,2")
