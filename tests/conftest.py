@@ -17,34 +17,37 @@ __all__ = ["CLI", "assert_refused", "run_cli", "train_refusals", "smoke_run"]
 
 def pytest_configure(config):
     if os.environ.get("PYTEST_XDIST_WORKER"):
-        compile_one_at_a_time()
+        lock_kernel_compilation()
 
 
-def compile_one_at_a_time() -> None:
-    """One numba compilation at a time across the workers, through a lock file beside the
-    cache. Two processes that save new entries of one function's cache at once can give them
-    the same data file (numba's index is read, extended and rewritten without a lock), so that
-    one signature loads the other's code; and a worker that waits for the other's compilation
-    then loads it from the cache instead of compiling it a second time."""
+def lock_kernel_compilation() -> None:
+    """One worker at a time compiles a given kernel, through a lock file per kernel beside
+    numba's cache. Two processes that save new entries of one kernel's cache at once can give
+    them the same data file (numba reads, extends and rewrites the index without a lock), so
+    that one signature would load the other's code; and a worker that waits for the other's
+    compilation then loads it from the cache instead of compiling it a second time. Different
+    kernels still compile side by side."""
     from numba.core.dispatcher import Dispatcher
 
     import corridor_rl.kernels
 
-    lock_path = Path(corridor_rl.kernels.__file__).parent / "__pycache__" / "compile.lock"
-    lock_path.parent.mkdir(exist_ok=True)
+    locks = Path(corridor_rl.kernels.__file__).parent / "__pycache__" / "compile-locks"
+    locks.mkdir(parents=True, exist_ok=True)
     compile_unlocked = Dispatcher.compile
-    held = threading.local()  # a compilation compiles the kernels it calls: the lock is held
+    held = threading.local()  # the kernels this thread's compilation holds (it compiles callees)
 
     def compile_locked(self, sig):
-        if getattr(held, "depth", 0):
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+        mine = held.__dict__.setdefault("names", set())
+        if name in mine:
             return compile_unlocked(self, sig)
-        with open(lock_path, "a") as lock:
+        with open(locks / f"{name}.lock", "a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-            held.depth = 1
+            mine.add(name)
             try:
                 return compile_unlocked(self, sig)
             finally:
-                held.depth = 0
+                mine.discard(name)
 
     Dispatcher.compile = compile_locked
 
