@@ -1,34 +1,55 @@
-"""Shared helpers: run the real console script, as a user would."""
+"""The shared fixtures, and numba's cache kept sound when pytest-xdist runs two workers. The
+helpers live in tests/helpers.py; they are re-exported here for tests that still import them
+from conftest."""
 
 from __future__ import annotations
 
+import fcntl
 import os
-import subprocess
-import sys
+import threading
 from pathlib import Path
 
 import pytest
+from helpers import CLI, assert_refused, run_cli, train_refusals
 
-CLI = [sys.executable, "-m", "corridor_rl.cli.main"]
+__all__ = ["CLI", "assert_refused", "run_cli", "train_refusals", "smoke_run"]
 
 
-def run_cli(
-    *args: str,
-    cwd: Path | None = None,
-    timeout: float = 300,
-    check: bool = True,
-    env: dict | None = None,
-) -> subprocess.CompletedProcess:
-    """`corridor-rl ARGS` in a subprocess; returns the completed process (text output)."""
-    full_env = {**os.environ, "PYTHONHASHSEED": "0", **(env or {})}
-    proc = subprocess.run(
-        [*CLI, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=full_env
-    )
-    if check and proc.returncode != 0:
-        raise AssertionError(
-            f"corridor-rl {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
-        )
-    return proc
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        lock_kernel_compilation()
+
+
+def lock_kernel_compilation() -> None:
+    """One worker at a time compiles a given kernel, through a lock file per kernel beside
+    numba's cache. Two processes that save new entries of one kernel's cache at once can give
+    them the same data file (numba reads, extends and rewrites the index without a lock), so
+    that one signature would load the other's code; and a worker that waits for the other's
+    compilation then loads it from the cache instead of compiling it a second time. Different
+    kernels still compile side by side."""
+    from numba.core.dispatcher import Dispatcher
+
+    import corridor_rl.kernels
+
+    locks = Path(corridor_rl.kernels.__file__).parent / "__pycache__" / "compile-locks"
+    locks.mkdir(parents=True, exist_ok=True)
+    compile_unlocked = Dispatcher.compile
+    held = threading.local()  # the kernels this thread's compilation holds (it compiles callees)
+
+    def compile_locked(self, sig):
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+        mine = held.__dict__.setdefault("names", set())
+        if name in mine:
+            return compile_unlocked(self, sig)
+        with open(locks / f"{name}.lock", "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            mine.add(name)
+            try:
+                return compile_unlocked(self, sig)
+            finally:
+                mine.discard(name)
+
+    Dispatcher.compile = compile_locked
 
 
 @pytest.fixture(scope="session")
@@ -37,37 +58,3 @@ def smoke_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("smoke") / "run"
     run_cli("train", "+experiment=smoke", f"hydra.run.dir={out}")
     return out
-
-
-def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) -> dict:
-    """`corridor-rl train OVERRIDES +run/sweep dirs` for every case, `workers` at a time, each
-    in its own directory under root: {name: (process, directory)}."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    def run(item):
-        name, overrides = item
-        where = root / name.replace(" ", "_")
-        proc = run_cli(
-            "train",
-            *overrides,
-            f"hydra.run.dir={where / 'run'}",
-            f"hydra.sweep.dir={where / 'sweep'}",
-            check=False,
-            timeout=120,
-        )
-        return name, (proc, where)
-
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        return dict(pool.map(run, cases.items()))
-
-
-def assert_refused(proc, where: Path, starts: str, parts) -> None:
-    """A user mistake: exit 2, one line on stderr starting `starts` and holding every part, no
-    traceback, and no run directory written at all."""
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1 and "Traceback" not in proc.stderr + proc.stdout, proc.stderr
-    assert lines[0].startswith(starts), lines[0]
-    for part in parts:
-        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
-    assert not (where / "run").exists() and not (where / "sweep").exists()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -286,6 +286,7 @@ def test_train_help_lists_config_groups():
         assert group in proc.stdout
 
 
+@pytest.mark.wheel  # its kernels compile afresh where it is installed: `make test-wheel`
 def test_installed_package_finds_its_configs(tmp_path: Path):
     """A wheel built from the tree carries conf/, and runs from another directory."""
     subprocess.run(

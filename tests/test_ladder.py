@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl import kernels
 from corridor_rl.learn.config import HedgerConfig
@@ -129,7 +129,7 @@ def test_ladder_command_writes_each_runs_rungs(sweep):
     assert list(summary["seeds"]) == [2, 2, 2, 2]
     assert proc.stdout.count("| default |") == 4
     before = (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns
-    run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1")
+    run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1", new_process=True)
     assert (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns == before  # made once, reused
 
 
