@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 import corridor_rl
 from corridor_rl.cli.completion import complete_overrides

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 CLI = [sys.executable, "-m", "corridor_rl"]
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import optuna
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 from test_slurm import accounting, partition, slurm  # noqa: F401 (partition: a fixture)
 
 pytestmark = pytest.mark.slurm

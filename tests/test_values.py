@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from corridor_rl import kernels
 from corridor_rl.common.checks import ConfigError
