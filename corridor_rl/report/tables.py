@@ -10,6 +10,7 @@ and arranges them.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -66,14 +67,46 @@ def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.Dat
     return "\n".join(lines), summary
 
 
-def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
-    x, y = an.group_final_steps(a), an.group_final_steps(b)
+@dataclass(frozen=True)
+class Comparison:
+    """P(a seed of A needs fewer steps than a seed of B) with its 95% interval, and the verdict
+    the study's sentences are chosen by: "better" when the interval lies above 1/2, "worse"
+    when it lies below, "alike" when it holds 1/2 (no measurable difference)."""
+
+    p: float
+    low: float
+    high: float
+    line: str
+
+    @property
+    def verdict(self) -> str:
+        if self.low > 0.5:
+            return "better"
+        return "worse" if self.high < 0.5 else "alike"
+
+
+def compare_steps(x, y, name_a: str, name_b: str, what: str = "final steps") -> Comparison:
     p = an.probability_of_improvement(x, y)
     low, high = an.improvement_ci(x, y)
-    return (
-        f"P({name_a} needs fewer final steps than {name_b}) = {p:.2f} "
-        f"[{fmt(low, 2)}, {fmt(high, 2)}]"
-    )
+    line = f"P({name_a} needs fewer {what} than {name_b}) = {p:.2f} [{fmt(low, 2)}, {fmt(high, 2)}]"
+    return Comparison(float(p), float(low), float(high), line)
+
+
+def compare(a: an.Group, b: an.Group, name_a: str, name_b: str) -> Comparison:
+    """Probability of improvement of group A over group B on each seed's final steps."""
+    return compare_steps(an.group_final_steps(a), an.group_final_steps(b), name_a, name_b)
+
+
+def improvement_line(a: an.Group, b: an.Group, name_a: str, name_b: str) -> str:
+    return compare(a, b, name_a, name_b).line
+
+
+def seed_range(group: an.Group) -> str:
+    """The group's seeds as "20-39" when consecutive, else listed."""
+    seeds = sorted(group.seeds)
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
+    return ", ".join(map(str, seeds))
 
 
 def curves_figure(groups: list[an.Group], names: list[str], path: Path, title: str) -> Path:

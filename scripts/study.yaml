@@ -1,0 +1,70 @@
+# The study (docs/study.md, `make study`): its sweeps in the order they run, what each is, and
+# the sections that read them. scripts/study.py reads this file; a sweep's own settings are
+# conf/sweep/NAME.yaml, and its words are scripts/study.md.j2.
+command: corridor-rl train +sweep={name} hydra.sweep.dir=outputs/study/{name}
+plot: corridor-rl plot outputs/study/{name} --out docs/study/{name}
+tune: corridor-rl tune tune=default  # the search behind conf/experiment/tuned.yaml
+
+sweeps:  # `make study`
+  report: the report's settings
+  ablation: safe approximation on and off
+  phases: phase splits
+  controllers: fixed controllers
+  tabular: tabular Q-learning
+  tuned: the tuned preset on unseen seeds
+  teachers: phase one's teachers
+  obstacles: the obstacle tasks
+  continuous_study: continuous actions against discrete
+  best: the best learner on unseen seeds
+  direction: the direction-input learner on unseen seeds
+  best_obstacles: the best learner on the obstacle tasks
+  best_scripted: the best learner taught by the scripted controller
+
+peers:  # `make study-peers`, run apart (hours): Stable-Baselines3's learners, docs/design.md §8
+  peers_sac: Stable-Baselines3's SAC on real actions, taught
+  peers_dqn: Stable-Baselines3's DQN, taught
+  peers_sac_scratch: SAC with no teacher
+  peers_dqn_scratch: DQN with no teacher
+peers_reference: [report, tuned, best, continuous_study]  # HEDGER's arms beside them
+
+ladders: [report, tuned]  # the sweeps whose every seed climbs the value ladder
+ladder_fqi_seeds: 5  # Rung 2 (fitted Q iteration, the slow rung) on the lowest seeds of each
+
+sections:  # in the page's order: the template's macro, its title, the sweeps it needs
+  - {macro: ablation, title: 1. Safe approximation works, needs: [ablation]}
+  - {macro: phases, title: 2. Two-phase learning, needs: [phases]}
+  - {macro: baselines, title: "3. Close to optimal, and better than its teacher?",
+     needs: [report, tuned, controllers, tabular]}
+  - {macro: tuned, title: 4. The tuned preset, needs: [tuned]}
+  - {macro: ladder, title: "5. Where the steps are lost: the value ladder", needs: [report, tuned]}
+  - {macro: teachers, title: "6. Teachers: does a better teacher make a better learner?",
+     needs: [teachers, controllers]}
+  - {macro: obstacles, title: "7. Harder tasks: obstacles", needs: [obstacles]}
+  - {macro: continuous, title: 8. Continuous actions, needs: [continuous_study]}
+  - {macro: learner, title: 9. A learner near the optimum,
+     needs: [best, direction, tuned, controllers]}
+
+names:  # readers' names
+  teachers:
+    supplied: supplied (random forward)
+    scripted: scripted (heads for the target)
+    demos: demonstrations (the scripted controller with noise 0.2, not a person)
+
+lab:  # the learning-rule lab (scripts/lab/): its sweeps, and its flags in words
+  results: scripts/lab/results.jsonl
+  command: .venv/bin/python scripts/lab/lab_run.py SEEDS key=value ...
+  options:
+    mode: {1: direction input}
+    ep_replay: {1: reverse episode replay}
+    ep_alg2: {true: (Algorithm 2 form)}
+    cap_target: {true: targets ≤ G}
+    lower: {true: values ≥ observed return}
+    double: {true: double estimator}
+    tval: {true: steps-to-go values}
+best_search:  # the afterstate grid behind conf/experiment/best.yaml, on seeds 0-19
+  table: docs/study/best_search/summary.csv
+  command: >-
+    corridor-rl train -m agent.values=afterstate agent.alpha=0.5,0.7,0.9
+    agent.bandwidth=0.04,0.05,0.06 'seed=range(0,10)' hydra.sweep.dir=outputs/best_search
+    (then the chosen α 0.9, h 0.04 on seeds 10-19), plotted with `corridor-rl plot
+    outputs/best_search --out docs/study/best_search`
