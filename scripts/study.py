@@ -92,18 +92,33 @@ def run_sweep(name: str, places: Places, extra: list[str]) -> float:
     runs = places.runs / name
     runs.mkdir(parents=True, exist_ok=True)
     log = places.runs / f"{name}.log"
-    train = [*CLI, "train", f"+sweep={name}", f"hydra.sweep.dir={runs}", "hydra/launcher=joblib",
-             "progress=false", "resume=true", *extra]  # fmt: skip
+    train = [
+        *CLI,
+        "train",
+        f"+sweep={name}",
+        f"hydra.sweep.dir={runs}",
+        "hydra/launcher=joblib",
+        "progress=false",
+        "resume=true",
+        *extra,
+    ]
     plot = [*CLI, "plot", str(runs), "--out", str(places.figures / name)]
-    done = lambda: sum(1 for _ in runs.glob("*/summary.json"))  # noqa: E731
-    with open(log, "w") as out, tqdm(total=job_count(name), initial=done(), desc=name,
-                                     unit="run", leave=False) as bar:  # fmt: skip
+
+    def done() -> int:
+        return sum(1 for _ in runs.glob("*/summary.json"))
+
+    with (
+        open(log, "w") as out,
+        tqdm(total=job_count(name), initial=done(), desc=name, unit="run", leave=False) as bar,
+    ):
         job = subprocess.Popen(train, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
         while job.poll() is None:
             time.sleep(5)
             bar.update(done() - bar.n)
-        code = job.returncode or subprocess.run(plot, stdout=out, stderr=subprocess.STDOUT,
-                                                cwd=ROOT).returncode  # fmt: skip
+        code = (
+            job.returncode
+            or subprocess.run(plot, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT).returncode
+        )
     if code != 0:
         tail = log.read_text().strip().splitlines()[-1:]
         raise SystemExit(f"study: {name} failed ({code}): {tail[0] if tail else ''} ({log})")
@@ -114,8 +129,13 @@ def run_ladder(name: str, places: Places) -> float:
     """`corridor-rl ladder` over a sweep's runs (each run's ladder.csv is made once)."""
     start = time.perf_counter()
     log = places.runs / f"ladder-{name}.log"
-    command = [*CLI, "ladder", str(places.runs / name), "--fqi-seeds",
-               str(STUDY["ladder_fqi_seeds"])]  # fmt: skip
+    command = [
+        *CLI,
+        "ladder",
+        str(places.runs / name),
+        "--fqi-seeds",
+        str(STUDY["ladder_fqi_seeds"]),
+    ]
     with open(log, "w") as out:
         done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
     if done.returncode != 0:
@@ -161,8 +181,10 @@ def common(places: Places) -> dict:
         "plot": {n: STUDY["plot"].format(name=n) for n in names},
         "tune": STUDY["tune"],
         "fqi_seeds": STUDY["ladder_fqi_seeds"],
-        "best_search": {**STUDY["best_search"],
-                        "present": (ROOT / STUDY["best_search"]["table"]).is_file()},  # fmt: skip
+        "best_search": {
+            **STUDY["best_search"],
+            "present": (ROOT / STUDY["best_search"]["table"]).is_file(),
+        },
         "lab_command": lab["command"],
         "start": PEERS_START,
         "end": PEERS_END,
@@ -185,54 +207,13 @@ def tuning_files(places: Places) -> tuple[pd.DataFrame | None, int | None]:
     return pd.read_csv(kept), (len(pd.read_csv(runs)) if runs.is_file() else None)
 
 
-def section_numbers(name: str, by: dict, places: Places, c: dict) -> dict:
-    """One section's numbers (report/sections.py), from the sweeps it needs."""
-    first = lambda sweep: by[sweep][0] if by.get(sweep) else None  # noqa: E731
-    report, tuned, figures = first("report"), first("tuned"), places.figures
-    cutoffs = {"default_cutoff": 2000, "after": 40}
-    if name == "ablation":
-        return {**sc.ablation(by["ablation"]), **cutoffs,
-                "cutoff": by["ablation"][0].config.env.max_steps}  # fmt: skip
-    if name == "phases":
-        tb.curves_figure(by["phases"], [tb.arm_name(g) for g in by["phases"]],
-                         figures / "phases_curves.png", "Phase splits, 80 rounds in all")  # fmt: skip
-        return {**sc.phases(by["phases"], report), **cutoffs,
-                "cutoff": by["phases"][0].config.env.max_steps}  # fmt: skip
-    if name == "baselines":
-        supplied = next(g for g in by["controllers"] if g.config.agent.controller == "supplied")
-        tb.curves_figure([report, tuned, *by["tabular"], supplied],
-                         ["HEDGER report", "HEDGER tuned", *map(tb.arm_name, by["tabular"]),
-                          "supplied controller"], figures / "baselines_curves.png",
-                         "Learners and the supplied controller, same evaluation")  # fmt: skip
-        return sc.baselines(report, tuned, by["controllers"], by["tabular"])
-    if name == "tuned":
-        preset = (ROOT / "conf" / "experiment" / "tuned.yaml").read_text()
-        return sc.tuned(tuned, *tuning_files(places), preset)
-    if name == "ladder":
-        return sc.ladder({"the report's settings": report, "tuned": tuned})
-    if name == "teachers":
-        return sc.teachers(by["teachers"], by["controllers"], STUDY["names"]["teachers"], ROOT,
-                           figures / "teachers_curves.png")  # fmt: skip
-    if name == "obstacles":
-        return sc.obstacles(by["obstacles"], report, tuned)
-    if name == "continuous":
-        return sc.continuous(by["continuous_study"], figures / "continuous_curves.png")
-    tasks = by["best_obstacles"] + by["best_scripted"]
-    real = [g for g in by["continuous_study"] if g.config.env.actions == "continuous"]
-    names = ["best: afterstates (`+experiment=best`)", "direction input (`+experiment=direction`)",
-             "tuned (`+experiment=tuned`)",
-             *[f"best, {tb.task_name(g) if g.config.env.obstacles else 'teacher ' + g.config.teacher.name}"
-               for g in tasks], *["best continuous (`+experiment=best_continuous`)" for _ in real]]  # fmt: skip
-    supplied = next(g for g in by["controllers"] if g.config.agent.controller == "supplied")
-    return sc.learner(first("best"), first("direction"), tuned, tasks, real, supplied, names)
-
-
 def write_section(entry: dict, by: dict, places: Places, c: dict) -> str:
     """A section's words, or, when a sweep it needs has no completed run yet, a line saying so."""
     missing = [n for n in entry["needs"] if not by.get(n)]
     if missing:
         return WORDS.not_run(entry["title"], ", ".join(f"outputs/study/{n}" for n in missing))
-    numbers = section_numbers(entry["macro"], by, places, c)
+    trials = tuning_files(places) if entry["macro"] == "tuned" else (None, None)
+    numbers = sc.numbers(entry["macro"], by, ROOT, places.figures, STUDY["names"], trials)
     return getattr(WORDS, entry["macro"])(numbers, {**c, "title": entry["title"]})
 
 
@@ -246,53 +227,36 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
     missing = [n for n in ("report", "tuned") if not by.get(n)]
     if missing:
         where = ", ".join(f"outputs/study/{n}" for n in missing)
-        stub = WORDS.not_run("10. Peers: Stable-Baselines3's DQN and SAC through the same experiment", where)
+        stub = WORDS.not_run(
+            "10. Peers: Stable-Baselines3's DQN and SAC through the same experiment", where
+        )
         return f"{PEERS_START}\n{stub}{PEERS_END}\n"
-    names = {"report": "HEDGER 30/50", "tuned": "HEDGER, tuned", "best": "HEDGER over afterstates (best)"}
-    hedger = {}
-    for sweep in STUDY["peers_reference"]:
-        for g in by.get(sweep, []):
-            if sweep == "continuous_study":
-                if g.config.env.actions == "continuous":
-                    hedger["HEDGER best continuous (real u)"] = g
-            else:
-                hedger[tb.arm_name(g) if sweep == "report" else names[sweep]] = g
-    peers = {s: by[s][0] for s in STUDY["peers"] if by.get(s)}
-    phases = {g.config.schedule.phase1_rounds: g for g in by.get("phases", [])}
-    against = (tb.compare(phases[30], phases[0], "HEDGER 30/50", "HEDGER 0/80")
-               if 30 in phases and 0 in phases else None)  # fmt: skip
+    hedger = pr.hedger_arms(by, STUDY["peers_reference"])
+    peers = {n: by[n][0] for n in STUDY["peers"] if by.get(n)}
+    against = pr.hedger_teacher(by.get("phases", []), by["report"][0])
     s = pr.section(hedger, peers, places.figures, {n: sweep_time(n, walls) for n in walls}, against)
     s["sched"] = {n: dict(composed(n).schedule) for n in STUDY["peers"]}
     s["hedger_seeds"] = [tb.seed_range(g) for g in list(hedger.values())[:2]]
-    rows = [{"peer": STUDY["peers"][n], **r}
-            for n in STUDY["peers"] for r in pr.incomplete_runs(places.runs / n)]  # fmt: skip
+    rows = [
+        {"peer": STUDY["peers"][n], **r}
+        for n in STUDY["peers"]
+        for r in pr.incomplete_runs(places.runs / n)
+    ]
     s["partial"] = WORDS.partial(rows).rstrip("\n")
     return WORDS.peers(s, c)
 
 
 def headline(by: dict) -> str:
-    first = lambda sweep: by[sweep][0] if by.get(sweep) else None  # noqa: E731
-    rows = sc.headline(first("report"), first("tuned"), by.get("controllers", []),
-                       by.get("tabular", []), by.get("best", []))  # fmt: skip
-    counts = {len(g.runs) for n in ("report", "tuned", "controllers", "tabular", "best")
-              for g in by.get(n, [])}  # fmt: skip
-    seeds = f"{counts.pop()} seeds each" if len(counts) == 1 else "seeds: see each section"
-    for name in STUDY["peers"]:
-        if by.get(name):
-            g = by[name][0]
-            final = pr.final80(g)
-            if len(final):
-                n = f"{len(final)} seed{'' if len(final) == 1 else 's'}"
-                teacher = "" if g.config.schedule.phase1_rounds else " `schedule.phase1_rounds=0`,"
-                rows.append(sc.headline_row(f"{pr.peer_name(g)}, 80 rounds (`agent={g.config.agent.name}`,"
-                                            f"{teacher} {n})", final, g.optimal_steps))  # fmt: skip
+    rows, seeds = sc.headline(by, list(STUDY["peers"]))
     return WORDS.headline(rows, seeds).rstrip("\n")
 
 
 def timing(walls: dict, by: dict) -> str:
     study = {n: walls[n] for n in STUDY["sweeps"] if n in walls}
     text = ", ".join(f"{n} {s / 60:.1f} min" for n, s in study.items())
-    text += f"; {sum(study.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
+    text += (
+        f"; {sum(study.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
+    )
     untimed = [n for n in STUDY["sweeps"] if n not in walls and by.get(n)]
     if untimed:
         text += f" ({', '.join(untimed)}: run before it with the same commands, not timed)"
@@ -309,7 +273,9 @@ def update_readme(table: str, places: Places) -> None:
     if HEADLINE_START not in text or not places.is_the_project:
         return
     before, rest = text.split(HEADLINE_START, 1)
-    readme.write_text(f"{before}{HEADLINE_START}\n{table}\n{HEADLINE_END}{rest.split(HEADLINE_END, 1)[1]}")
+    readme.write_text(
+        f"{before}{HEADLINE_START}\n{table}\n{HEADLINE_END}{rest.split(HEADLINE_END, 1)[1]}"
+    )
 
 
 def load_all(places: Places) -> dict:
@@ -354,12 +320,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fresh", action="store_true", help="delete the runs first")
     parser.add_argument("--only", nargs="*", help="run only these sweeps (no report)")
-    parser.add_argument("--report-only", action="store_true",
-                        help="write docs/study.md from the runs there are")  # fmt: skip
+    parser.add_argument(
+        "--report-only", action="store_true", help="write docs/study.md from the runs there are"
+    )
     parser.add_argument("--runs", type=Path, default=ROOT / "outputs" / "study")
     parser.add_argument("--docs", type=Path, default=ROOT / "docs", help="where study.md goes")
-    parser.add_argument("--set", nargs="*", default=[], metavar="OVERRIDE",
-                        help="added to every sweep")  # fmt: skip
+    parser.add_argument(
+        "--set", nargs="*", default=[], metavar="OVERRIDE", help="added to every sweep"
+    )
     args = parser.parse_args()
     places = Places(args.runs.resolve(), args.docs.resolve())
     if args.fresh and places.runs.exists():
@@ -371,7 +339,9 @@ def main() -> None:
     known = [*STUDY["sweeps"], *STUDY["peers"]]
     unknown = [n for n in args.only or [] if n not in known and not peers_only]
     if unknown:
-        parser.exit(2, f"study: --only {unknown[0]}: not a sweep of the study ({', '.join(known)})\n")
+        parser.exit(
+            2, f"study: --only {unknown[0]}: not a sweep of the study ({', '.join(known)})\n"
+        )
     if peers_only:
         chosen = [*STUDY["peers_reference"], *STUDY["peers"]]
     else:

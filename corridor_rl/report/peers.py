@@ -142,8 +142,11 @@ def budget_tables(arms: list[tuple[str, an.Group]]) -> tuple[str, str]:
         opt = group.optimal_steps
         full = reaches_80(group, facts)
         cut = len(facts) - len(full)  # the step cap ended these seeds before round 80
-        short.append(short_row(f"{name} ({cut} seed(s) stopped by the cap before 80)" if cut
-                               else name, full, opt))  # fmt: skip
+        short.append(
+            short_row(
+                f"{name} ({cut} seed(s) stopped by the cap before 80)" if cut else name, full, opt
+            )
+        )
         reached = sum(f["first"] is not None for f in facts)
         ran = np.median([f["steps_last"] for f in facts])
         end = np.median([f["final_end"] for f in facts]) / opt
@@ -211,8 +214,9 @@ def cost_table(arms: list[tuple[str, an.Group, str | None]]) -> str:
         cpu = [r.summary.get("cpu_s") for r in group.runs]
         wall = [r.summary["wall_s"] for r in group.runs]
         steps = sum(int(by_round(r.path)["steps"].iloc[-1]) for r in group.runs)
-        per_step = (f"{1000 * sum(cpu) / steps:.1f}"
-                    if steps and all(c is not None for c in cpu) else "–")  # fmt: skip
+        per_step = (
+            f"{1000 * sum(cpu) / steps:.1f}" if steps and all(c is not None for c in cpu) else "–"
+        )
         lines.append(
             f"| {name} | {len(group.runs)} | {median_range(cpu)} "
             f"| {median_range(wall)} | {per_step} | {sweep_time or '–'} |"
@@ -246,8 +250,13 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int =
         low, mid, high = np.percentile(curves[:, every], [25, 50, 75], axis=0)
         seeds = len(group.runs)
         ax.fill_between(grid[every], low, high, color=f"C{i % 10}", alpha=0.2, linewidth=0)
-        ax.plot(grid[every], mid, color=f"C{i % 10}", linewidth=1.8,
-                label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})")  # fmt: skip
+        ax.plot(
+            grid[every],
+            mid,
+            color=f"C{i % 10}",
+            linewidth=1.8,
+            label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})",
+        )
     opt = arms[0][1].optimal_steps
     ax.axhline(opt, color="black", linestyle="--", linewidth=1, label=f"optimum ({opt:g} steps)")
     ax.axhline(NEAR * opt, color="0.5", linestyle=":", linewidth=1, label="1.5× the optimum")
@@ -289,8 +298,13 @@ def incomplete_runs(sweep_dir: Path) -> list[dict]:
     return rows
 
 
-def section(hedger: dict[str, an.Group], peers: dict[str, an.Group], figures: Path,
-            sweep_times: dict[str, str], hedger_teacher: tb.Comparison | None) -> dict:  # fmt: skip
+def section(
+    hedger: dict[str, an.Group],
+    peers: dict[str, an.Group],
+    figures: Path,
+    sweep_times: dict[str, str],
+    hedger_teacher: tb.Comparison | None,
+) -> dict:
     """docs/study.md §10. `hedger`: HEDGER's arms by name (the first two are 80-round
     references, the rest join the environment-steps table and figure); `peers`: the peer
     sweeps' groups by sweep name (the sweeps with completed runs); `sweep_times`: each sweep's
@@ -301,10 +315,12 @@ def section(hedger: dict[str, an.Group], peers: dict[str, an.Group], figures: Pa
     named = [(peer_name(g), g, s) for s, g in peers.items()]
     short, long = budget_tables(ref + [(n, g) for n, g, _ in named])
     if named:
-        tb.curves_figure([g for _, g in ref] + [truncated(g, REPORT_ROUNDS) for _, g, _ in named],
-                         [n for n, _ in ref] + [n for n, _, _ in named],
-                         figures / "peers_curves.png",
-                         "Figure 4 with the peers: the first 80 rounds")  # fmt: skip
+        tb.curves_figure(
+            [g for _, g in ref] + [truncated(g, REPORT_ROUNDS) for _, g, _ in named],
+            [n for n, _ in ref] + [n for n, _, _ in named],
+            figures / "peers_curves.png",
+            "Figure 4 with the peers: the first 80 rounds",
+        )
     every = list(hedger.items()) + [(n, g) for n, g, _ in named]
     env_steps_figure(every, figures / "peers_env_steps.png")
     teacher = []
@@ -312,13 +328,22 @@ def section(hedger: dict[str, an.Group], peers: dict[str, an.Group], figures: Pa
         taught, scratch = peers.get(f"peers_{kind}"), peers.get(f"peers_{kind}_scratch")
         if taught and scratch:
             c = compare_80(taught, scratch, f"{peer_name(taught)}, taught", "no teacher")
-            teacher.append({"name": peer_name(taught), "compare": c,
-                            "taught": len(taught.runs), "scratch": len(scratch.runs)})  # fmt: skip
+            teacher.append(
+                {
+                    "name": peer_name(taught),
+                    "compare": c,
+                    "taught": len(taught.runs),
+                    "scratch": len(scratch.runs),
+                }
+            )
     hedger_sweeps = dict(zip(hedger, ("report", "tuned", "best", "continuous_study"), strict=False))
     costs = [(n, g, sweep_times.get(hedger_sweeps.get(n))) for n, g in hedger.items()]
     costs += [(n, g, sweep_times.get(s)) for n, g, s in named]
-    dqn_80 = [f["steps80"] for f in (seed_facts(r) for r in peers["peers_dqn"].runs)] \
-        if "peers_dqn" in peers else []  # fmt: skip
+    dqn_80 = (
+        [f["steps80"] for f in (seed_facts(r) for r in peers["peers_dqn"].runs)]
+        if "peers_dqn" in peers
+        else []
+    )
     return {
         "short": short,
         "long": long,
@@ -326,11 +351,41 @@ def section(hedger: dict[str, an.Group], peers: dict[str, an.Group], figures: Pa
         "costs": cost_table(costs),
         "teacher": teacher,
         "hedger_teacher": hedger_teacher,
-        "peers": [{"name": n, "sweep": s, "seeds": len(g.runs),
-                   "cpu": median_range([r.summary.get("cpu_s") for r in g.runs]),
-                   "wall": median_range([r.summary["wall_s"] / 60 for r in g.runs])}
-                  for n, g, s in named],  # fmt: skip
+        "peers": [
+            {
+                "name": n,
+                "sweep": s,
+                "seeds": len(g.runs),
+                "cpu": median_range([r.summary.get("cpu_s") for r in g.runs]),
+                "wall": median_range([r.summary["wall_s"] / 60 for r in g.runs]),
+            }
+            for n, g, s in named
+        ],
         "dqn_updates_80": float(np.median(dqn_80)) / RL_ZOO_TARGET_UPDATE if dqn_80 else None,
         "dqn": DQNConfig(),
         "sac": SACConfig(),
     }
+
+
+def hedger_arms(by: dict[str, list[an.Group]], sweeps: list[str]) -> dict[str, an.Group]:
+    """HEDGER's arms of the peers section by name, from the reference sweeps (their continuous
+    arm only, from continuous_study)."""
+    names = {"tuned": "HEDGER, tuned", "best": "HEDGER over afterstates (best)"}
+    arms = {}
+    for sweep in sweeps:
+        for g in by.get(sweep, []):
+            if sweep == "continuous_study":
+                if g.config.env.actions == "continuous":
+                    arms["HEDGER best continuous (real u)"] = g
+            else:
+                arms[names.get(sweep) or tb.arm_name(g)] = g
+    return arms
+
+
+def hedger_teacher(phases: list[an.Group], report: an.Group) -> tb.Comparison | None:
+    """Study §2's teacher question for HEDGER: the report's phase split against no teacher."""
+    split = {g.config.schedule.phase1_rounds: g for g in phases}
+    own = report.config.schedule.phase1_rounds
+    if own not in split or 0 not in split:
+        return None
+    return tb.compare(split[own], split[0], tb.arm_name(split[own]), tb.arm_name(split[0]))

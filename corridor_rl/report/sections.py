@@ -18,6 +18,21 @@ import pandas as pd
 from corridor_rl.report import analysis as an
 from corridor_rl.report import ladder as ld
 from corridor_rl.report import tables as tb
+from corridor_rl.sim.config import EnvConfig
+
+
+def first_of(by: dict[str, list[an.Group]]):
+    """sweep name -> its first group, or None when it has none."""
+    return lambda name: by[name][0] if by.get(name) else None  # noqa: E731
+
+
+def table_cells(group: an.Group) -> int:
+    a = group.config.agent
+    return a.bins_d * a.bins_w * a.bins_theta
+
+
+def is_continuous(group: an.Group) -> bool:
+    return group.config.env.actions == "continuous"
 
 
 def facts(group: an.Group) -> dict:
@@ -34,7 +49,9 @@ def ablation(groups: list[an.Group]) -> dict:
     others = {n: tb.compare(on, g, on_name, n) for n, g in by.items() if g is not on}
     late = {n: tb.late_success(g) for n, g in by.items()}
     hull_off = [n for n, g in by.items() if not g.config.agent.ivh]
-    bounds_off = next(n for n, g in by.items() if g.config.agent.ivh and not g.config.agent.q_bounds)
+    bounds_off = next(
+        n for n, g in by.items() if g.config.agent.ivh and not g.config.agent.q_bounds
+    )
     return {
         "table": table,
         "lines": [c.line for c in others.values()],
@@ -55,7 +72,6 @@ def phases(groups: list[an.Group], report: an.Group | None) -> dict:
     fewest, most = min(taught, key=first.get), max(taught, key=first.get)
     split = report.config.schedule if report else None
     own = next((n for n in taught if split and by[n].config.schedule == split), most)
-    short = lambda n: n.removeprefix("HEDGER ")  # noqa: E731
     return {
         "table": table,
         "lines": [tb.improvement_line(by[n], by[scratch], n, scratch) for n in taught],
@@ -64,7 +80,9 @@ def phases(groups: list[an.Group], report: an.Group | None) -> dict:
         "fewest": {"rounds": first[fewest], **facts(by[fewest])},
         "own": first[own],
         "most": first[most],
-        "own_most": tb.compare(by[own], by[most], short(own), short(most)),
+        "own_most": tb.compare(
+            by[own], by[most], own.removeprefix("HEDGER "), most.removeprefix("HEDGER ")
+        ),
     }
 
 
@@ -79,8 +97,7 @@ def baselines(report, tuned, controllers, tabular) -> dict:
     table, summary = tb.results_table(groups, names)
     supplied = next(g for g in controllers if g.config.agent.controller == "supplied")
     scripted = next(g for g in controllers if g.config.agent.controller == "scripted")
-    cells = lambda g: g.config.agent.bins_d * g.config.agent.bins_w * g.config.agent.bins_theta  # noqa: E731
-    coarse, finest = min(tabular, key=cells), max(tabular, key=cells)
+    coarse, finest = min(tabular, key=table_cells), max(tabular, key=table_cells)
     teacher = float(an.group_final_steps(supplied).mean())
     return {
         "table": table,
@@ -118,8 +135,12 @@ def tuned(group: an.Group, trials: pd.DataFrame | None, runs: int | None, preset
             "timed_out": int((trials["stopped_by"] == "time limit").sum()),
             "complete": int(trials["state"].value_counts().get("COMPLETE", 0)),
         }
-    return {"search": search, "preset": preset.strip(), "seed_range": tb.seed_range(group),
-            **facts(group)}  # fmt: skip
+    return {
+        "search": search,
+        "preset": preset.strip(),
+        "seed_range": tb.seed_range(group),
+        **facts(group),
+    }
 
 
 def ladder_summary(group: an.Group) -> pd.DataFrame:
@@ -129,8 +150,9 @@ def ladder_summary(group: an.Group) -> pd.DataFrame:
 
 def ladder(arms: dict[str, an.Group]) -> dict:
     """The ladder over each arm's seeds; `missing`: the arms whose ladder is not climbed yet."""
-    missing = [n for n, g in arms.items()
-               if not all((r.path / ld.LADDER_FILE).is_file() for r in g.runs)]  # fmt: skip
+    missing = [
+        n for n, g in arms.items() if not all((r.path / ld.LADDER_FILE).is_file() for r in g.runs)
+    ]
     if missing:
         return {"missing": missing}
     blocks, lost = [], []
@@ -140,8 +162,16 @@ def ladder(arms: dict[str, an.Group]) -> dict:
         blocks.append(summary)
         by = summary.set_index("rung")["median_ratio"]
         total = by[3] - by[0]
-        lost.append({"name": name, "total": total, "planner": by[0], "exact": by[1],
-                     "recovered": (by[3] - by[1]) / total, "approximator": (by[1] - by[0]) / total})  # fmt: skip
+        lost.append(
+            {
+                "name": name,
+                "total": total,
+                "planner": by[0],
+                "exact": by[1],
+                "recovered": (by[3] - by[1]) / total,
+                "approximator": (by[1] - by[0]) / total,
+            }
+        )
     first = next(iter(arms))
     rungs = blocks[0].set_index("rung")
     return {
@@ -154,8 +184,13 @@ def ladder(arms: dict[str, an.Group]) -> dict:
     }
 
 
-def teachers(groups: list[an.Group], controllers: list[an.Group], names: dict[str, str],
-             root: Path, figure: Path) -> dict:  # fmt: skip
+def teachers(
+    groups: list[an.Group],
+    controllers: list[an.Group],
+    names: dict[str, str],
+    root: Path,
+    figure: Path,
+) -> dict:
     from corridor_rl.learn.demos import load_path
 
     by = {g.config.teacher.name: g for g in groups}
@@ -170,12 +205,23 @@ def teachers(groups: list[an.Group], controllers: list[an.Group], names: dict[st
     for t in order:
         final = an.group_final_steps(by[t])
         mine = own.get(t, float("nan"))
-        rows.append({"name": names[t], "own": mine, "own_ratio": mine / optimum,
-                     "median": float(np.median(final)) / optimum,
-                     "better": int((final < mine).sum()), "seeds": len(final)})  # fmt: skip
+        rows.append(
+            {
+                "name": names[t],
+                "own": mine,
+                "own_ratio": mine / optimum,
+                "median": float(np.median(final)) / optimum,
+                "better": int((final < mine).sum()),
+                "seeds": len(final),
+            }
+        )
     end = by["supplied"].config.schedule.phase1_rounds
-    tb.curves_figure([by[t] for t in order], [names[t] for t in order], figure,
-                     "Phase one's teacher, the report's settings")  # fmt: skip
+    tb.curves_figure(
+        [by[t] for t in order],
+        [names[t] for t in order],
+        figure,
+        "Phase one's teacher, the report's settings",
+    )
     medians = dict(zip(order, summary["median_ratio"], strict=True))
     return {
         "table": table,
@@ -184,8 +230,11 @@ def teachers(groups: list[an.Group], controllers: list[an.Group], names: dict[st
         "end": end,
         "phase_one": {t: float(an.steps_table(by[t])[end].mean()) for t in order},
         "demo_file": demo_file,
-        "scripted": {"own": own["scripted"] / optimum, "median": medians["scripted"],
-                     "better": rows[order.index("scripted")]["better"]},  # fmt: skip
+        "scripted": {
+            "own": own["scripted"] / optimum,
+            "median": medians["scripted"],
+            "better": rows[order.index("scripted")]["better"],
+        },
         "scripted_supplied": tb.compare(by["scripted"], by["supplied"], "scripted", "supplied"),
         "best": min(medians, key=medians.get),
         "best_learner": min(medians.values()),
@@ -194,8 +243,11 @@ def teachers(groups: list[an.Group], controllers: list[an.Group], names: dict[st
 
 def obstacles(groups: list[an.Group], report: an.Group | None, tuned: an.Group | None) -> dict:
     base = report.config.agent.alpha if report else 0.2
-    label = lambda g: ("report settings" if g.config.agent.alpha == base  # noqa: E731
-                       else f"tuned (α {g.config.agent.alpha:g})")  # fmt: skip
+
+    def label(g: an.Group) -> str:
+        alpha = g.config.agent.alpha
+        return "report settings" if alpha == base else f"tuned (α {alpha:g})"
+
     names = [f"{tb.task_name(g)}, {label(g)}" for g in groups]
     table, summary = tb.results_table(groups, names)
     tasks = {}
@@ -203,17 +255,20 @@ def obstacles(groups: list[an.Group], report: an.Group | None, tuned: an.Group |
         tasks.setdefault(tb.task_name(g), {})[label(g)] = g
     lines = [
         tb.improvement_line(arms[t], arms["report settings"], f"{task} tuned", f"{task} report")
-        for task, arms in tasks.items() if "report settings" in arms
-        for t in arms if t != "report settings"
-    ]  # fmt: skip
+        for task, arms in tasks.items()
+        if "report settings" in arms
+        for t in arms
+        if t != "report settings"
+    ]
     rows = {n: r for n, r in zip(names, summary.to_dict("records"), strict=True)}
     pillar = tasks.get("pillar", {}).get("report settings")
     return {
         "table": table,
         "lines": lines,
         "rows": rows,
-        "tuned_label": next((t for arms in tasks.values() for t in arms if t != "report settings"),
-                            None),  # fmt: skip
+        "tuned_label": next(
+            (t for arms in tasks.values() for t in arms if t != "report settings"), None
+        ),
         "optimal": sorted({int(g.optimal_steps) for g in groups}),
         "seeds": tb.seed_range(groups[0]),
         "pillar": tb.compare(pillar, report, "pillar", "corridor") if pillar and report else None,
@@ -224,16 +279,23 @@ def obstacles(groups: list[an.Group], report: an.Group | None, tuned: an.Group |
 
 
 def continuous(groups: list[an.Group], figure: Path) -> dict:
-    real = lambda g: g.config.env.actions == "continuous"  # noqa: E731
-    names = [f"continuous, tuned (α {g.config.agent.alpha:.1f})" if real(g)
-             else "discrete, report settings" for g in groups]  # fmt: skip
+    names = [
+        f"continuous, tuned (α {g.config.agent.alpha:.1f})"
+        if is_continuous(g)
+        else "discrete, report settings"
+        for g in groups
+    ]
     table, _ = tb.results_table(groups, names)
     by = dict(zip(names, groups, strict=True))
-    cont = next(n for n in names if real(by[n]))
-    disc = next(n for n in names if not real(by[n]))
+    cont = next(n for n in names if is_continuous(by[n]))
+    disc = next(n for n in names if not is_continuous(by[n]))
     tb.curves_figure(groups, names, figure, "Continuous actions (Brent's method) against discrete")
-    return {"table": table, "seeds": tb.seed_range(groups[0]), "alpha": by[cont].config.agent.alpha,
-            "compare": tb.compare(by[cont], by[disc], "continuous tuned", "discrete report")}  # fmt: skip
+    return {
+        "table": table,
+        "seeds": tb.seed_range(groups[0]),
+        "alpha": by[cont].config.agent.alpha,
+        "compare": tb.compare(by[cont], by[disc], "continuous tuned", "discrete report"),
+    }
 
 
 def lab(path: Path, options: dict, direction_bandwidth: float) -> dict | None:
@@ -250,15 +312,32 @@ def lab(path: Path, options: dict, direction_bandwidth: float) -> dict | None:
         extra = [f"{k} {v}" for k, v in opts.items() if k in ("bandwidth", "gamma", "env")]
         tuned = "report settings" if "alpha" not in opts else ""
         name = ", ".join([*words, *extra, tuned]).strip(", ") or "none"
-        rows.append({**row, "name": name, "flags": [k for k in opts if k in options and opts[k]],
-                     "tuned": "alpha" in opts, "env": opts.get("env")})  # fmt: skip
-        if opts.get("mode") == 1 and opts.get("bandwidth") == direction_bandwidth and \
-                "env" not in opts and int(row["seeds"].split("-")[-1]) < 20:  # fmt: skip
+        rows.append(
+            {
+                **row,
+                "name": name,
+                "flags": [k for k in opts if k in options and opts[k]],
+                "tuned": "alpha" in opts,
+                "env": opts.get("env"),
+            }
+        )
+        if (
+            opts.get("mode") == 1
+            and opts.get("bandwidth") == direction_bandwidth
+            and "env" not in opts
+            and int(row["seeds"].split("-")[-1]) < 20
+        ):
             chosen.append(row)
-    base = next(r for r in rows if r["tuned"] and not r["flags"] and not r["env"]
-                and "gamma" not in r["opts"])  # fmt: skip
-    tried = [r for r in rows if r["tuned"] and not r["env"] and r is not base
-             and r["opts"].get("mode") != 1]  # fmt: skip
+    base = next(
+        r
+        for r in rows
+        if r["tuned"] and not r["flags"] and not r["env"] and "gamma" not in r["opts"]
+    )
+    tried = [
+        r
+        for r in rows
+        if r["tuned"] and not r["env"] and r is not base and r["opts"].get("mode") != 1
+    ]
     ratios = [x for r in chosen for x in r.get("ratios", [])]
     seeds = sorted({s for r in chosen for s in r["seeds"].split("-")}, key=int)
     return {
@@ -267,7 +346,8 @@ def lab(path: Path, options: dict, direction_bandwidth: float) -> dict | None:
         "failed": [r["name"] for r in tried if r["median"] >= base["median"]],
         "beat": [r["name"] for r in tried if r["median"] < base["median"]],
         "direction": {"median": float(np.median(ratios)), "seeds": f"{seeds[0]}-{seeds[-1]}"}
-        if ratios else None,
+        if ratios
+        else None,
     }
 
 
@@ -278,8 +358,9 @@ def learner(best, direction, tuned, tasks, continuous, supplied, names) -> dict:
     steps = []
     for name, group in zip(names[:3], arms[:3], strict=True):
         median, seeds = tb.env_steps_to(group, 1.2)
-        steps.append({"name": name.split(" (")[0], "steps": median, "seeds": seeds,
-                      "of": len(group.runs)})  # fmt: skip
+        steps.append(
+            {"name": name.split(" (")[0], "steps": median, "seeds": seeds, "of": len(group.runs)}
+        )
     supplied_ratio = facts(supplied)["median_ratio"]
     ratios = an.group_final_steps(best) / best.optimal_steps
     return {
@@ -298,21 +379,122 @@ def learner(best, direction, tuned, tasks, continuous, supplied, names) -> dict:
 def headline_row(name: str, final: np.ndarray, optimum: float) -> dict:
     """A row of README's headline table: the final steps as ratios to the optimum."""
     low, high = an.bootstrap_ci(final)
-    return {"name": name, "median": float(np.median(final)) / optimum,
-            "mean": float(final.mean()) / optimum, "low": float(low) / optimum,
-            "high": float(high) / optimum, "iqm": float(an.iqm(final)) / optimum}  # fmt: skip
+    return {
+        "name": name,
+        "median": float(np.median(final)) / optimum,
+        "mean": float(final.mean()) / optimum,
+        "low": float(low) / optimum,
+        "high": float(high) / optimum,
+        "iqm": float(an.iqm(final)) / optimum,
+    }
 
 
-def headline(report, tuned, controllers, tabular, best) -> list[dict]:
-    """README's headline rows for the arms whose sweeps have completed runs."""
-    arms = [("HEDGER, the report's settings", report),
-            (f"HEDGER, tuned (`+experiment=tuned`, unseen seeds {tb.seed_range(tuned)})", tuned)
-            if tuned else None]  # fmt: skip
-    arms += [(f"HEDGER over afterstates (`+experiment=best`, unseen seeds {tb.seed_range(g)})", g)
-             for g in best]  # fmt: skip
-    arms += [(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in controllers]
-    if tabular:
-        grid = min(tabular, key=lambda g: float(np.median(an.group_final_steps(g))))
+def headline(by: dict[str, list[an.Group]], peer_sweeps: list[str]) -> tuple[list[dict], str]:
+    """README's headline rows for the arms whose sweeps have completed runs, the peers at
+    their 80-round row with their seed counts; and the header's words for the seeds."""
+    from corridor_rl.report import peers as pr
+
+    first = first_of(by)
+    arms = [("HEDGER, the report's settings", first("report"))]
+    if by.get("tuned"):
+        seeds = tb.seed_range(first("tuned"))
+        arms.append((f"HEDGER, tuned (`+experiment=tuned`, unseen seeds {seeds})", first("tuned")))
+    for g in by.get("best", []):
+        arms.append(
+            (f"HEDGER over afterstates (`+experiment=best`, unseen seeds {tb.seed_range(g)})", g)
+        )
+    arms += [(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in by.get("controllers", [])]
+    if by.get("tabular"):
+        grid = min(by["tabular"], key=lambda g: float(np.median(an.group_final_steps(g))))
         arms.append((f"{tb.arm_name(grid)} (`agent=tabular`), the best grid", grid))
-    return [headline_row(n, an.group_final_steps(g), g.optimal_steps)
-            for n, g in (a for a in arms if a and a[1])]  # fmt: skip
+    arms = [(n, g) for n, g in arms if g is not None]
+    rows = [headline_row(n, an.group_final_steps(g), g.optimal_steps) for n, g in arms]
+    counts = {len(g.runs) for _, g in arms}
+    seeds = f"{counts.pop()} seeds each" if len(counts) == 1 else "seeds: see each section"
+    for g in (by[n][0] for n in peer_sweeps if by.get(n)):
+        final = pr.final80(g)
+        if len(final):
+            teacher = "" if g.config.schedule.phase1_rounds else " `schedule.phase1_rounds=0`,"
+            name = (
+                f"{pr.peer_name(g)}, 80 rounds (`agent={g.config.agent.name}`,{teacher} "
+                f"{len(final)} seed{'' if len(final) == 1 else 's'})"
+            )
+            rows.append(headline_row(name, final, g.optimal_steps))
+    return rows, seeds
+
+
+def numbers(
+    name: str, by: dict[str, list[an.Group]], root: Path, figures: Path, names: dict, trials: tuple
+) -> dict:
+    """The numbers of the section whose template macro is `name` (scripts/study.yaml), from
+    the groups of every sweep by name; draws the section's own figures into `figures`."""
+    first = first_of(by)
+    report, tuned_ = first("report"), first("tuned")
+    cutoffs = {"default_cutoff": EnvConfig().max_steps, "after": tb.LATE_AFTER}
+    supplied = next(
+        (g for g in by.get("controllers", []) if g.config.agent.controller == "supplied"), None
+    )
+    if name == "ablation":
+        return {
+            **ablation(by["ablation"]),
+            **cutoffs,
+            "cutoff": by["ablation"][0].config.env.max_steps,
+        }
+    if name == "phases":
+        tb.curves_figure(
+            by["phases"],
+            [tb.arm_name(g) for g in by["phases"]],
+            figures / "phases_curves.png",
+            "Phase splits, 80 rounds in all",
+        )
+        return {
+            **phases(by["phases"], report),
+            **cutoffs,
+            "cutoff": by["phases"][0].config.env.max_steps,
+        }
+    if name == "baselines":
+        tb.curves_figure(
+            [report, tuned_, *by["tabular"], supplied],
+            [
+                "HEDGER report",
+                "HEDGER tuned",
+                *map(tb.arm_name, by["tabular"]),
+                "supplied controller",
+            ],
+            figures / "baselines_curves.png",
+            "Learners and the supplied controller, same evaluation",
+        )
+        return baselines(report, tuned_, by["controllers"], by["tabular"])
+    if name == "tuned":
+        return tuned(tuned_, *trials, (root / "conf" / "experiment" / "tuned.yaml").read_text())
+    if name == "ladder":
+        return ladder({"the report's settings": report, "tuned": tuned_})
+    if name == "teachers":
+        return teachers(
+            by["teachers"],
+            by["controllers"],
+            names["teachers"],
+            root,
+            figures / "teachers_curves.png",
+        )
+    if name == "obstacles":
+        return obstacles(by["obstacles"], report, tuned_)
+    if name == "continuous":
+        return continuous(by["continuous_study"], figures / "continuous_curves.png")
+    if name != "learner":
+        raise KeyError(f"no section {name!r}")
+    tasks = by["best_obstacles"] + by["best_scripted"]
+    real = [g for g in by["continuous_study"] if g.config.env.actions == "continuous"]
+
+    def task(g):
+        return
+        tb.task_name(g) if g.config.env.obstacles else f"teacher {g.config.teacher.name}"
+
+    labels = [
+        "best: afterstates (`+experiment=best`)",
+        "direction input (`+experiment=direction`)",
+        "tuned (`+experiment=tuned`)",
+        *[f"best, {task(g)}" for g in tasks],
+        *["best continuous (`+experiment=best_continuous`)" for _ in real],
+    ]
+    return learner(first("best"), first("direction"), tuned_, tasks, real, supplied, labels)

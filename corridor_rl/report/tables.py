@@ -130,7 +130,10 @@ def task_name(group: an.Group) -> str:
     )
 
 
-def late_success(group: an.Group, after: int = 40) -> float:
+LATE_AFTER = 40  # "late" in training: the evaluations after this round (the middle of 80)
+
+
+def late_success(group: an.Group, after: int = LATE_AFTER) -> float:
     episodes = pd.concat([r.eval[r.eval["round"] > after] for r in group.runs])
     return float(episodes["success"].mean())
 
