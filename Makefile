@@ -57,13 +57,17 @@ lint: setup
 bench: setup
 	$(PY) scripts/bench.py
 
-# The study (docs/study.md): every sweep of conf/sweep/ it names, 20 seeds each, then the report.
+# The study (docs/study.md): the sweeps scripts/study.yaml lists, one at a time (completed runs
+# kept), then the report from scripts/study.md.j2.
 study: setup
 	$(PY) scripts/study.py
 
-# The study's peers section (docs/study.md): DQN and SAC sweeps, on one core each.
+# The study's peers section (docs/study.md §10): the peers' sweeps of scripts/study.yaml one at a
+# time, resuming (completed runs kept), with a progress bar over each sweep's runs; then the
+# section and README's headline rows. `make study-peers PEERS=peers_sac` runs only that sweep.
+PEERS ?= peers
 study-peers: peers
-	$(PY) scripts/study.py --only peers
+	$(PY) scripts/study.py --only $(PEERS)
 
 clean:
 	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache

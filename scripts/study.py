@@ -38,6 +38,7 @@ STUDY = yaml.safe_load((ROOT / "scripts" / "study.yaml").read_text())
 CLI = [sys.executable, "-m", "corridor_rl.cli.main"]
 PEERS_START, PEERS_END = "<!-- study:peers -->", "<!-- /study:peers -->"
 HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline -->"
+TABLES_START, TABLES_END = "<!-- study:peers-tables -->", "<!-- /study:peers-tables -->"
 
 
 @dataclass(frozen=True)
@@ -243,6 +244,10 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
         for r in pr.incomplete_runs(places.runs / n)
     ]
     s["partial"] = WORDS.partial(rows).rstrip("\n")
+    if places.is_the_project:
+        between(
+            ROOT / "docs" / "peers.md", TABLES_START, TABLES_END, f"{s['short']}\n\n{s['reach']}"
+        )
     return WORDS.peers(s, c)
 
 
@@ -266,16 +271,18 @@ def timing(walls: dict, by: dict) -> str:
     return text
 
 
+def between(path: Path, start: str, end: str, block: str) -> None:
+    """Put the block between its markers in a page, if they are there."""
+    text = path.read_text()
+    if start in text and end in text:
+        before, rest = text.split(start, 1)
+        path.write_text(f"{before}{start}\n{block}\n{end}{rest.split(end, 1)[1]}")
+
+
 def update_readme(table: str, places: Places) -> None:
-    """Put the headline table between its markers in README.md (the project's study only)."""
-    readme = ROOT / "README.md"
-    text = readme.read_text()
-    if HEADLINE_START not in text or not places.is_the_project:
-        return
-    before, rest = text.split(HEADLINE_START, 1)
-    readme.write_text(
-        f"{before}{HEADLINE_START}\n{table}\n{HEADLINE_END}{rest.split(HEADLINE_END, 1)[1]}"
-    )
+    """README's headline table, from the project's own study only."""
+    if places.is_the_project:
+        between(ROOT / "README.md", HEADLINE_START, HEADLINE_END, table)
 
 
 def load_all(places: Places) -> dict:
@@ -357,7 +364,7 @@ def main() -> None:
         if not args.report_only and not peers_only and (not args.only or name in args.only):
             walls[f"ladder {name}"] = run_ladder(name, places)
             walls_path.write_text(json.dumps(walls, indent=2))
-    if peers_only:
+    if peers_only or (args.only and set(args.only) <= set(STUDY["peers"])):
         write_peers(places, walls)
     elif not args.only or args.report_only:
         write_report(places, walls)

@@ -203,23 +203,23 @@ def reach_table(arms: list[tuple[str, an.Group]]) -> str:
 
 
 def cost_table(arms: list[tuple[str, an.Group, str | None]]) -> str:
-    """What a seed costs: CPU and wall seconds a seed (summary.json's cpu_s, wall_s), CPU
-    milliseconds a training step, and the sweep's own time (`sweep_time`, or '–')."""
+    """What a seed costs: CPU and wall seconds a seed (summary.json's cpu_s, wall_s) and in all,
+    CPU milliseconds an environment step, and the sweep's own time (`sweep_time`, or '–')."""
     lines = [
-        "| arm | seeds | CPU s a seed, median [min, max] | wall s a seed, median [min, max] "
-        "| CPU ms an environment step | the sweep's wall time |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| arm | seeds | CPU s a seed, median [min, max] | CPU s in all "
+        "| wall s a seed, median [min, max] | CPU ms a training step, evaluations included | the sweep's wall time |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name, group, sweep_time in arms:
         cpu = [r.summary.get("cpu_s") for r in group.runs]
         wall = [r.summary["wall_s"] for r in group.runs]
+        known = all(c is not None for c in cpu)
         steps = sum(int(by_round(r.path)["steps"].iloc[-1]) for r in group.runs)
-        per_step = (
-            f"{1000 * sum(cpu) / steps:.1f}" if steps and all(c is not None for c in cpu) else "–"
-        )
+        per_step = f"{1000 * sum(cpu) / steps:.2g}" if steps and known else "–"
         lines.append(
             f"| {name} | {len(group.runs)} | {median_range(cpu)} "
-            f"| {median_range(wall)} | {per_step} | {sweep_time or '–'} |"
+            f"| {seconds(sum(cpu)) if known else '–'} | {median_range(wall)} | {per_step} "
+            f"| {sweep_time or '–'} |"
         )
     return "\n".join(lines)
 
