@@ -213,6 +213,10 @@ def write_section(entry: dict, by: dict, places: Places, c: dict) -> str:
     missing = [n for n in entry["needs"] if not by.get(n)]
     if missing:
         return WORDS.not_run(entry["title"], ", ".join(f"outputs/study/{n}" for n in missing))
+    partial = {n: (sum(len(g.runs) for g in by[n]), job_count(n)) for n in entry["needs"]}
+    partial = {n: done for n, done in partial.items() if done[0] < done[1]}
+    if partial:  # still running: a section over some of its arms would compare the wrong ones
+        return WORDS.partial_sweeps(entry["title"], partial)
     trials = tuning_files(places) if entry["macro"] == "tuned" else (None, None)
     numbers = sc.numbers(entry["macro"], by, ROOT, places.figures, STUDY["names"], trials)
     return getattr(WORDS, entry["macro"])(numbers, {**c, "title": entry["title"]})
