@@ -207,7 +207,8 @@ def cost_table(arms: list[tuple[str, an.Group, str | None]]) -> str:
     CPU milliseconds an environment step, and the sweep's own time (`sweep_time`, or '–')."""
     lines = [
         "| arm | seeds | CPU s a seed, median [min, max] | CPU s in all "
-        "| wall s a seed, median [min, max] | CPU ms a training step, evaluations included | the sweep's wall time |",
+        "| wall s a seed, median [min, max] | CPU ms a training step, evaluations included "
+        "| the sweep's wall time |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name, group, sweep_time in arms:
@@ -305,7 +306,8 @@ def section(
     sweep_times: dict[str, str],
     hedger_teacher: tb.Comparison | None,
 ) -> dict:
-    """docs/study.md §10. `hedger`: HEDGER's arms by name (the first two are 80-round
+    """docs/study.md §10 (the peers' settings from their runs' configs, or before any run has
+    completed, the defaults). `hedger`: HEDGER's arms by name (the first two are 80-round
     references, the rest join the environment-steps table and figure); `peers`: the peer
     sweeps' groups by sweep name (the sweeps with completed runs); `sweep_times`: each sweep's
     wall time in words, where one was measured."""
@@ -362,8 +364,9 @@ def section(
             for n, g, s in named
         ],
         "dqn_updates_80": float(np.median(dqn_80)) / RL_ZOO_TARGET_UPDATE if dqn_80 else None,
-        "dqn": DQNConfig(),
-        "sac": SACConfig(),
+        "cutoff": next(iter(hedger.values())).config.env.max_steps,
+        "dqn": peers["peers_dqn"].config.agent if "peers_dqn" in peers else DQNConfig(),
+        "sac": peers["peers_sac"].config.agent if "peers_sac" in peers else SACConfig(),
     }
 
 
