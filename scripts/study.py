@@ -223,7 +223,7 @@ def write_section(entry: dict, by: dict, places: Places, c: dict) -> str:
 
 
 def sweep_time(name: str, walls: dict) -> str | None:
-    return f"{walls[name] / 60:.0f} min (timed from nothing)" if name in walls else None
+    return f"{pr.duration(walls[name])} (timed from nothing)" if name in walls else None
 
 
 def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:

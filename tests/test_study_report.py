@@ -243,3 +243,20 @@ def test_the_ablations_sentence_on_the_bounds_is_chosen_by_its_comparison(study,
     assert "The hull is what makes the approximation safe" in text
     numbers["hull"] = [comparison("alike")]
     assert "does not make the learner measurably better" in study.WORDS.ablation(numbers, c)
+
+
+def test_the_cost_table_sums_each_seeds_cpu_seconds(tmp_path):
+    # Two seeds: 2.0 and 4.0 CPU seconds over 400 training steps each; wall 4 s each.
+    a = fake_run(tmp_path, "a", [100] * 4, {4: 120}, cpu=[0.5, 1.0, 1.5, 2.0])
+    b = fake_run(tmp_path, "b", [100] * 4, {4: 120}, cpu=[1.0, 2.0, 3.0, 4.0], seed=1)
+    row = pr.cost_table([("arm", an.Group("g", [a, b]), "9 min")]).splitlines()[2]
+    # median 3 [2, 4]; 6 in all; wall 4 [4, 4]; 1000 × 6 / 800 = 7.5 ms a step
+    assert row == "| arm | 2 | 3 [2, 4] | 6 | 4 [4, 4] | 7.5 | 9 min |"
+    old = fake_run(tmp_path, "c", [100] * 4, {4: 120})
+    assert pr.cost_table([("old", an.Group("g", [old]), None)]).splitlines()[2] == (
+        "| old | 1 | – | – | 4 [4, 4] | – | – |"
+    )
+
+
+def test_durations_read_in_the_unit_that_fits():
+    assert [pr.duration(s) for s in (41, 600, 9000)] == ["41 s", "10 min", "2.5 h"]

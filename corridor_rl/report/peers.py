@@ -225,6 +225,22 @@ def cost_table(arms: list[tuple[str, an.Group, str | None]]) -> str:
     return "\n".join(lines)
 
 
+def duration(seconds_: float) -> str:
+    """Seconds under two minutes, minutes under two hours, else hours."""
+    if seconds_ < 120:
+        return f"{seconds_:.0f} s"
+    return f"{seconds_ / 60:.0f} min" if seconds_ < 7200 else f"{seconds_ / 3600:.1f} h"
+
+
+def span_seconds(group: an.Group) -> float:
+    """Seconds from the first run's start (its summary.json's time less its wall_s) to the last
+    run's end (its summary.json's time): the sweep's wall time as its files tell it, gaps
+    included when it was resumed."""
+    ends = [(r.path / "summary.json").stat().st_mtime for r in group.runs]
+    starts = [end - r.summary["wall_s"] for end, r in zip(ends, group.runs, strict=True)]
+    return max(ends) - min(starts)
+
+
 def compare_80(a: an.Group, b: an.Group, name_a: str, name_b: str) -> tb.Comparison:
     """Probability of improvement on the final steps at round 80."""
     return tb.compare_steps(final80(a), final80(b), name_a, name_b, "final steps at round 80")
@@ -339,8 +355,14 @@ def section(
                 }
             )
     hedger_sweeps = dict(zip(hedger, ("report", "tuned", "best", "continuous_study"), strict=False))
-    costs = [(n, g, sweep_times.get(hedger_sweeps.get(n))) for n, g in hedger.items()]
-    costs += [(n, g, sweep_times.get(s)) for n, g, s in named]
+
+    def sweep_time(group: an.Group, sweep: str | None) -> str:
+        if sweep_times.get(sweep):
+            return sweep_times[sweep]
+        return f"{duration(span_seconds(group))}, first start to last end"
+
+    costs = [(n, g, sweep_time(g, hedger_sweeps.get(n))) for n, g in hedger.items()]
+    costs += [(n, g, sweep_time(g, s)) for n, g, s in named]
     dqn_80 = (
         [f["steps80"] for f in (seed_facts(r) for r in peers["peers_dqn"].runs)]
         if "peers_dqn" in peers
