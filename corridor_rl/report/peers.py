@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from matplotlib.ticker import NullFormatter, ScalarFormatter
 from omegaconf import OmegaConf
 
 from corridor_rl.common.schema import final_steps
@@ -279,9 +278,9 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int =
     ax.axhline(NEAR * opt, color="0.5", linestyle=":", linewidth=1, label="1.5× the optimum")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.yaxis.set_major_formatter(ScalarFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_yticks([opt, 100, 200, 500, 1000, 2000])
+    ticks = [opt, 100, 200, 500, 1000, 2000]
+    ax.set_yticks(ticks, labels=[f"{t:g}" for t in ticks])
+    ax.tick_params(axis="y", which="minor", labelleft=False)
     ax.set_xlabel("environment steps used by training (both phases)")
     ax.set_ylabel("steps to goal (5 evaluation episodes' mean)")
     ax.set_title("Median over seeds and the middle half, against the environment steps used")
