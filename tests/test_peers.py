@@ -38,7 +38,14 @@ def test_the_package_imports_no_torch():
     assert out.stdout.split() == ["False", "False"]
 
 
-@pytest.mark.parametrize("overrides", [["agent=dqn"], ["agent=sac", "env.actions=continuous"]])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["agent=dqn"],
+        ["agent=sac", "env.actions=continuous"],
+        ["agent=td3", "env.actions=continuous"],
+    ],
+)
 def test_a_peer_without_the_extra_is_one_line_and_exit_2(tmp_path, overrides):
     # The extra hidden from this process: a None in sys.modules makes find_spec say "absent".
     code = (
@@ -91,15 +98,15 @@ peers = pytest.mark.peers
 
 
 def tiny_config(name: str, seed: int = 0, **schedule):
-    from corridor_rl.learn.config import DQNConfig, SACConfig
+    from corridor_rl.learn.config import DQNConfig, SACConfig, TD3Config
     from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
     from corridor_rl.sim.config import EnvConfig
 
-    agent = {"dqn": DQNConfig, "sac": SACConfig}[name](
+    agent = {"dqn": DQNConfig, "sac": SACConfig, "td3": TD3Config}[name](
         learning_starts=50, batch_size=16, net_arch=[16, 16]
     )
     return TrainConfig(
-        env=EnvConfig(max_steps=150, actions="continuous" if name == "sac" else "discrete"),
+        env=EnvConfig(max_steps=150, actions="discrete" if name == "dqn" else "continuous"),
         agent=agent,
         schedule=ScheduleConfig(**{"phase1_rounds": 3, "phase2_rounds": 2, **schedule}),
         eval=EvalConfig(every=2, episodes=2),
@@ -109,7 +116,7 @@ def tiny_config(name: str, seed: int = 0, **schedule):
 
 
 @peers
-@pytest.mark.parametrize("name", ["dqn", "sac"])
+@pytest.mark.parametrize("name", ["dqn", "sac", "td3"])
 def test_the_same_seed_gives_the_same_files(tmp_path: Path, name):
     pytest.importorskip("stable_baselines3")
     from corridor_rl.run.experiment import run_experiment
@@ -128,7 +135,7 @@ def test_the_same_seed_gives_the_same_files(tmp_path: Path, name):
 
 
 @peers
-@pytest.mark.parametrize("name", ["dqn", "sac"])
+@pytest.mark.parametrize("name", ["dqn", "sac", "td3"])
 def test_the_buffer_holds_exactly_the_teachers_transitions(name):
     pytest.importorskip("stable_baselines3")
     from corridor_rl.learn.registry import make_agent
@@ -159,8 +166,9 @@ def test_train_and_plot_the_peers_with_a_learner(tmp_path: Path):
     root = tmp_path / "runs"
     run_cli("train", "agent=dqn", *TINY, f"hydra.run.dir={root / 'dqn'}")
     run_cli("train", "agent=sac", "env.actions=continuous", *TINY, f"hydra.run.dir={root / 'sac'}")
+    run_cli("train", "agent=td3", "env.actions=continuous", *TINY, f"hydra.run.dir={root / 'td3'}")
     run_cli("train", *TINY[:4], f"hydra.run.dir={root / 'hedger'}")
-    for name in ("dqn", "sac"):
+    for name in ("dqn", "sac", "td3"):
         assert (root / name / f"{name}.zip").is_file()
         assert (root / name / "summary.json").is_file()
     from stable_baselines3 import DQN
@@ -168,7 +176,7 @@ def test_train_and_plot_the_peers_with_a_learner(tmp_path: Path):
     DQN.load(root / "dqn" / "dqn.zip", device="cpu")  # SB3 reads back what it saved
     run_cli("plot", str(root), "--out", str(tmp_path / "plots"))
     summary = (tmp_path / "plots" / "summary.csv").read_text()
-    assert "dqn" in summary and "sac" in summary and "hedger" in summary
+    assert all(name in summary for name in ("dqn", "sac", "td3", "hedger"))
 
 
 @peers
@@ -180,3 +188,43 @@ def test_a_long_budget_stops_at_the_step_cap(tmp_path: Path):
     summary = run_experiment(cfg, tmp_path)
     assert summary["rounds"] < cfg.schedule.total and summary["rounds"] % 2 == 0
     assert summary["env_steps"] >= 600
+
+
+@peers
+@pytest.mark.parametrize("name", ["dqn", "sac", "td3"])
+def test_a_peer_learns_with_no_teacher(tmp_path: Path, name):
+    # The teacher question (conf/sweep/peers_*_scratch.yaml): schedule.phase1_rounds=0, every
+    # round under the peer's own control from an empty buffer.
+    pytest.importorskip("stable_baselines3")
+    from corridor_rl.run.experiment import run_experiment
+
+    summary = run_experiment(tiny_config(name, phase1_rounds=0, phase2_rounds=4), tmp_path)
+    train = (tmp_path / "train.csv").read_text().splitlines()
+    phases = [line.split(",")[1] for line in train[1:]]
+    assert phases == ["2"] * 4 and summary["rounds"] == 4
+    assert summary["training_points"] == summary["env_steps"] > 0  # its own transitions
+
+
+@peers
+def test_td3_explores_at_random_before_learning_starts_then_follows_its_actor():
+    # SB3's _sample_action: uniform u before learning_starts transitions, then the actor
+    # (SB3's default action_noise=None: no noise), with the project's bump avoidance after.
+    pytest.importorskip("stable_baselines3")
+    from corridor_rl.learn.registry import make_agent
+
+    cfg = tiny_config("td3")
+    peer = make_agent(cfg.agent, cfg.env, 0)
+    env = CorridorEnv.from_config(cfg.env)
+    obs, _ = env.reset(seed=3)
+    geometry = env.geometry
+    far = (150.0, 300.0, math.pi / 2)  # mid-corridor, heading for the goal: no bump to avoid
+    from corridor_rl.sim.actions import random_u
+
+    same = np.random.default_rng(5)
+    draws = [random_u(same) for _ in range(3)]
+    rng = np.random.default_rng(5)
+    assert [peer.explore(obs, far, geometry, 0.1, rng) for _ in range(3)] == draws
+    assert len(set(draws)) == 3 and all(-1.0 <= u <= 1.0 for u in draws)
+    peer.n = cfg.agent.learning_starts
+    greedy = peer.greedy(obs, far, geometry, rng)
+    assert peer.explore(obs, far, geometry, 0.1, rng) == greedy

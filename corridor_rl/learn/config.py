@@ -191,7 +191,7 @@ class TeacherConfig:
 
 
 def _check_peer(c, kind: str) -> None:
-    """The checks DQNConfig and SACConfig share."""
+    """The checks the peers' configs share."""
     require(c.name == kind, "agent.name", c.name, f"must be {kind} for this agent")
     require(
         is_number(c.learning_rate) and c.learning_rate > 0,
@@ -283,3 +283,39 @@ class SACConfig:
             except ValueError:
                 ok = False
         require(ok, "agent.ent_coef", self.ent_coef, "must be auto, auto_<init> or a number > 0")
+
+
+@dataclass
+class TD3Config:
+    """`agent=td3`: Stable-Baselines3's TD3 on real actions (`env.actions=continuous`; needs the
+    `peers` extra; learn/peers.py). SB3's defaults, unchanged: 400×300 networks (the paper's),
+    the actor updated every `policy_delay` critic updates with target policy smoothing, and no
+    exploration noise (`action_noise` 0; SB3's `action_noise=None`); before `learning_starts`
+    transitions it drives uniformly at random, as SB3 does."""
+
+    name: str = "td3"
+    learning_rate: float = 1e-3
+    buffer_size: int = 1_000_000
+    learning_starts: int = 100
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = 1
+    policy_delay: int = 2
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    action_noise: float = 0.0  # the std of Gaussian exploration noise on u; 0: none
+    net_arch: list = field(default_factory=lambda: [400, 300])
+
+    def __post_init__(self):
+        _check_peer(self, "td3")
+        require(
+            is_int(self.policy_delay) and self.policy_delay >= 1,
+            "agent.policy_delay",
+            self.policy_delay,
+            "must be an integer >= 1",
+        )
+        for key in ("target_policy_noise", "target_noise_clip", "action_noise"):
+            value = getattr(self, key)
+            require(is_number(value) and value >= 0, f"agent.{key}", value, "must be >= 0")

@@ -26,10 +26,11 @@ import numpy as np
 
 from corridor_rl.common.checks import ConfigError
 from corridor_rl.learn.agent import Agent, ValueAgent
-from corridor_rl.sim.actions import ActionModule
+from corridor_rl.sim.actions import ActionModule, random_u
 from corridor_rl.sim.env import CorridorEnv
 
-PEERS = ("dqn", "sac")
+PEERS = ("dqn", "sac", "td3")
+REAL_ACTIONS = ("sac", "td3")  # the peers on u ∈ [-1, 1] (env.actions=continuous)
 INSTALL = "make peers (or: pip install torch==2.13.0 -e '.[peers]')"
 
 
@@ -166,3 +167,32 @@ class SACPeer(Peer, Agent):
 
     def learn(self, obs, action, reward, next_obs, terminal, pose=None):
         self._store(obs, float(action), reward, next_obs, terminal)
+
+
+class TD3Peer(SACPeer):
+    """Stable-Baselines3's TD3 on the real action u ∈ [-1, 1]: SAC's machinery with TD3's
+    deterministic actor, which explores as SB3's `_sample_action` does (uniform u before
+    `learning_starts` transitions, then the actor plus `action_noise`, none by default)."""
+
+    algorithm = "TD3"
+    saved_as = "td3.zip"
+
+    def __init__(self, config, env_config, seed: int):
+        Agent.__init__(self)
+        extra = {key: getattr(config, key) for key in
+                 ("policy_delay", "target_policy_noise", "target_noise_clip")}  # fmt: skip
+        self._make_model(config, env_config, seed, extra)
+
+    def _u(self, obs, deterministic: bool) -> float:
+        with self.torch.no_grad():
+            u = self.model.actor(self._tensor(obs))
+        return float(np.clip(u.numpy()[0, 0], -1.0, 1.0))
+
+    def explore(self, obs, pose, geometry, epsilon, rng):
+        if self.n < self.config.learning_starts:
+            u = random_u(rng)
+        else:
+            u = self._u(obs, True)
+            if self.config.action_noise > 0:
+                u = float(np.clip(u + rng.normal(0.0, self.config.action_noise), -1.0, 1.0))
+        return self.actions.avoid_bump(u, pose, geometry, rng)

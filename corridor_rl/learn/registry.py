@@ -14,10 +14,11 @@ from corridor_rl.learn.config import (
     HedgerConfig,
     SACConfig,
     TabularConfig,
+    TD3Config,
 )
 from corridor_rl.learn.controllers import FixedController
 from corridor_rl.learn.hedger import Hedger
-from corridor_rl.learn.peers import PEERS, DQNPeer, SACPeer, require_peers
+from corridor_rl.learn.peers import PEERS, DQNPeer, SACPeer, TD3Peer, require_peers
 from corridor_rl.learn.tabular import TabularQ
 from corridor_rl.sim.config import EnvConfig
 
@@ -38,6 +39,7 @@ AGENTS: dict[str, AgentKind] = {
     # the peers (docs/design.md §8): Stable-Baselines3, from the `peers` extra
     "dqn": AgentKind(DQNConfig, DQNPeer),
     "sac": AgentKind(SACConfig, SACPeer),
+    "td3": AgentKind(TD3Config, TD3Peer),
 }
 AGENT_CONFIGS: dict[str, type] = {name: kind.config for name, kind in AGENTS.items()}
 

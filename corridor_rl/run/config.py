@@ -25,6 +25,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from corridor_rl.common.checks import config_error_from, is_int, is_number, require, unknown_key
 from corridor_rl.learn.config import HedgerConfig, TeacherConfig
+from corridor_rl.learn.peers import REAL_ACTIONS
 from corridor_rl.learn.registry import AGENT_CONFIGS
 from corridor_rl.sim.config import EnvConfig
 
@@ -155,13 +156,14 @@ class TrainConfig:
         )
         continuous = self.env.actions == "continuous"
         require(
-            (self.agent.name in ("hedger", "sac") and self.teacher.name == "supplied")
+            (self.agent.name in ("hedger", *REAL_ACTIONS) and self.teacher.name == "supplied")
             if continuous
-            else self.agent.name != "sac",
+            else self.agent.name not in REAL_ACTIONS,
             "env.actions",
             self.env.actions,
-            "continuous actions work with agent=hedger or agent=sac and teacher=supplied only, "
-            "and agent=sac needs them (agent=dqn for discrete ones)",
+            "continuous actions work with agent=hedger, agent=sac or agent=td3 and "
+            "teacher=supplied only, and agent=sac and agent=td3 need them (agent=dqn for "
+            "discrete ones)",
         )
         require(
             self.env.actions == "discrete" or getattr(self.agent, "values", "action") == "action",
