@@ -32,9 +32,11 @@ NEAR, CLOSE = 1.5, 1.2  # × the optimum: the long budget's goal, and the closer
 def peer_name(group: an.Group) -> str:
     """A reader's name for a peers-section arm."""
     c = group.config
-    kind = {"dqn": "Stable-Baselines3 DQN", "sac": "Stable-Baselines3 SAC (real u)"}.get(
-        c.agent.name
-    )
+    kind = {
+        "dqn": "Stable-Baselines3 DQN",
+        "sac": "Stable-Baselines3 SAC (real u)",
+        "td3": "Stable-Baselines3 TD3 (real u)",
+    }.get(c.agent.name)
     if kind is None:
         return tb.arm_name(group) if c.env.actions == "discrete" else "HEDGER, real u"
     return kind if c.schedule.phase1_rounds else f"{kind}, no teacher"
