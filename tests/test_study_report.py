@@ -4,10 +4,12 @@ chosen by those numbers (scripts/study.md.j2)."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -260,3 +262,99 @@ def test_the_cost_table_sums_each_seeds_cpu_seconds(tmp_path):
 
 def test_durations_read_in_the_unit_that_fits():
     assert [pr.duration(s) for s in (41, 600, 9000)] == ["41 s", "10 min", "2.5 h"]
+
+
+def synthetic_group(tmp_path: Path, label: str, config: TrainConfig, level: float) -> an.Group:
+    """Four seeds of 80 rounds whose evaluations fall from the cut-off towards `level` steps
+    (seeded noise), with train.csv beside them: enough for every table of the study."""
+    rng = np.random.default_rng(zlib.crc32(label.encode()))
+    runs = []
+    for seed in range(4):
+        path = tmp_path / label / str(seed)
+        path.mkdir(parents=True)
+        rounds = np.arange(1, 81)
+        steps = rng.integers(80, 160, len(rounds))
+        pd.DataFrame({"round": rounds, "steps": steps, "training_points": steps.cumsum(),
+                      "wall_s": rounds * 0.1, "cpu_s": rounds * 0.05}).to_csv(
+            path / "train.csv", index=False)  # fmt: skip
+        evals = [(r, e, min(2000.0, level * (1 + 10 / (1 + r)) + rng.normal(0, 3)))
+                 for r in range(0, 81, 5) for e in range(5)]  # fmt: skip
+        ev = pd.DataFrame(evals, columns=["round", "episode", "steps"])
+        ev["success"] = (ev["steps"] < 2000).astype(int)
+        summary = {"optimal_steps": 71, "wall_s": 8.0, "cpu_s": 4.0}
+        (path / "summary.json").write_text(json.dumps(summary))
+        runs.append(an.Run(path, dataclasses.replace(config, seed=seed), {}, summary, ev))
+    return an.Group(label, runs)
+
+
+def test_every_section_of_the_template_renders_from_groups_of_runs(study, tmp_path, monkeypatch):
+    from corridor_rl.learn.config import ControllerConfig, TabularConfig
+    from corridor_rl.run.config import ScheduleConfig, TeacherConfig
+    from corridor_rl.sim.config import EnvConfig
+
+    base = TrainConfig()
+    agent = lambda **kw: dataclasses.replace(base, agent=dataclasses.replace(base.agent, **kw))  # noqa: E731
+    g = lambda label, config, level: synthetic_group(tmp_path, label, config, level)  # noqa: E731
+    pillar, slalom = [[150.0, 400.0, 50.0]], [[0.0, 300.0, 100.0], [300.0, 500.0, 100.0]]
+    by = {name: [] for name in [*study.STUDY["sweeps"], *study.STUDY["peers"]]}
+    by["report"] = [g("report", base, 110)]
+    by["tuned"] = [g("tuned", agent(alpha=0.929), 100)]
+    by["ablation"] = [g(f"abl{i}{b}", agent(ivh=i, q_bounds=b), 110 if i else 1999)
+                      for i in (False, True) for b in (False, True)]  # fmt: skip
+    by["phases"] = [g(f"ph{p}", dataclasses.replace(base, schedule=ScheduleConfig(p, 80 - p)),
+                      1999 if p == 0 else 110) for p in (0, 10, 30, 50)]  # fmt: skip
+    by["controllers"] = [g(k, dataclasses.replace(base, agent=ControllerConfig(controller=k)), s)
+                         for k, s in (("scripted", 77), ("supplied", 120))]  # fmt: skip
+    by["tabular"] = [g(f"tab{b}", dataclasses.replace(base, agent=TabularConfig(bins_d=b)), s)
+                     for b, s in ((4, 100), (8, 110), (16, 1999))]  # fmt: skip
+    demos = TeacherConfig(name="demos", path="demos/scripted-noise0.2.npz")
+    teachers = ((TeacherConfig(), 110), (TeacherConfig(name="scripted"), 105), (demos, 98))
+    by["teachers"] = [g(f"by-{t.name}", dataclasses.replace(base, teacher=t), s)
+                      for t, s in teachers]  # fmt: skip
+    by["obstacles"] = [
+        g(f"obs{len(o)}{a}", dataclasses.replace(base, env=EnvConfig(obstacles=o),
+                                                 agent=dataclasses.replace(base.agent, alpha=a)), s)
+        for o in (pillar, slalom) for a, s in ((0.2, 115), (0.5, 108))
+    ]  # fmt: skip
+    real = dataclasses.replace(agent(alpha=1.0), env=EnvConfig(actions="continuous"))
+    by["continuous_study"] = [by["report"][0], g("cont", real, 93)]
+    by["best"] = [g("best", agent(values="afterstate"), 84)]
+    by["direction"] = [g("dir", agent(action_input="direction", bandwidth=0.03), 96)]
+    by["best_obstacles"] = [g("bo", dataclasses.replace(base, env=EnvConfig(obstacles=pillar)), 90)]
+    by["best_scripted"] = [
+        g("bs", dataclasses.replace(base, teacher=TeacherConfig("scripted")), 88)
+    ]
+    places = study.Places(tmp_path / "runs", tmp_path / "docs")
+    places.figures.mkdir(parents=True)
+    # Every sweep complete: as many runs as the groups hold (the real sweeps have 20 seeds).
+    monkeypatch.setattr(study, "job_count", lambda name: sum(len(x.runs) for x in by[name]))
+    c = study.common(places)
+    c["lab"] = None
+    for entry in study.STUDY["sections"]:
+        text = study.write_section(entry, by, places, c)
+        assert text.startswith(f"## {entry['title']}\n"), text[:200]
+        assert "Not in this report" not in text or entry["macro"] == "ladder", text[:300]
+    # The findings follow the numbers: the scripted teacher's learner (105 steps) is far from
+    # its teacher (77), the tabular grids' coarsest (100) beats the report's learner (110).
+    teachers = study.write_section(study.STUDY["sections"][5], by, places, c)
+    assert "A near-perfect teacher does not make a near-perfect learner." in teachers
+    baselines = study.write_section(study.STUDY["sections"][2], by, places, c)
+    assert "taught\nthe same way, does better (the tabular lines above)" in baselines
+    # The peers' section, with SAC taught and untaught: a row each, and the teacher question.
+    from corridor_rl.learn.config import SACConfig
+
+    sac = dataclasses.replace(base, agent=SACConfig(), env=EnvConfig(actions="continuous"))
+    by["peers_sac"] = [g("sac", sac, 82)]
+    scratch = dataclasses.replace(sac, schedule=ScheduleConfig(0, 1000))
+    by["peers_sac_scratch"] = [g("sac0", scratch, 500)]
+    text = study.peer_section(by, places, c, {})
+    for row in (
+        "| Stable-Baselines3 SAC (real u) | 4 |",
+        "| HEDGER 30/50 | 4 |",
+        "| Stable-Baselines3 SAC (real u), no teacher | 4 |",
+        "| HEDGER over afterstates (best) | 4 |",
+        "| HEDGER best continuous (real u) | 4 |",
+    ):
+        assert row in text, row
+    assert "the teacher helps Stable-Baselines3 SAC (real u)" in text
+    assert (places.figures / "peers_env_steps.png").is_file()
