@@ -169,7 +169,12 @@ TEMPLATE = jinja2.Environment(
     lstrip_blocks=True,
     keep_trailing_newline=True,
 )
-TEMPLATE.filters.update(fmt=fmt, bullets=lambda lines: "\n".join(f"- {x}" for x in lines))
+WORDS_FOR = "zero one two three four five six seven eight nine ten eleven twelve".split()
+TEMPLATE.filters.update(
+    fmt=fmt,
+    bullets=lambda lines: "\n".join(f"- {x}" for x in lines),
+    spelled=lambda n: WORDS_FOR[n] if 0 <= n < len(WORDS_FOR) else f"{n:,}",  # "ten rounds"
+)
 WORDS = TEMPLATE.get_template("study.md.j2").module
 
 

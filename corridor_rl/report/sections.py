@@ -266,6 +266,9 @@ def obstacles(groups: list[an.Group], report: an.Group | None, tuned: an.Group |
         "table": table,
         "lines": lines,
         "rows": rows,
+        "tuned_alpha": next(
+            (g.config.agent.alpha for g in groups if label(g) != "report settings"), None
+        ),
         "tuned_label": next(
             (t for arms in tasks.values() for t in arms if t != "report settings"), None
         ),
