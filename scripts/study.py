@@ -29,6 +29,7 @@ import yaml
 from tqdm import tqdm
 
 from corridor_rl.report import analysis as an
+from corridor_rl.report import ladder as ld
 from corridor_rl.report import peers as pr
 from corridor_rl.report import sections as sc
 from corridor_rl.report import tables as tb
@@ -187,6 +188,7 @@ def common(places: Places) -> dict:
         "plot": {n: STUDY["plot"].format(name=n) for n in names},
         "tune": STUDY["tune"],
         "fqi_seeds": STUDY["ladder_fqi_seeds"],
+        "ladder": {"tol": ld.FQI_TOL, "sweeps": ld.FQI_SWEEPS, "episodes": ld.EPISODES},
         "best_search": {
             **STUDY["best_search"],
             "present": (ROOT / STUDY["best_search"]["table"]).is_file(),
