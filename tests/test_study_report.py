@@ -105,11 +105,14 @@ def test_reach_cell_takes_medians_over_the_seeds_that_get_there(tmp_path):
     assert pr.reach_cell([old], 1.5) == "200 (1 of 1) | 2 | –"  # no cpu_s: no CPU time
 
 
-def test_a_curve_on_the_grid_holds_the_latest_evaluation(tmp_path):
+def test_a_curve_on_the_grid_holds_the_latest_evaluation_until_the_run_ends(tmp_path):
     run = fake_run(tmp_path, "a", [100] * 4, {0: 2000, 2: 300, 4: 120})
-    # Round 2's evaluation after 200 steps, round 4's after 400; round 0's is dropped.
+    # Round 2's evaluation after 200 steps, round 4's after 400 (the last it used): round 0's
+    # is dropped, and nothing is carried past the run's end.
     grid = np.array([100, 199, 200, 399, 400, 1000])
-    np.testing.assert_array_equal(pr.curve_on_grid(run, grid), [np.nan, np.nan, 300, 300, 120, 120])
+    np.testing.assert_array_equal(
+        pr.curve_on_grid(run, grid), [np.nan, np.nan, 300, 300, 120, np.nan]
+    )
 
 
 def test_listed_values_and_median_ranges():

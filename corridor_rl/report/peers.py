@@ -249,32 +249,31 @@ def compare_80(a: an.Group, b: an.Group, name_a: str, name_b: str) -> tb.Compari
 
 def curve_on_grid(run: an.Run, grid: np.ndarray) -> np.ndarray:
     """A seed's mean steps to goal at each environment-step count of the grid: its latest
-    evaluation by then (NaN before its first); a seed that stopped keeps its last one."""
+    evaluation by then; NaN before its first and after the environment steps it used."""
     per_eval = run.eval.groupby("round")["steps"].mean().drop(index=0, errors="ignore")
-    used = by_round(run.path)["steps"].reindex(per_eval.index).to_numpy()
-    at = np.searchsorted(used, grid, side="right") - 1
-    return np.where(at >= 0, per_eval.to_numpy()[np.clip(at, 0, None)], np.nan)
+    used = by_round(run.path)["steps"]
+    at_eval = used.reindex(per_eval.index).to_numpy()
+    at = np.searchsorted(at_eval, grid, side="right") - 1
+    values = np.where(at >= 0, per_eval.to_numpy()[np.clip(at, 0, None)], np.nan)
+    return np.where(grid <= used.iloc[-1], values, np.nan)
 
 
 def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int = 200) -> Path:
-    """Steps to goal against the environment steps training used: each arm's median over seeds
-    and a band from the 25th to the 75th percentile, on a log grid of environment steps."""
+    """Steps to goal against the environment steps training used: each arm's median over the
+    seeds still running and a band from their 25th to 75th percentile, on a log grid of
+    environment steps, drawn where at least half the arm's seeds are (no seed's last
+    evaluation carried past its own end)."""
     ax = pl.new_figure(7.5, 4.6).add_subplot()
     most = max(int(by_round(r.path)["steps"].iloc[-1]) for _, g in arms for r in g.runs)
     grid = np.geomspace(100, most, points)
     for i, (name, group) in enumerate(arms):
         curves = np.array([curve_on_grid(r, grid) for r in group.runs])
-        every = ~np.isnan(curves).any(axis=0)  # from the point every seed has been evaluated
-        low, mid, high = np.percentile(curves[:, every], [25, 50, 75], axis=0)
+        shown = (~np.isnan(curves)).sum(axis=0) >= len(group.runs) / 2
+        low, mid, high = np.nanpercentile(curves[:, shown], [25, 50, 75], axis=0)
         seeds = len(group.runs)
-        ax.fill_between(grid[every], low, high, color=f"C{i % 10}", alpha=0.2, linewidth=0)
-        ax.plot(
-            grid[every],
-            mid,
-            color=f"C{i % 10}",
-            linewidth=1.8,
-            label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})",
-        )
+        ax.fill_between(grid[shown], low, high, color=f"C{i % 10}", alpha=0.2, linewidth=0)
+        ax.plot(grid[shown], mid, color=f"C{i % 10}", linewidth=1.8,
+                label=f"{name} ({seeds} seed{'' if seeds == 1 else 's'})")  # fmt: skip
     opt = arms[0][1].optimal_steps
     ax.axhline(opt, color="black", linestyle="--", linewidth=1, label=f"optimum ({opt:g} steps)")
     ax.axhline(NEAR * opt, color="0.5", linestyle=":", linewidth=1, label="1.5× the optimum")
@@ -285,8 +284,8 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int =
     ax.tick_params(axis="y", which="minor", labelleft=False)
     ax.set_xlabel("environment steps used by training (both phases)")
     ax.set_ylabel("steps to goal (5 evaluation episodes' mean)")
-    ax.set_title("Median over seeds and the middle half, against the environment steps used")
-    ax.legend(fontsize=7)
+    ax.set_title("Median and middle half over seeds, against the environment steps used")
+    ax.legend(fontsize=7, loc="lower left")
     return pl.save(ax.figure, path)
 
 
