@@ -29,6 +29,7 @@ import yaml
 from tqdm import tqdm
 
 from corridor_rl.report import analysis as an
+from corridor_rl.report import headline as hl
 from corridor_rl.report import ladder as ld
 from corridor_rl.report import peers as pr
 from corridor_rl.report import sections as sc
@@ -191,7 +192,7 @@ def common(places: Places) -> dict:
         "ladder": {"tol": ld.FQI_TOL, "sweeps": ld.FQI_SWEEPS, "episodes": ld.EPISODES},
         "best_search": {
             **STUDY["best_search"],
-            "present": (ROOT / STUDY["best_search"]["table"]).is_file(),
+            "present": (places.docs / STUDY["best_search"]["table"]).is_file(),
         },
         "lab_command": lab["command"],
         "start": PEERS_START,
@@ -263,7 +264,7 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
 
 
 def headline(by: dict) -> str:
-    rows, seeds = sc.headline(by, list(STUDY["peers"]))
+    rows, seeds = hl.rows(by, list(STUDY["peers"]))
     return WORDS.headline(rows, seeds).rstrip("\n")
 
 

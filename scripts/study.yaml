@@ -62,7 +62,7 @@ lab:  # the learning-rule lab (scripts/lab/): its sweeps, and its flags in words
     double: {true: double estimator}
     tval: {true: steps-to-go values}
 best_search:  # the afterstate grid behind conf/experiment/best.yaml, on seeds 0-19
-  table: docs/study/best_search/summary.csv
+  table: study/best_search/summary.csv  # beside docs/study.md
   command: >-
     corridor-rl train -m agent.values=afterstate agent.alpha=0.5,0.7,0.9
     agent.bandwidth=0.04,0.05,0.06 'seed=range(0,10)' hydra.sweep.dir=outputs/best_search
