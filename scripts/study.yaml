@@ -52,7 +52,7 @@ names:  # readers' names
 
 lab:  # the learning-rule lab (scripts/lab/): its sweeps, and its flags in words
   results: scripts/lab/results.jsonl
-  command: .venv/bin/python scripts/lab/lab_run.py SEEDS key=value ...
+  command: python scripts/lab/lab_run.py SEEDS key=value ... at commit 7d427a4, scripts/lab/README.md
   options:
     mode: {1: direction input}
     ep_replay: {1: reverse episode replay}

@@ -30,7 +30,6 @@ from corridor_rl.sim.actions import ActionModule, random_u
 from corridor_rl.sim.env import CorridorEnv
 
 PEERS = ("dqn", "sac", "td3")
-REAL_ACTIONS = ("sac", "td3")  # the peers on u ∈ [-1, 1] (env.actions=continuous)
 INSTALL = "make peers (or: pip install torch==2.13.0 -e '.[peers]')"
 
 

@@ -8,8 +8,9 @@ Each dataclass is registered in Hydra's ConfigStore as `base_<group>` in its gro
 group holds one dataclass per agent kind, `base_<name>`); every YAML file in `conf/<group>/`
 starts from it through its `defaults` list, so an unknown key or a wrong type fails at
 composition with Hydra's own message, and a YAML file only states what differs. `build` then
-rejects keys added with `+` and builds the dataclasses, whose `__post_init__` range checks raise
-one `ConfigError` before any work starts: each value is checked there, once.
+rejects keys added with `+` and builds the dataclasses, whose `__post_init__` checks each value
+once against the class's table of rules (`common.checks`), raising one `ConfigError` before any
+work starts.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from corridor_rl.common.checks import config_error_from, is_int, is_number, require, unknown_key
+from corridor_rl.common.checks import Rule, check, config_error_from, require, unknown_key
 from corridor_rl.learn.config import HedgerConfig, TeacherConfig
-from corridor_rl.learn.peers import REAL_ACTIONS
-from corridor_rl.learn.registry import AGENT_CONFIGS
+from corridor_rl.learn.registry import AGENT_CONFIGS, check_combination
 from corridor_rl.sim.config import EnvConfig
 
 
@@ -37,12 +37,14 @@ class PolicyConfig:
     epsilon: float = 0.1
 
     def __post_init__(self):
-        require(
-            is_number(self.epsilon) and 0 <= self.epsilon <= 1,
-            "policy.epsilon",
-            self.epsilon,
-            "must be in [0, 1]",
-        )
+        check(self, {"epsilon": Rule(low=0, high=1)}, "policy.")
+
+
+SCHEDULE_RULES = {
+    **dict.fromkeys(("phase1_rounds", "phase2_rounds", "stop_after"), Rule("int", low=0)),
+    "stop_within": Rule(low=1, null=True, reason="must be null or a multiple of the optimum >= 1"),
+    "max_env_steps": Rule("int", low=1, null=True),
+}
 
 
 @dataclass
@@ -59,23 +61,7 @@ class ScheduleConfig:
     max_env_steps: int | None = None
 
     def __post_init__(self):
-        for key in ("phase1_rounds", "phase2_rounds", "stop_after"):
-            value = getattr(self, key)
-            require(
-                is_int(value) and value >= 0, f"schedule.{key}", value, "must be an integer >= 0"
-            )
-        require(
-            self.stop_within is None or (is_number(self.stop_within) and self.stop_within >= 1),
-            "schedule.stop_within",
-            self.stop_within,
-            "must be null or a multiple of the optimum >= 1",
-        )
-        require(
-            self.max_env_steps is None or (is_int(self.max_env_steps) and self.max_env_steps >= 1),
-            "schedule.max_env_steps",
-            self.max_env_steps,
-            "must be null or an integer >= 1",
-        )
+        check(self, SCHEDULE_RULES, "schedule.")
         require(
             self.total >= 1,
             "schedule.phase2_rounds",
@@ -103,6 +89,13 @@ class ScheduleConfig:
         return 1 if round_ <= self.phase1_rounds else 2
 
 
+EVAL_RULES = {
+    "every": Rule("int", low=1),
+    "episodes": Rule("int", low=1),
+    "noise": Rule(low=0, high=1),
+}
+
+
 @dataclass
 class EvalConfig:
     """How the learner is measured (docs/design.md §2 and 4)."""
@@ -112,24 +105,7 @@ class EvalConfig:
     noise: float = 0.05
 
     def __post_init__(self):
-        require(
-            is_int(self.every) and self.every >= 1,
-            "eval.every",
-            self.every,
-            "must be an integer >= 1",
-        )
-        require(
-            is_int(self.episodes) and self.episodes >= 1,
-            "eval.episodes",
-            self.episodes,
-            "must be an integer >= 1",
-        )
-        require(
-            is_number(self.noise) and 0 <= self.noise <= 1,
-            "eval.noise",
-            self.noise,
-            "must be in [0, 1]",
-        )
+        check(self, EVAL_RULES, "eval.")
 
 
 @dataclass
@@ -147,36 +123,15 @@ class TrainConfig:
     resume: bool = False  # skip a run whose directory already holds it, completed
 
     def __post_init__(self):
-        require(is_int(self.seed) and self.seed >= 0, "seed", self.seed, "must be an integer >= 0")
+        check(self, {"seed": Rule("int", low=0)})
         require(
             type(self.agent) in AGENT_CONFIGS.values(),
             "agent",
             type(self.agent).__name__,
             f"must be one of the agent configs: {', '.join(AGENT_CONFIGS)}",
         )
-        continuous = self.env.actions == "continuous"
-        require(
-            (self.agent.name in ("hedger", *REAL_ACTIONS) and self.teacher.name == "supplied")
-            if continuous
-            else self.agent.name not in REAL_ACTIONS,
-            "env.actions",
-            self.env.actions,
-            "continuous actions work with agent=hedger, agent=sac or agent=td3 and "
-            "teacher=supplied only, and agent=sac and agent=td3 need them (agent=dqn for "
-            "discrete ones)",
-        )
-        require(
-            self.env.actions == "discrete" or getattr(self.agent, "values", "action") == "action",
-            "agent.values",
-            getattr(self.agent, "values", None),
-            "afterstate values take discrete actions (env.actions=discrete)",
-        )
-        require(
-            self.env.actions == "discrete" or getattr(self.agent, "action_input", "turn") == "turn",
-            "agent.action_input",
-            getattr(self.agent, "action_input", None),
-            "direction input takes discrete actions (env.actions=discrete)",
-        )
+        # which agent, action space and teacher go together: their own declarations
+        check_combination(self.agent, self.env, self.teacher)
 
 
 # Keys that say how a run is shown or resumed, not what it computes.
