@@ -195,6 +195,7 @@ def common(places: Places) -> dict:
             "present": (places.docs / STUDY["best_search"]["table"]).is_file(),
         },
         "lab_command": lab["command"],
+        "lab_commit": lab["commit"],
         "start": PEERS_START,
         "end": PEERS_END,
     }

@@ -52,7 +52,8 @@ names:  # readers' names
 
 lab:  # the learning-rule lab (scripts/lab/): its sweeps, and its flags in words
   results: scripts/lab/results.jsonl
-  command: python scripts/lab/lab_run.py SEEDS key=value ... at commit 7d427a4, scripts/lab/README.md
+  command: python scripts/lab/lab_run.py SEEDS key=value ...
+  commit: 7d427a4  # the lab's code was removed after it; scripts/lab/README.md
   options:
     mode: {1: direction input}
     ep_replay: {1: reverse episode replay}

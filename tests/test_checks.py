@@ -15,15 +15,15 @@ from corridor_rl.learn.config import (
     DQN_RULES,
     HEDGER_RULES,
     SAC_RULES,
-    TD3_RULES,
     TABULAR_RULES,
+    TD3_RULES,
     TEACHER_RULES,
     ControllerConfig,
     DQNConfig,
     HedgerConfig,
     SACConfig,
-    TD3Config,
     TabularConfig,
+    TD3Config,
     TeacherConfig,
 )
 from corridor_rl.run.config import EVAL_RULES, SCHEDULE_RULES, EvalConfig, ScheduleConfig
