@@ -229,6 +229,7 @@ PRESETS = {
     ("+sweep=peers_sac",): (30, 970, 2000, {"seed": "range(0,10)"}),
     ("+sweep=peers_dqn_scratch",): (0, 1000, 2000, {"seed": "range(0,5)"}),
     ("+sweep=peers_sac_scratch",): (0, 1000, 2000, {"seed": "range(0,5)"}),
+    ("+sweep=peers_td3",): (30, 970, 2000, {"seed": "range(0,10)"}),
 }  # fmt: skip
 
 
