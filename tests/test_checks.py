@@ -16,12 +16,14 @@ from corridor_rl.learn.config import (
     HEDGER_RULES,
     SAC_RULES,
     TABULAR_RULES,
+    TD3_RULES,
     TEACHER_RULES,
     ControllerConfig,
     DQNConfig,
     HedgerConfig,
     SACConfig,
     TabularConfig,
+    TD3Config,
     TeacherConfig,
 )
 from corridor_rl.run.config import EVAL_RULES, SCHEDULE_RULES, EvalConfig, ScheduleConfig
@@ -118,6 +120,7 @@ TOGETHER = {EnvConfig: {"obstacles"}, HedgerConfig: {"ivh", "q_bounds"}}
         (TeacherConfig, TEACHER_RULES),
         (DQNConfig, DQN_RULES),
         (SACConfig, SAC_RULES),
+        (TD3Config, TD3_RULES),
         (ScheduleConfig, SCHEDULE_RULES),
         (EvalConfig, EVAL_RULES),
         (EnvConfig, ENV_RULES),

@@ -145,7 +145,7 @@ class TeacherConfig:
 
 
 def peer_rules(kind: str) -> dict[str, Rule]:
-    """The rules DQNConfig and SACConfig share."""
+    """The rules the peers' configs share."""
     return {
         "name": name_rule(kind),
         "learning_rate": Rule(low=0, closed="right"),
@@ -174,6 +174,11 @@ DQN_RULES = {**peer_rules("dqn"), "target_update_interval": Rule("int", low=1)}
 SAC_RULES = {
     **peer_rules("sac"),
     "ent_coef": Rule("str", test=ent_coef_ok, reason="must be auto, auto_<init> or a number > 0"),
+}
+TD3_RULES = {
+    **peer_rules("td3"),
+    "policy_delay": Rule("int", low=1),
+    **dict.fromkeys(("target_policy_noise", "target_noise_clip", "action_noise"), Rule(low=0)),
 }
 
 
@@ -223,3 +228,30 @@ class SACConfig:
 
     def __post_init__(self):
         check(self, SAC_RULES, "agent.")
+
+
+@dataclass
+class TD3Config:
+    """`agent=td3`: Stable-Baselines3's TD3 on real actions (`env.actions=continuous`; needs the
+    `peers` extra; learn/peers.py). SB3's defaults, unchanged: 400×300 networks (the paper's),
+    the actor updated every `policy_delay` critic updates with target policy smoothing, and no
+    exploration noise (`action_noise` 0; SB3's `action_noise=None`); before `learning_starts`
+    transitions it drives uniformly at random, as SB3 does."""
+
+    name: str = "td3"
+    learning_rate: float = 1e-3
+    buffer_size: int = 1_000_000
+    learning_starts: int = 100
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = 1
+    policy_delay: int = 2
+    target_policy_noise: float = 0.2
+    target_noise_clip: float = 0.5
+    action_noise: float = 0.0  # the std of Gaussian exploration noise on u; 0: none
+    net_arch: list = field(default_factory=lambda: [400, 300])
+
+    def __post_init__(self):
+        check(self, TD3_RULES, "agent.")
