@@ -96,7 +96,7 @@ def test_train_help_lists_the_groups_without_schemas():
 
 def test_completion_offers_groups_choices_and_keys():
     assert "agent=" in complete_overrides("ag")
-    assert complete_overrides("agent=t") == ["agent=tabular"]
+    assert complete_overrides("agent=ta") == ["agent=tabular"]
     assert "+experiment=smoke" in complete_overrides("+experiment=sm")
     assert "agent.alpha=" in complete_overrides("agent.al")  # HEDGER's, the default agent
     parsed = type("Args", (), {"overrides": ["agent=dqn"], "command": "train"})()

@@ -23,13 +23,14 @@ def plot_command(argv: list[str]) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corridor_rl.report.analysis import PlotError
-
     try:
-        with sigterm_raises():
-            written, table = make_plots(args.dir, args.out, args.format, x=args.x)
-    except PlotError as ex:
-        return fail(str(ex))
+        with sigterm_raises():  # from the first import on: a signal during start-up counts too
+            from corridor_rl.report.analysis import PlotError
+
+            try:
+                written, table = make_plots(args.dir, args.out, args.format, x=args.x)
+            except PlotError as ex:
+                return fail(str(ex))
     except BaseException as ex:  # Ctrl-C or SIGTERM: one line and the shell's code (plot
         # computes in this one process: no worker to stop)
         name = interruption(ex)
