@@ -110,8 +110,9 @@ class Params(NamedTuple):
     lattice_u: np.ndarray  # continuous: the lattice u of each action_inputs entry; else empty
     inv_spacing: float  # 1 / the spacing of action_inputs
     reach: int  # how many actions apart a neighbour can be (`action_reach`)
-    radius2: float  # D²
-    h2: float  # h²
+    radius2: float  # D²: of the distance scaled by `scales`
+    h2: float  # h²: h the smallest of the inputs' bandwidths (the only one, by default)
+    scales: tuple  # (h/h_k)² per input coordinate k: 1.0 each with one bandwidth
     min_points: int
     rcond: float
     use_ivh: bool
@@ -334,9 +335,9 @@ def predict_actions(model, state, xs):
     store, index, params = model
     n = store.size[0]
     q_min, q_max = q_bounds(store, params)
-    cands = state_candidates(store, index, state, params.radius2)
+    cands = state_candidates(store, index, state, params.radius2, params.scales)
     if xs.shape[0] == 1:  # one query: only its own neighbours matter (the same sums, less work)
-        cands = _neighbours_only(cands, xs[0], params.radius2)
+        cands = _neighbours_only(cands, xs[0], params.radius2, params.scales)
     q = np.empty(xs.shape[0])
     reasons = np.empty(xs.shape[0], dtype=np.int64)
     work = _scratch()
@@ -349,7 +350,7 @@ def predict_actions(model, state, xs):
     else:
         for j in range(xs.shape[0]):
             a = _group(xs[j], params)
-            own = brute_candidates(store, state, xs[j], params.radius2)
+            own = brute_candidates(store, state, xs[j], params.radius2, params.scales)
             q[j], reasons[j] = _lwr(own, _binned(own, params), state, a, xs[j], params, bounds,
                                     work)  # fmt: skip
     return Batch(q, reasons, cands, Stamp(n, q_min, q_max, state))
@@ -556,38 +557,39 @@ def neighbours_and_weights(cands, xa, params):
     w = np.empty(cands.ids.shape[0])
     for j in range(cands.ids.shape[0]):
         da = cands.x[j, 3] - xa
-        if is_neighbour(cands.part[j], da, params.radius2):
+        if is_neighbour(cands.part[j], da, params.radius2, params.scales):
             ids[m] = cands.ids[j]
-            w[m] = weight(cands.part[j], da, params.h2)
+            w[m] = weight(cands.part[j], da, params.h2, params.scales)
             m += 1
     return ids[:m], w[:m]
 
 
 @njit(cache=True, error_model="numpy")
-def _neighbours_only(cands, xa, radius2):
-    keep = np.flatnonzero(neighbour_mask(cands, xa, radius2))
+def _neighbours_only(cands, xa, radius2, scales):
+    keep = np.flatnonzero(neighbour_mask(cands, xa, radius2, scales))
     return Candidates(cands.ids[keep], cands.x[keep], cands.q[keep], cands.part[keep])
 
 
 @njit(cache=True, error_model="numpy")
-def neighbour_mask(cands, xa, radius2):
+def neighbour_mask(cands, xa, radius2, scales):
     keep = np.empty(cands.ids.shape[0], dtype=np.bool_)
     for j in range(cands.ids.shape[0]):
-        keep[j] = is_neighbour(cands.part[j], cands.x[j, 3] - xa, radius2)
+        keep[j] = is_neighbour(cands.part[j], cands.x[j, 3] - xa, radius2, scales)
     return keep
 
 
 @njit(cache=True, error_model="numpy")
-def neighbour_ids(cands, xa, radius2):
+def neighbour_ids(cands, xa, radius2, scales):
     """The candidates that are neighbours of the query with action input xa, in index order."""
-    return cands.ids[neighbour_mask(cands, xa, radius2)]
+    return cands.ids[neighbour_mask(cands, xa, radius2, scales)]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def is_neighbour(part, da, radius2):
+def is_neighbour(part, da, radius2, scales):
     """Step 1's test, ‖x_i − x‖² < D², as state part + action part: the one place it is
-    written, so every index and every path tests a point with the same arithmetic."""
-    return part + da * da < radius2
+    written, so every index and every path tests a point with the same arithmetic. Distances
+    are scaled per input (`scales`, 1.0 with one bandwidth: the same bits as unscaled)."""
+    return part + da * da * scales[3] < radius2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -596,15 +598,16 @@ def state_factor(part, h2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def action_factor(da, h2):
-    return math.exp(-(da * da) / h2)
+def action_factor(da, h2, scales):
+    return math.exp(-(da * da * scales[3]) / h2)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def weight(part, da, h2):
+def weight(part, da, h2, scales):
     """Step 4's weight exp(−‖x_i − x‖²/h²), factored as exp(−part/h²)·exp(−da²/h²) so that
-    points sharing a state part share its factor across actions (see `_binned`)."""
-    return state_factor(part, h2) * action_factor(da, h2)
+    points sharing a state part share its factor across actions (see `_binned`). With a
+    bandwidth per input, ‖·‖²/h² is Σ_k Δ_k²/h_k² (`scales`)."""
+    return state_factor(part, h2) * action_factor(da, h2, scales)
 
 
 # == Continuous actions (docs/design.md §6.1) ===============================================
@@ -690,7 +693,7 @@ def make_scope(model, state):
     """The candidates of `state` and their bins, made once for every prediction there."""
     store, index, params = model
     q_min, q_max = q_bounds(store, params)
-    cands = state_candidates(store, index, state, params.radius2)
+    cands = state_candidates(store, index, state, params.radius2, params.scales)
     bins = _binned(cands, params)
     return Scope(cands, bins, Stamp(store.size[0], q_min, q_max, state))
 
@@ -714,7 +717,7 @@ def predict_in(model, scope, xa, work):
     a = _group(xa, params)
     if index.use_grid:
         return _lwr(scope.cands, scope.bins, scope.made.state, a, xa, params, bounds, work)
-    own = brute_candidates(store, scope.made.state, xa, params.radius2)
+    own = brute_candidates(store, scope.made.state, xa, params.radius2, params.scales)
     return _lwr(own, _binned(own, params), scope.made.state, a, xa, params, bounds, work)
 
 
@@ -750,13 +753,14 @@ def maximise(model, state):
 def _brent_max(model, scope, lo, hi, work):
     """Maximise Q(state, u) over (lo, hi) by minimising −Q with scipy's bounded Brent method
     (xatol BRENT_XATOL, maxiter BRENT_MAXITER); refusals count as q_default, as predicted.
-    Returns (u, q, reason, evaluations) of the best point found."""
+    `scope` is what is maximised (`_value_at`): a state's Scope (Q), or a `Lookahead`
+    (afterstates with real actions). Returns (u, q, reason, evaluations) of the best point."""
     a, b = lo, hi
     fulc = a + _GOLDEN * (b - a)
     nfc, xf = fulc, fulc
     rat = e = 0.0
     x = xf
-    q, rx = predict_in(model, scope, action_input(x), work)
+    q, rx = _value_at(model, scope, x, work)
     fx = -q
     num = 1
     ffulc = fnfc = fx
@@ -789,7 +793,7 @@ def _brent_max(model, scope, lo, hi, work):
             rat = _GOLDEN * e
         si = _sign(rat) + (1.0 if rat == 0 else 0.0)
         x = xf + si * max(abs(rat), tol1)
-        qu, ru = predict_in(model, scope, action_input(x), work)
+        qu, ru = _value_at(model, scope, x, work)
         fu = -qu
         num += 1
         if fu <= fx:
@@ -891,7 +895,7 @@ def predict_low(model, z, n_in, work):
     store, index, params = model
     p = n_in + 1
     mats, rows = work
-    cands = state_candidates(store, index, z, params.radius2)
+    cands = state_candidates(store, index, z, params.radius2, params.scales)
     # Step 1: fewer than k neighbours.
     if cands.ids.shape[0] < params.min_points:
         return params.q_default, TOO_FEW, cands
@@ -1061,6 +1065,107 @@ def learn_direction(model, transition, n_actions):
     return q_t, reason
 
 
+# == Afterstates with real actions (docs/design.md §6.6) ========================================
+# V over the position after the move, as above, with u in [-1, 1]: the choice maximises
+# r + γ·V̂(p'(s, u)) over u by the maximiser of §6.1 (the lattice, then Brent's bounded method
+# around the best `ok` lattice point) on the lookahead instead of on Q; Algorithm 2's target is
+# the same maximum.
+
+
+class Lookahead(NamedTuple):
+    """What the maximiser evaluates for afterstates with real actions: r + γ·V̂(p'(pose, u))."""
+
+    pose: tuple[float, float, float]
+    task: Task
+
+
+@njit(cache=True, error_model="numpy")
+def lookahead_u(model, pose, task, u, work):
+    """r(s, u) + γ·V̂(p'(s, u)) and its reason: G for a move into the reward area, else γ times
+    V̂ at the position after the move (blocked: where the robot stands)."""
+    geometry = task.geometry
+    x, y, _, bumped = move_u(pose[0], pose[1], pose[2], u, geometry)
+    if not bumped and y >= geometry.length - geometry.reward_depth:
+        return task.goal_reward, OK
+    d, w, _ = observe3(x, y, 0.0, geometry)
+    v, reason, _ = predict_low(model, (d, w, 0.0), 2, work)
+    return model.params.gamma * v, reason
+
+
+def _value_at(model, target, u, work):
+    """The maximiser's objective at real action u: (value, reason)."""
+
+
+@overload(_value_at, jit_options=JIT)
+def _value_at_of(model, target, u, work):
+    if isinstance(target, types.BaseNamedTuple) and target.instance_class is Lookahead:
+        return lambda model, target, u, work: lookahead_u(model, target.pose, target.task, u, work)
+    return lambda model, target, u, work: predict_in(model, target, action_input(u), work)
+
+
+@njit(cache=True, error_model="numpy")
+def maximise_v(model, pose, task):
+    """The greedy u at `pose` and its lookahead value: the lattice, then Brent's bounded method
+    on [u* − 2/n, u* + 2/n] ∩ [−1, 1] around the best `ok` lattice point u* (ties: the lowest
+    u), kept only if `ok` and at least the lattice best (the maximiser of `maximise`, on
+    r + γ·V̂(p'(s, u))). No `ok` lattice point: reason is not OK and the value is the best
+    lattice one. Returns (u, value, reason, lattice values, lattice reasons)."""
+    params = model.params
+    lattice, n = params.lattice_u, params.lattice_u.shape[0]
+    work = _scratch_low(3)
+    lq = np.empty(n)
+    lr = np.empty(n, dtype=np.int64)
+    best = -1
+    for k in range(n):
+        lq[k], lr[k] = lookahead_u(model, pose, task, lattice[k], work)
+        if lr[k] == OK and (best < 0 or lq[k] > lq[best]):
+            best = k
+    if best < 0:
+        return lattice[0], lq.max(), lr[0], lq, lr
+    u0, q0 = lattice[best], lq[best]
+    lo, hi = max(u0 - 2.0 / n, -1.0), min(u0 + 2.0 / n, 1.0)
+    bu, bq, br, _ = _brent_max(model, Lookahead(pose, task), lo, hi, work)
+    if br == OK and bq >= q0:
+        return bu, bq, OK, lq, lr
+    return u0, q0, OK, lq, lr
+
+
+@njit(cache=True, error_model="numpy")
+def greedy_v_u(model, pose, task, rng):
+    """The maximiser's u at `pose`, or a uniformly random u when no lattice point is `ok`; with
+    what it found (for Algorithm 2's target)."""
+    u, q, reason, _, lr = maximise_v(model, pose, task)
+    made = (np.array([q]), lr)
+    if reason == OK:
+        return u, made
+    return random_u(rng), made
+
+
+@njit(cache=True, error_model="numpy")
+def learn_v_u(model, pose, reward, task, made):
+    """Algorithm 2 over afterstates with real actions, at the pose the transition started from:
+    step 1 as HEDGER's; the target is the maximiser's value (step 2); q_t = V̂(s) with its
+    neighbours (step 3); steps 4 and 5 as HEDGER's, at x = (d, w, 0, 0). `made` is the
+    policy's maximiser at this pose (its value and lattice reasons, or empty): it stands in, bit
+    for bit, when the bounds did not move. Counts the lattice's reasons and q_t's."""
+    store, _, params = model
+    before = q_bounds(store, params)
+    _see_reward(store, reward)
+    if made[0].shape[0] == 1 and q_bounds(store, params) == before:
+        target = made[0][0]
+        reasons = made[1]
+    else:
+        _, target, _, _, reasons = maximise_v(model, pose, task)
+    for r in reasons:
+        store.reason_counts[r] += 1
+    d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
+    q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
+    store.reason_counts[reason] += 1
+    ids, wts = _low_neighbours(cands, reason, params.h2)
+    _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
+    return q_t, reason
+
+
 # == The episode loops ==========================================================================
 # One training or evaluation episode of the experiment (docs/design.md §2 and §4) for HEDGER, one
 # body each for every value model. What differs between the models is chosen when numba
@@ -1096,8 +1201,15 @@ class DirectionKind(NamedTuple):
     code: int = 4
 
 
+class RealAfterstateKind(NamedTuple):
+    """V over the position after the move, real u chosen by the lookahead's maximiser (§6.6)."""
+
+    code: int = 5
+
+
 TURN, REAL, AFTERSTATE, DIRECTION = TurnKind(), RealKind(), AfterstateKind(), DirectionKind()
-KINDS = (TURN, REAL, AFTERSTATE, DIRECTION)
+REAL_AFTERSTATE = RealAfterstateKind()
+KINDS = (TURN, REAL, AFTERSTATE, DIRECTION, REAL_AFTERSTATE)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1197,8 +1309,9 @@ def _is(kind, marker) -> bool:
 
 
 def _real(kind) -> bool:
-    """Whether actions are real u (REAL) or indices (TURN, AFTERSTATE, DIRECTION)."""
-    if _is(kind, REAL):
+    """Whether actions are real u (REAL, REAL_AFTERSTATE) or indices (TURN, AFTERSTATE,
+    DIRECTION)."""
+    if _is(kind, REAL) or _is(kind, REAL_AFTERSTATE):
         return True
     if any(_is(kind, k) for k in KINDS):
         return False
@@ -1207,6 +1320,16 @@ def _real(kind) -> bool:
 
 @overload(_choose, jit_options=JIT)
 def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
+    if _is(kind, REAL_AFTERSTATE):
+
+        def real_afterstate(kind, model, obs, pose, task, rng, supplied, epsilon):
+            if supplied:
+                return supplied_u(pose[2], rng), NOTHING_MADE
+            if rng.random() < epsilon:
+                return random_u(rng), NOTHING_MADE
+            return greedy_v_u(model, pose, task, rng)
+
+        return real_afterstate
     if _is(kind, AFTERSTATE):
 
         def afterstate(kind, model, obs, pose, task, rng, supplied, epsilon):
@@ -1255,6 +1378,8 @@ def _random_kind(kind, geometry, rng):
 
 @overload(_greedy, jit_options=JIT)
 def _greedy_kind(kind, model, obs, pose, task, rng):
+    if _is(kind, REAL_AFTERSTATE):
+        return lambda kind, model, obs, pose, task, rng: greedy_v_u(model, pose, task, rng)[0]
     if _is(kind, AFTERSTATE):
 
         def afterstate(kind, model, obs, pose, task, rng):
@@ -1293,6 +1418,10 @@ def _step_kind(kind, pose, action, task):
 
 @overload(_learn, jit_options=JIT)
 def _learn_kind(kind, model, transition, made, where):
+    if _is(kind, REAL_AFTERSTATE):
+        return lambda kind, model, transition, made, where: learn_v_u(
+            model, where[0], transition[2], where[1], made
+        )
     if _is(kind, AFTERSTATE):
         return lambda kind, model, transition, made, where: learn_v(
             model, where[0], transition[2], where[1], made
@@ -1362,12 +1491,13 @@ def grid_insert(index, i, x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _partial_d2(p0, p1, p2, s0, s1, s2):
-    """Squared distance over the three state coordinates; the action term is added last."""
+def _partial_d2(p0, p1, p2, s0, s1, s2, scales):
+    """Squared distance over the three state coordinates, each scaled (`scales`); the action
+    term is added last."""
     d0 = p0 - s0
     d1 = p1 - s1
     d2 = p2 - s2
-    return (d0 * d0 + d1 * d1) + d2 * d2
+    return (d0 * d0 * scales[0] + d1 * d1 * scales[1]) + d2 * d2 * scales[2]
 
 
 @njit(cache=True, error_model="numpy")
@@ -1385,7 +1515,7 @@ def _copy_candidates(store, ids, part):
 
 
 @njit(cache=True, error_model="numpy")
-def brute_candidates(store, state, xa, radius2):
+def brute_candidates(store, state, xa, radius2, scales):
     """Brute force, the reference: every point tested against the one query (state, xa)."""
     n = store.size[0]
     points = store.points
@@ -1394,8 +1524,8 @@ def brute_candidates(store, state, xa, radius2):
     part = np.empty(n, dtype=np.float64)
     m = 0
     for i in range(n):
-        p = _partial_d2(points[i, 0], points[i, 1], points[i, 2], s0, s1, s2)
-        if is_neighbour(p, points[i, 3] - xa, radius2):
+        p = _partial_d2(points[i, 0], points[i, 1], points[i, 2], s0, s1, s2, scales)
+        if is_neighbour(p, points[i, 3] - xa, radius2, scales):
             keep[m] = i
             part[m] = p
             m += 1
@@ -1403,11 +1533,11 @@ def brute_candidates(store, state, xa, radius2):
 
 
 @njit(cache=True, error_model="numpy")
-def state_candidates(store, index, state, radius2):
+def state_candidates(store, index, state, radius2, scales):
     """Every point whose partial squared distance to `state` is below D², in index order: the
     only points that can be neighbours of a query at this state, whatever its action."""
     if index.use_grid:
-        ids, part = gather_candidates(store, index, state, radius2)
+        ids, part = gather_candidates(store, index, state, radius2, scales)
         return _copy_candidates(store, ids, part)
     n = store.size[0]
     s0, s1, s2 = state
@@ -1415,7 +1545,8 @@ def state_candidates(store, index, state, radius2):
     part = np.empty(n)
     m = 0
     for i in range(n):
-        p = _partial_d2(store.points[i, 0], store.points[i, 1], store.points[i, 2], s0, s1, s2)
+        p = _partial_d2(store.points[i, 0], store.points[i, 1], store.points[i, 2], s0, s1, s2,
+                        scales)  # fmt: skip
         if p < radius2:
             ids[m] = i
             part[m] = p
@@ -1432,7 +1563,7 @@ for _k in range(64):
 
 
 @njit(cache=True, error_model="numpy")
-def gather_candidates(store, index, state, radius2):
+def gather_candidates(store, index, state, radius2, scales):
     """Grid: indices (ascending) of the first n points with partial d² < D², and those d²."""
     n = store.size[0]
     s0, s1, s2 = state
@@ -1441,19 +1572,23 @@ def gather_candidates(store, index, state, radius2):
     # The cells within SUBDIV of the query's cell in each coordinate, less those whose nearest
     # point is already D or more away. A small margin keeps points at exactly D (up to
     # rounding) among the cells looked at; the exact test below decides.
+    # With a bandwidth per input the region is an ellipsoid: D/sqrt(scale) along each axis (the
+    # index's cells are sized for the longest, see neighbors.py).
     reach = math.sqrt(radius2) * (1.0 + 1e-9) + 1e-12
+    r0 = math.sqrt(radius2 / scales[0]) * (1.0 + 1e-9) + 1e-12
+    r1 = math.sqrt(radius2 / scales[1]) * (1.0 + 1e-9) + 1e-12
+    r2 = math.sqrt(radius2 / scales[2]) * (1.0 + 1e-9) + 1e-12
     hashed = cpd * cpd * cpd > n_buckets
     buckets = np.empty((2 * SUBDIV + 2) ** 3, dtype=np.int64)
     nb = 0
-    for k0 in range(_cell(s0 - reach, cell_side, cpd), _cell(s0 + reach, cell_side, cpd) + 1):
+    for k0 in range(_cell(s0 - r0, cell_side, cpd), _cell(s0 + r0, cell_side, cpd) + 1):
         g0 = _gap(s0, k0, cell_side)
-        for k1 in range(_cell(s1 - reach, cell_side, cpd),
-                        _cell(s1 + reach, cell_side, cpd) + 1):  # fmt: skip
+        for k1 in range(_cell(s1 - r1, cell_side, cpd), _cell(s1 + r1, cell_side, cpd) + 1):
             g1 = _gap(s1, k1, cell_side)
-            for k2 in range(_cell(s2 - reach, cell_side, cpd),
-                            _cell(s2 + reach, cell_side, cpd) + 1):  # fmt: skip
+            for k2 in range(_cell(s2 - r2, cell_side, cpd),
+                            _cell(s2 + r2, cell_side, cpd) + 1):  # fmt: skip
                 g2 = _gap(s2, k2, cell_side)
-                if g0 * g0 + g1 * g1 + g2 * g2 >= reach * reach:
+                if g0 * g0 * scales[0] + g1 * g1 * scales[1] + g2 * g2 * scales[2] >= reach * reach:
                     continue
                 if nb == buckets.shape[0]:  # numba checks no bounds: never write past the end
                     raise RuntimeError("grid query spans more cells than SUBDIV allows")
@@ -1475,7 +1610,7 @@ def gather_candidates(store, index, state, radius2):
                 if i >= n:
                     continue
                 cp = index.chunk_points
-                p = _partial_d2(cp[c, k, 0], cp[c, k, 1], cp[c, k, 2], s0, s1, s2)
+                p = _partial_d2(cp[c, k, 0], cp[c, k, 1], cp[c, k, 2], s0, s1, s2, scales)
                 if p < radius2:
                     marks[i >> 6] |= np.uint64(1) << np.uint64(i & 63)
                     scratch[i] = p
@@ -1578,17 +1713,17 @@ def _group(aj, params):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _bin_of(p, g, action_inputs, radius2, reach):
+def _bin_of(p, g, action_inputs, radius2, scales, reach):
     """The bin of an on-grid point: the range of actions it is a neighbour of, found with
     `is_neighbour` itself; |a_g - a| only grows away from g, so the range ends at the first
     failure on each side."""
     n_act = action_inputs.shape[0]
     ag = action_inputs[g]
     lo = g
-    while lo > 0 and is_neighbour(p, ag - action_inputs[lo - 1], radius2):
+    while lo > 0 and is_neighbour(p, ag - action_inputs[lo - 1], radius2, scales):
         lo -= 1
     hi = g
-    while hi < n_act - 1 and is_neighbour(p, ag - action_inputs[hi + 1], radius2):
+    while hi < n_act - 1 and is_neighbour(p, ag - action_inputs[hi + 1], radius2, scales):
         hi += 1
     if g - lo > reach or hi - g > reach:  # numba checks no bounds: never index past the end
         raise RuntimeError("a neighbour's action range exceeds the reach")
@@ -1617,7 +1752,7 @@ def _binned(cands, params):
             off[n_off] = j
             n_off += 1
             continue
-        b = _bin_of(cp[j], g, action_inputs, radius2, reach)
+        b = _bin_of(cp[j], g, action_inputs, radius2, params.scales, reach)
         if first[b] == -1:
             sums[b, :] = 0.0
         _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
@@ -1643,7 +1778,7 @@ def _query_sums(cands, bins, a, xa, params, total, extra):
         n_act = params.action_inputs.shape[0]
         reach = bins.reach
         for g in range(max(a - reach, 0), min(a + reach, n_act - 1) + 1):
-            f = action_factor(params.action_inputs[g] - xa, h2)
+            f = action_factor(params.action_inputs[g] - xa, h2, params.scales)
             for dl in range(max(g - a, 0), reach + 1):
                 for dh in range(max(a - g, 0), reach + 1):
                     b = (g * (reach + 1) + dl) * (reach + 1) + dh
@@ -1661,9 +1796,9 @@ def _query_sums(cands, bins, a, xa, params, total, extra):
         extra[:] = 0.0
         for j in singles:
             da = cx[j, 3] - xa
-            if is_neighbour(cp[j], da, radius2):
+            if is_neighbour(cp[j], da, radius2, params.scales):
                 _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
-                           weight(cp[j], da, h2))  # fmt: skip
+                           weight(cp[j], da, h2, params.scales))  # fmt: skip
         for k in range(NS):
             total[k] += extra[k]
     return total
@@ -1690,7 +1825,7 @@ def _inside_hull(cands, bins, state, a, xa, params, inv):
     else:
         singles = np.arange(cands.ids.shape[0])
     for j in singles:
-        if is_neighbour(cands.part[j], cx[j, 3] - xa, params.radius2):
+        if is_neighbour(cands.part[j], cx[j, 3] - xa, params.radius2, params.scales):
             if _lower_norm2(inv, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3]) >= lev:
                 return True
     return False

@@ -165,11 +165,20 @@ def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
     rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
 
 
+def afterstate_continuous() -> TrainConfig:
+    """The best preset's afterstates with real actions (docs/design.md §6.6)."""
+    cfg = preset("best")
+    cfg.env = EnvConfig(actions="continuous")
+    return cfg
+
+
 def compare_best(tmp: Path, repeats: int, add, rows) -> None:
-    """The best learner (conf/experiment/best.yaml: HEDGER over afterstates) against the default
-    experiment, side by side and alternating, in process (target: at most 5x)."""
+    """The best learner (conf/experiment/best.yaml: HEDGER over afterstates), the direction input
+    and afterstates with real actions against the default experiment, side by side and
+    alternating, in process (targets: best at most 3x, afterstates with real actions 5x)."""
     settings = {"default": experiment_config("grid"), "best": preset("best"),
-                "direction": preset("direction")}  # fmt: skip
+                "direction": preset("direction"),
+                "afterstate_continuous": afterstate_continuous()}  # fmt: skip
     walls = {name: [] for name in settings}
     infos = {}
     for _ in tqdm(range(repeats), desc="default vs best", leave=False):
@@ -180,8 +189,8 @@ def compare_best(tmp: Path, repeats: int, add, rows) -> None:
     for name, w in walls.items():
         add(f"default (80 rounds), {name} preset, in process", "grid", statistics.median(w),
             infos[name]["steps"], final_steps=infos[name]["final_steps"])  # fmt: skip
-    default = rows[-3]
-    for row in rows[-2:]:
+    default = rows[-4]
+    for row in rows[-3:]:
         row["vs_default"] = row["wall_s"] / default["wall_s"]
 
 

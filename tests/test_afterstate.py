@@ -130,10 +130,10 @@ def test_the_compiled_episodes_equal_the_python_loop():
     assert e1 == e2
 
 
-def test_afterstates_with_continuous_actions_are_refused(tmp_path):
-    args = ["+experiment=smoke", "env.actions=continuous", "agent.values=afterstate"]
+def test_a_bandwidth_per_input_of_the_wrong_length_is_a_one_line_error(tmp_path):
+    args = ["+experiment=smoke", "agent.values=afterstate", "agent.bandwidth=[0.04,0.05,0.06]"]
     proc = run_cli("train", *args, f"hydra.run.dir={tmp_path}/r", check=False)
-    assert proc.returncode == 2 and "agent.values" in proc.stderr
+    assert proc.returncode == 2 and "agent.bandwidth" in proc.stderr and "d, w" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
@@ -226,3 +226,43 @@ def test_direction_compiled_episodes_equal_the_python_loop():
     (p1, v1, r1, e1), (p2, v2, r2, e2) = twins
     assert np.array_equal(p1, p2) and np.array_equal(v1, v2) and np.array_equal(r1, r2)
     assert e1 == e2
+
+
+# -- afterstates with real actions (agent.values=afterstate env.actions=continuous, §6.6) -------
+def test_real_actions_maximise_the_lookahead_by_the_lattice_then_brent():
+    from scipy.optimize import minimize_scalar
+
+    env = CorridorEnv(actions="continuous")
+    g = env.geometry
+    rng = np.random.default_rng(9)
+    pts = np.c_[rng.uniform(0.0, 1.0, 3000), rng.uniform(0.0, 1.0, 3000)]
+    h = Hedger(HedgerConfig(values="afterstate", bandwidth=0.1), 12, "continuous", env.task)
+    fill(h, pts, 5.0 - 2.0 * pts[:, 0] + pts[:, 1])  # LWR reproduces a linear V exactly
+    pose = (150.0, 400.0, 0.3)
+
+    def lookahead(u):  # r + γ·V(p'(s, u)) by hand geometry
+        heading = (0.3 + math.pi * u) % (2 * math.pi)
+        x, y = 150.0 + 10 * math.cos(heading), 400.0 + 10 * math.sin(heading)
+        return GAMMA * (5.0 - 2.0 * (g.length - y) / g.length + x / g.width)
+
+    lattice = np.sort([kernels.lattice_u(i, 12) for i in range(12)])
+    best = lattice[np.argmax([lookahead(u) for u in lattice])]
+    ref = minimize_scalar(lambda u: -lookahead(u), method="bounded",
+                          bounds=(max(best - 2 / 12, -1.0), min(best + 2 / 12, 1.0)))  # fmt: skip
+    u, q, ok = h.best_move(pose)
+    assert ok and u == pytest.approx(ref.x, abs=1e-6) and q == pytest.approx(-ref.fun, rel=1e-9)
+    assert q >= max(lookahead(v) for v in lattice) - 1e-12  # Brent kept: at least the lattice best
+    # the heading it picks is the gradient's, atan2(1/400, 1/300) from +x
+    assert (0.3 + math.pi * u) == pytest.approx(math.atan2(1 / 400, 1 / 300), abs=1e-4)
+    # One step short of the reward area facing up, every forward-enough move is worth G.
+    assert h.best_move((150.0, 745.0, UP))[1] == 10.0
+
+
+def test_one_real_afterstate_learning_step_by_hand():
+    env = CorridorEnv(actions="continuous")
+    h = Hedger(HedgerConfig(values="afterstate"), 12, "continuous", env.task)
+    # An empty set: every lookahead falls back to 0 except moves into the reward area (G), so
+    # the target is G = 10; q_t falls back too: q_new = 0 + α(10 − 0), stored at (d, w, 0, 0).
+    h.learn(None, 0.0, 0.0, None, False, pose=(150.0, 745.0, UP))
+    assert h.n == 1 and h.values[0] == pytest.approx(0.2 * 10.0)
+    assert np.allclose(h.points[0], [(800 - 745.0) / 800, 150.0 / 300, 0, 0])

@@ -15,7 +15,14 @@ from corridor_rl.learn.config import HedgerConfig, TeacherConfig
 from corridor_rl.learn.hedger import Hedger
 from corridor_rl.learn.registry import check_combination, make_agent
 from corridor_rl.learn.teachers import Supplied
-from corridor_rl.learn.values import VALUE_MODELS, AfterstateV, DirectionQ, RealQ, TurnQ
+from corridor_rl.learn.values import (
+    VALUE_MODELS,
+    AfterstateV,
+    DirectionQ,
+    RealAfterstateV,
+    RealQ,
+    TurnQ,
+)
 from corridor_rl.sim.config import EnvConfig
 from corridor_rl.sim.env import CorridorEnv
 
@@ -89,6 +96,7 @@ OBS = (0.5, 0.5, 0.5)
 POSE = (150.0, 400.0, 1.0)
 REFUSALS = [
     (TurnQ, "best_action", (OBS,), "env.actions=continuous"),
+    (TurnQ, "best_move", (POSE,), "afterstates with real actions"),
     (RealQ, "action_values", (POSE,), "best_action"),
     (AfterstateV, "query_input", (OBS, 0), "no input per action"),
     (AfterstateV, "batch", (OBS,), "q_values"),
@@ -100,6 +108,11 @@ REFUSALS = [
     (AfterstateV, "learn", (OBS, 0, 0.0, OBS, False), "pose="),
     (DirectionQ, "batch", (OBS,), "q_values"),
     (DirectionQ, "best_action", (OBS,), "env.actions=continuous"),
+    (RealAfterstateV, "action_values", (POSE,), "best_move(pose)"),
+    (RealAfterstateV, "q_values", (OBS,), "best_move(pose)"),
+    (RealAfterstateV, "update", (OBS, 0.0, 0.0, OBS, False), "learn("),
+    (RealAfterstateV, "query_input", (OBS, 0.0), "no input per action"),
+    (RealAfterstateV, "learn", (OBS, 0.0, 0.0, OBS, False), "pose="),
 ]
 
 
@@ -154,7 +167,7 @@ def test_every_declared_combination_passes_and_the_others_name_their_key():
         for teacher in model.teachers:
             check_combination(agent, EnvConfig(actions=model.actions), TeacherConfig(teacher, "x"))
     cases = [
-        (HedgerConfig(values="afterstate"), "continuous", "supplied", "agent.values"),
+        (HedgerConfig(values="afterstate"), "continuous", "scripted", "teacher.name"),
         (HedgerConfig(action_input="direction"), "continuous", "supplied", "agent.action_input"),
         (
             HedgerConfig(values="afterstate", action_input="direction"),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from corridor_rl.common.checks import is_int, is_number, require
 from corridor_rl.learn.neighbors import INDEX_KINDS
@@ -24,7 +25,9 @@ class HedgerConfig:
     name: str = "hedger"
     alpha: float = 0.2
     gamma: float = 0.99
-    bandwidth: float = 0.06
+    # h: one number, or one per input of the value model (afterstates: [h_d, h_w]; Q over
+    # (s, a): [h_d, h_w, h_θ, h_a]); the weights are exp(−Σ_k Δ_k²/h_k²) (docs/design.md §3.1)
+    bandwidth: Any = 0.06
     kappa: float = 0.01
     min_points: int = 5
     q_default: float = 0.0
@@ -69,10 +72,16 @@ class HedgerConfig:
             "must be in [0, 1)",
         )
         require(
-            is_number(self.bandwidth) and self.bandwidth > 0,
+            is_number(self.bandwidth)
+            and self.bandwidth > 0
+            or (
+                isinstance(self.bandwidth, list | tuple)
+                and len(self.bandwidth) >= 1
+                and all(is_number(h) and h > 0 for h in self.bandwidth)
+            ),
             "agent.bandwidth",
             self.bandwidth,
-            "must be > 0",
+            "must be > 0, or a list of numbers > 0 (one per input of the value model)",
         )
         require(
             is_number(self.kappa) and 0 < self.kappa < 1,
@@ -98,14 +107,38 @@ class HedgerConfig:
         )
 
     @property
+    def bandwidths(self) -> tuple[float, ...]:
+        """The bandwidth per input (one entry: the same for every input)."""
+        if isinstance(self.bandwidth, list | tuple):
+            return tuple(float(h) for h in self.bandwidth)
+        return (self.bandwidth,)
+
+    @property
+    def h(self) -> float:
+        """The bandwidth the distances are measured in: the smallest input's (with one
+        bandwidth, itself); the others enter as scales of their coordinates (`scales`)."""
+        return min(self.bandwidths)
+
+    @property
     def radius(self) -> float:
         """D = h·sqrt(ln(1/κ)): beyond it a neighbour's weight would fall below κ."""
-        return self.bandwidth * math.sqrt(math.log(1.0 / self.kappa))
+        return self.h * math.sqrt(math.log(1.0 / self.kappa))
 
     @property
     def h2(self) -> float:
         """h², the Gaussian's denominator in every weight."""
-        return self.bandwidth * self.bandwidth
+        return self.h * self.h
+
+    def scales(self, n_inputs: int) -> tuple[float, float, float, float]:
+        """(h/h_k)² for the four stored coordinates: Σ_k scale_k·Δ_k²/h² = Σ_k Δ_k²/h_k²; 1.0
+        for one bandwidth (bit for bit the unscaled distance) and for unused coordinates."""
+        hs = self.bandwidths
+        if len(hs) == 1:
+            return (1.0, 1.0, 1.0, 1.0)
+        if len(hs) != n_inputs:
+            raise ValueError(f"agent.bandwidth: {len(hs)} numbers for {n_inputs} inputs")
+        h = self.h
+        return tuple((h / hk) ** 2 for hk in hs) + (1.0,) * (N_INPUTS - n_inputs)
 
 
 @dataclass

@@ -26,7 +26,7 @@ from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Agent, Episode
 from corridor_rl.learn.config import N_INPUTS, HedgerConfig
 from corridor_rl.learn.neighbors import NeighborIndex
-from corridor_rl.learn.values import Prediction, ValueModel, model_for
+from corridor_rl.learn.values import Prediction, ValueModel, bandwidth_scales, model_for
 from corridor_rl.sim.config import ACTIONS
 
 __all__ = ["Hedger", "Prediction"]
@@ -54,10 +54,11 @@ class Hedger(Agent):
         self.config = config
         self.n_actions = n_actions
         kind = model_for(config.values, config.action_input, actions)
+        scales = bandwidth_scales(config, kind)
         self.value_model: ValueModel = kind(self, n_actions, task)
-        self.index = NeighborIndex(config.index, config.radius)  # owns D and D²
+        self.index = NeighborIndex(config.index, config.radius, scales)  # owns D and D²
         inputs = self.value_model.action_inputs
-        inv_spacing, reach = kernels.action_reach(inputs, self.index.radius2)
+        inv_spacing, reach = kernels.action_reach(inputs, self.index.radius2 / scales[3])
         self.params = kernels.Params(
             action_inputs=inputs,
             lattice_u=self.value_model.lattice_u,
@@ -65,6 +66,7 @@ class Hedger(Agent):
             reach=reach,
             radius2=self.index.radius2,
             h2=config.h2,
+            scales=scales,
             min_points=config.min_points,
             rcond=config.rcond,
             use_ivh=config.ivh,
@@ -191,6 +193,11 @@ class Hedger(Agent):
     def best_action(self, obs) -> kernels.Best:
         """Real actions: the maximiser at obs (docs/design.md §6.1)."""
         return self.value_model.best_action(obs)
+
+    def best_move(self, pose, task=None) -> tuple[float, float, bool]:
+        """Afterstates with real actions: the maximiser of r + γ·V̂(p'(s, u)) at `pose`, as
+        (u, its value, whether a lattice point was `ok`)."""
+        return self.value_model.best_move(pose, task)
 
     def greedy_value(self, obs) -> tuple[float, bool]:
         """Real actions: max over u of Q(obs, u), and whether it is an `ok` prediction."""

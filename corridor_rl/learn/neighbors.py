@@ -32,7 +32,7 @@ MAX_BUCKETS = 1 << 16
 class NeighborIndex:
     """Where the training points are, for radius-D queries. One insertion per new point."""
 
-    def __init__(self, kind: str, radius: float):
+    def __init__(self, kind: str, radius: float, scales=(1.0, 1.0, 1.0, 1.0)):
         if kind not in INDEX_KINDS:
             raise ValueError(f"agent.index={kind!r}: must be one of {', '.join(INDEX_KINDS)}")
         if not radius > 0:
@@ -40,8 +40,12 @@ class NeighborIndex:
         self.kind = kind
         self.radius = float(radius)
         self.radius2 = self.radius * self.radius
+        # Distances scale per coordinate (a bandwidth per input): the neighbours of a query lie
+        # within D/sqrt(scale) along each axis, so the cells are sized for the longest.
+        self.scales = tuple(float(s) for s in scales)
+        longest = self.radius / math.sqrt(min(self.scales[:3]))
         # Cells of side ≥ D/SUBDIV over [0, 1]; the last also holds coordinates equal to 1.
-        cells_per_dim = max(1, min(int(math.floor(SUBDIV / self.radius)), 1 << 20))
+        cells_per_dim = max(1, min(int(math.floor(SUBDIV / longest)), 1 << 20))
         n_buckets = int(min(MAX_BUCKETS, cells_per_dim**3))
         grid = kind == "grid"
         buckets = n_buckets if grid else 1
@@ -101,7 +105,8 @@ class NeighborIndex:
         counts = np.zeros(len(REASONS), dtype=np.int64)
         store = kernels.Store(points, np.zeros(len(points)), np.array([n]), np.zeros(2), counts)
         state = (float(x[0]), float(x[1]), float(x[2]))
+        r2, scales = self.radius2, self.scales
         if not self.use_grid:
-            return kernels.brute_candidates(store, state, float(x[3]), self.radius2).ids
-        cands = kernels.state_candidates(store, self.bundle, state, self.radius2)
-        return kernels.neighbour_ids(cands, float(x[3]), self.radius2)
+            return kernels.brute_candidates(store, state, float(x[3]), r2, scales).ids
+        cands = kernels.state_candidates(store, self.bundle, state, r2, scales)
+        return kernels.neighbour_ids(cands, float(x[3]), r2, scales)

@@ -24,7 +24,7 @@ from corridor_rl.learn.hedger import Hedger
 from corridor_rl.learn.peers import PEERS, DQNPeer, SACPeer, require_peers
 from corridor_rl.learn.tabular import TabularQ
 from corridor_rl.learn.teachers import TEACHERS
-from corridor_rl.learn.values import VALUE_MODELS, ValueModel, model_for
+from corridor_rl.learn.values import VALUE_MODELS, ValueModel, bandwidth_scales, model_for
 from corridor_rl.sim.config import EnvConfig
 from corridor_rl.sim.env import CorridorEnv
 
@@ -113,6 +113,7 @@ def check_combination(agent, env: EnvConfig, teacher) -> None:
     )
     if agent.name == "hedger":
         model = model_for(agent.values, agent.action_input, actions)
+        bandwidth_scales(agent, model)  # one bandwidth, or one per input of the model
         require(
             teacher.name in model.teachers,
             "teacher.name",

@@ -12,7 +12,8 @@ those declarations. docs/design.md §3.1 lists the kinds and how to add one.
 - `TurnQ`: Q over (s, a), a = (i+1)/n on the lattice of turns (the report's learner, §3);
 - `RealQ`: Q over (s, u), real actions maximised by the lattice then Brent's method (§6.1);
 - `AfterstateV`: V over the position after the move, actions chosen by lookahead (§6.4);
-- `DirectionQ`: Q over (d, w, θ′), the direction of motion after the turn (§6.5).
+- `DirectionQ`: Q over (d, w, θ′), the direction of motion after the turn (§6.5);
+- `RealAfterstateV`: V over afterstates with real actions, the maximiser on the lookahead (§6.6).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from corridor_rl.sim.actions import (
     random_u,
 )
 
-__all__ = ["VALUE_MODELS", "Prediction", "ValueModel", "model_for", "same_task"]
+__all__ = ["VALUE_MODELS", "Prediction", "ValueModel", "bandwidth_scales", "model_for", "same_task"]
 
 
 class Prediction(NamedTuple):
@@ -77,7 +78,7 @@ class ValueModel:
     actions: ClassVar[str] = "discrete"  # and env.actions
     teachers: ClassVar[tuple[str, ...]] = ("supplied", "scripted", "demos")  # phase one's
     ladder: ClassVar[bool] = False  # whether report/ladder.py climbs its runs
-    n_inputs: ClassVar[int]  # regression inputs (Algorithm 1's n)
+    inputs: ClassVar[tuple[str, ...]]  # its regression inputs (one bandwidth each, at most)
     marker: ClassVar[object]  # the compiled episodes' kind (kernels.KINDS)
     needs_task: ClassVar[bool] = False  # whether it needs the corridor when built
 
@@ -135,6 +136,9 @@ class ValueModel:
 
     def greedy_value(self, obs) -> tuple[float, bool]:
         self.refuse("greedy_value", "only real actions (env.actions=continuous) need a maximiser")
+
+    def best_move(self, pose, task=None) -> tuple[float, float, bool]:
+        self.refuse("best_move", "only afterstates with real actions maximise the lookahead")
 
     def state_value(self, pose, task=None) -> tuple[float, bool]:
         """max over the actions at `pose`, and whether every prediction fell back."""
@@ -199,7 +203,7 @@ class TurnQ(ValueModel):
     key = "turn"
     name = "Q over (s, a)"
     ladder = True
-    n_inputs = kernels.N_INPUTS
+    inputs = ("d", "w", "θ", "a")
     marker = kernels.TURN
 
     def query_input(self, obs, action) -> np.ndarray:
@@ -314,7 +318,7 @@ class AfterstateV(ValueModel):
     key = "afterstate"
     name = "V over afterstates"
     values = "afterstate"
-    n_inputs = 2
+    inputs = ("d", "w")
     marker = kernels.AFTERSTATE
     needs_task = True
 
@@ -359,7 +363,7 @@ class DirectionQ(ValueModel):
     key = "direction"
     name = "Q over the direction of motion"
     action_input = "direction"
-    n_inputs = 3
+    inputs = ("d", "w", "θ′")
     marker = kernels.DIRECTION
 
     def query_input(self, obs, action) -> np.ndarray:
@@ -390,7 +394,78 @@ class DirectionQ(ValueModel):
         return Prediction(float(q_t), *NO_NEIGHBOURS, REASONS[reason])
 
 
-VALUE_MODELS: tuple[type[ValueModel], ...] = (TurnQ, RealQ, AfterstateV, DirectionQ)
+class RealAfterstateV(AfterstateV):
+    """V over (d, w) of the position after the move, with real actions: the action maximises
+    r + γ·V̂(p'(s, u)) over u in [-1, 1] by the lattice, then Brent's bounded method (the
+    maximiser of docs/design.md §6.1 on the lookahead), and Algorithm 2's target is that
+    maximum (§6.6)."""
+
+    key = "afterstate_real"
+    name = "V over afterstates with real actions"
+    actions = "continuous"
+    teachers = ("supplied",)
+    marker = kernels.REAL_AFTERSTATE
+
+    def __init__(self, hedger, n_actions, task):
+        super().__init__(hedger, n_actions, task)
+        self.lattice_u = np.sort([kernels.lattice_u(i, n_actions) for i in range(n_actions)])
+        self.action_inputs = np.array([kernels.action_input(u) for u in self.lattice_u])
+
+    def q_values_with_reasons(self, obs):
+        self.refuse("q_values", "use best_move(pose)")
+
+    def action_values(self, pose, task=None):
+        self.refuse("action_values", "real actions are not a list: use best_move(pose)")
+
+    def best_move(self, pose, task=None) -> tuple[float, float, bool]:
+        """The maximiser at `pose`: (u, r + γ·V̂(p'(s, u)), whether a lattice point was `ok`)."""
+        with held():
+            u, q, reason, _, _ = kernels.maximise_v(self.h.model, _pose(pose), self._task(task))
+        return float(u), float(q), bool(reason == kernels.OK)
+
+    def state_value(self, pose, task=None) -> tuple[float, bool]:
+        _, q, ok = self.best_move(pose, task)
+        return q, not ok
+
+    def explore(self, obs, pose, geometry, epsilon, rng):
+        """As the compiled loop: a uniform u with probability ε, else greedy; then bumps."""
+        u = random_u(rng) if rng.random() < epsilon else self.greedy(obs, pose, geometry, rng)
+        return avoid_bump_u(u, pose, geometry, rng)
+
+    def greedy(self, obs, pose, geometry, rng):
+        with held():
+            return float(kernels.greedy_v_u(self.h.model, _pose(pose), self.task, rng)[0])
+
+    def learn(self, obs, action, reward, next_obs, terminal, pose=None) -> None:
+        if pose is None:
+            self.refuse("learn", "it learns at the pose the move started from (pose=...)")
+        self.h.reserve(1)
+        with held():
+            kernels.learn_v_u(self.h.model, _pose(pose), float(reward), self.task,
+                              kernels.NOTHING_MADE)  # fmt: skip
+
+
+VALUE_MODELS: tuple[type[ValueModel], ...] = (
+    TurnQ,
+    RealQ,
+    AfterstateV,
+    DirectionQ,
+    RealAfterstateV,
+)
+
+
+def bandwidth_scales(config, model: type[ValueModel]) -> tuple[float, float, float, float]:
+    """The distance scales of agent.bandwidth for `model` (`HedgerConfig.scales`): one number,
+    or one per input of the model; a `ConfigError` naming the inputs otherwise."""
+    n = len(model.inputs)
+    given = config.bandwidths
+    if len(given) not in (1, n):
+        raise ConfigError(
+            "agent.bandwidth",
+            list(given),
+            f"one number, or {n} for {model.name} (one per input: {', '.join(model.inputs)})",
+        )
+    return config.scales(n)
 
 
 def model_for(values: str, action_input: str, actions: str) -> type[ValueModel]:
