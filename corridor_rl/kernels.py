@@ -893,9 +893,17 @@ def predict_low(model, z, n_in, work):
     distance over z), with weight exp(−‖·‖²/h²). Steps 1 and 3 are its own (the sums point by
     point, the hull over every candidate); steps 2, 4 and 5 are `_lwr`'s (`_factor`, `_fit`)."""
     store, index, params = model
+    cands = state_candidates(store, index, z, params.radius2, params.scales)
+    return _predict_low_on(model, cands, z, n_in, work)
+
+
+@njit(cache=True, error_model="numpy")
+def _predict_low_on(model, cands, z, n_in, work):
+    """`predict_low` on the neighbours of z, found (`state_candidates`, or `_within` a
+    superset: the same points, order and distances)."""
+    store, _, params = model
     p = n_in + 1
     mats, rows = work
-    cands = state_candidates(store, index, z, params.radius2, params.scales)
     # Step 1: fewer than k neighbours.
     if cands.ids.shape[0] < params.min_points:
         return params.q_default, TOO_FEW, cands
@@ -980,6 +988,7 @@ def lookahead(model, pose, task, reasons):
     n = geometry.n_actions
     out = np.empty(n)
     work = _scratch_low(3)
+    sup = _superset(model, pose, task)
     for a in range(n):
         x, y, _, bumped = move(pose[0], pose[1], pose[2], a, geometry)
         if not bumped and y >= geometry.length - geometry.reward_depth:
@@ -987,9 +996,42 @@ def lookahead(model, pose, task, reasons):
             reasons[a] = OK
             continue
         d, w, _ = observe3(x, y, 0.0, geometry)
-        v, reasons[a], _ = predict_low(model, (d, w, 0.0), 2, work)
+        z = (d, w, 0.0)
+        v, reasons[a], _ = _predict_low_on(model, _within(sup, z, params), z, 2, work)
         out[a] = params.gamma * v
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _superset(model, pose, task):
+    """Every stored afterstate that can be a neighbour of a position one move from `pose`: the
+    neighbours within D + δ of where the robot stands, δ the longest move in (d, w) (scaled as
+    the distance is): gathered once for all of a choice's predictions."""
+    store, index, params = model
+    g = task.geometry
+    d, w, _ = observe3(pose[0], pose[1], 0.0, g)
+    sc = params.scales
+    step = g.speed * math.sqrt(sc[0] / (g.length * g.length) + sc[1] / (g.width * g.width))
+    reach = math.sqrt(params.radius2) + step * (1.0 + 1e-6) + 1e-12
+    return state_candidates(store, index, (d, w, 0.0), reach * reach, sc)
+
+
+@njit(cache=True, error_model="numpy")
+def _within(sup, z, params):
+    """The points of `sup` (in index order) closer than D to z: exactly the candidates that
+    `state_candidates` finds at z (the same test on the same numbers), without a search."""
+    m = sup.ids.shape[0]
+    keep = np.empty(m, dtype=np.int64)
+    part = np.empty(m)
+    k = 0
+    for j in range(m):
+        p = _partial_d2(sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales)
+        if p < params.radius2:
+            keep[k] = j
+            part[k] = p
+            k += 1
+    keep = keep[:k]
+    return Candidates(sup.ids[keep], sup.x[keep], sup.q[keep], part[:k])
 
 
 @njit(cache=True, error_model="numpy")
@@ -1073,22 +1115,26 @@ def learn_direction(model, transition, n_actions):
 
 
 class Lookahead(NamedTuple):
-    """What the maximiser evaluates for afterstates with real actions: r + γ·V̂(p'(pose, u))."""
+    """What the maximiser evaluates for afterstates with real actions: r + γ·V̂(p'(pose, u)),
+    with the stored afterstates that can be neighbours (`_superset`)."""
 
     pose: tuple[float, float, float]
     task: Task
+    cands: Candidates
 
 
 @njit(cache=True, error_model="numpy")
-def lookahead_u(model, pose, task, u, work):
+def lookahead_u(model, sup, pose, task, u, work):
     """r(s, u) + γ·V̂(p'(s, u)) and its reason: G for a move into the reward area, else γ times
-    V̂ at the position after the move (blocked: where the robot stands)."""
+    V̂ at the position after the move (blocked: where the robot stands); `sup` is
+    `_superset(model, pose, task)`."""
     geometry = task.geometry
     x, y, _, bumped = move_u(pose[0], pose[1], pose[2], u, geometry)
     if not bumped and y >= geometry.length - geometry.reward_depth:
         return task.goal_reward, OK
     d, w, _ = observe3(x, y, 0.0, geometry)
-    v, reason, _ = predict_low(model, (d, w, 0.0), 2, work)
+    z = (d, w, 0.0)
+    v, reason, _ = _predict_low_on(model, _within(sup, z, model.params), z, 2, work)
     return model.params.gamma * v, reason
 
 
@@ -1099,7 +1145,9 @@ def _value_at(model, target, u, work):
 @overload(_value_at, jit_options=JIT)
 def _value_at_of(model, target, u, work):
     if isinstance(target, types.BaseNamedTuple) and target.instance_class is Lookahead:
-        return lambda model, target, u, work: lookahead_u(model, target.pose, target.task, u, work)
+        return lambda model, target, u, work: lookahead_u(
+            model, target.cands, target.pose, target.task, u, work
+        )
     return lambda model, target, u, work: predict_in(model, target, action_input(u), work)
 
 
@@ -1113,18 +1161,19 @@ def maximise_v(model, pose, task):
     params = model.params
     lattice, n = params.lattice_u, params.lattice_u.shape[0]
     work = _scratch_low(3)
+    sup = _superset(model, pose, task)
     lq = np.empty(n)
     lr = np.empty(n, dtype=np.int64)
     best = -1
     for k in range(n):
-        lq[k], lr[k] = lookahead_u(model, pose, task, lattice[k], work)
+        lq[k], lr[k] = lookahead_u(model, sup, pose, task, lattice[k], work)
         if lr[k] == OK and (best < 0 or lq[k] > lq[best]):
             best = k
     if best < 0:
         return lattice[0], lq.max(), lr[0], lq, lr
     u0, q0 = lattice[best], lq[best]
     lo, hi = max(u0 - 2.0 / n, -1.0), min(u0 + 2.0 / n, 1.0)
-    bu, bq, br, _ = _brent_max(model, Lookahead(pose, task), lo, hi, work)
+    bu, bq, br, _ = _brent_max(model, Lookahead(pose, task, sup), lo, hi, work)
     if br == OK and bq >= q0:
         return bu, bq, OK, lq, lr
     return u0, q0, OK, lq, lr
@@ -1579,7 +1628,12 @@ def gather_candidates(store, index, state, radius2, scales):
     r1 = math.sqrt(radius2 / scales[1]) * (1.0 + 1e-9) + 1e-12
     r2 = math.sqrt(radius2 / scales[2]) * (1.0 + 1e-9) + 1e-12
     hashed = cpd * cpd * cpd > n_buckets
-    buckets = np.empty((2 * SUBDIV + 2) ** 3, dtype=np.int64)
+    spans = (
+        (_cell(s0 + r0, cell_side, cpd) - _cell(s0 - r0, cell_side, cpd) + 1)
+        * (_cell(s1 + r1, cell_side, cpd) - _cell(s1 - r1, cell_side, cpd) + 1)
+        * (_cell(s2 + r2, cell_side, cpd) - _cell(s2 - r2, cell_side, cpd) + 1)
+    )
+    buckets = np.empty(spans, dtype=np.int64)  # the cells looked at (a wider radius: more)
     nb = 0
     for k0 in range(_cell(s0 - r0, cell_side, cpd), _cell(s0 + r0, cell_side, cpd) + 1):
         g0 = _gap(s0, k0, cell_side)
