@@ -443,8 +443,9 @@ def numbers(
     real = [g for g in by["continuous_study"] if g.config.env.actions == "continuous"]
 
     def task(g):
-        return
-        tb.task_name(g) if g.config.env.obstacles else f"teacher {g.config.teacher.name}"
+        if g.config.env.obstacles:
+            return tb.task_name(g)
+        return f"teacher {g.config.teacher.name}"
 
     labels = [
         "best: afterstates (`+experiment=best`)",
