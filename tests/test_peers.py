@@ -176,7 +176,7 @@ def test_train_and_plot_the_peers_with_a_learner(tmp_path: Path):
     DQN.load(root / "dqn" / "dqn.zip", device="cpu")  # SB3 reads back what it saved
     run_cli("plot", str(root), "--out", str(tmp_path / "plots"))
     summary = (tmp_path / "plots" / "summary.csv").read_text()
-    assert all(name in summary for name in ("dqn", "sac", "td3", "hedger"))
+    assert all(name in summary for name in ("dqn", "sac", "td3", "hedger")), summary
 
 
 @peers

@@ -458,8 +458,10 @@ def fewest_keys(configs: list[dict]) -> list[str]:
     values = {k: [repr(c.get(k, MISSING)) for c in configs] for k in differing}
     pairs = {(i, j) for i in range(len(configs)) for j in range(i + 1, len(configs))}
     chosen = []
+    # a tie goes to a key that names what a group is (agent.name, teacher.name), then config order
+    candidates = sorted(differing, key=lambda k: not k.endswith(".name"))
     while pairs:
-        key = max(differing, key=lambda k: sum(values[k][i] != values[k][j] for i, j in pairs))
+        key = max(candidates, key=lambda k: sum(values[k][i] != values[k][j] for i, j in pairs))
         chosen.append(key)
         pairs = {(i, j) for i, j in pairs if values[key][i] == values[key][j]}
     return [k for k in differing if k in chosen]
