@@ -266,7 +266,10 @@ def summarize_ladder(groups, frames: dict) -> pd.DataFrame:
                     "mean_high": float(high),
                     "value_ratio": float(part["value_ratio"].median()),
                     "agreement": float(part["agreement"].median()),
-                    "turn_error": float(part["turn_error"].median()),
+                    # a ladder.csv made before the column: unknown, shown as "–"
+                    "turn_error": float(part["turn_error"].median())
+                    if "turn_error" in part
+                    else float("nan"),
                     "converged": int(part["converged"].sum()),
                 }
             )
@@ -283,10 +286,11 @@ def markdown_ladder(summary: pd.DataFrame) -> str:
     ]
     for row in summary.to_dict("records"):
         converged = f"{row['converged']} of {row['seeds']}" if row["rung"] == 2 else ""
+        turn = "–" if np.isnan(row["turn_error"]) else f"{row['turn_error']:.1f}"
         lines.append(
             f"| {row['group']} | {row['rung']}: {row['name']} | {row['seeds']} "
             f"| {row['median_ratio']:.2f} | {row['mean_ratio']:.2f} [{row['mean_low']:.2f}, "
             f"{row['mean_high']:.2f}] | {row['value_ratio']:.3g} | {row['agreement']:.0%} "
-            f"| {row['turn_error']:.1f} | {converged} |"
+            f"| {turn} | {converged} |"
         )
     return "\n".join(lines)
