@@ -1035,6 +1035,21 @@ def _within(sup, z, params):
 
 
 @njit(cache=True, error_model="numpy")
+def _learn_v_at(model, pose, target, reasons, geometry):
+    """Steps 4 and 5 of an afterstate update, for either action space: count the target's
+    lookahead reasons, then move V̂ at the afterstate (d, w) of `pose` toward `target`."""
+    store, _, params = model
+    for r in reasons:
+        store.reason_counts[r] += 1
+    d, w, _ = observe3(pose[0], pose[1], 0.0, geometry)
+    q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
+    store.reason_counts[reason] += 1
+    ids, wts = _low_neighbours(cands, reason, params.h2)
+    _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
+    return q_t, reason
+
+
+@njit(cache=True, error_model="numpy")
 def learn_v(model, pose, reward, task, made):
     """Algorithm 2 over afterstates at the pose a transition started from: step 1 as HEDGER's;
     the target is max_a of the lookahead (step 2); q_t = V̂(s) with its neighbours (step 3);
@@ -1050,14 +1065,7 @@ def learn_v(model, pose, reward, task, made):
         reasons[:] = made[1]
     else:
         target = lookahead(model, pose, task, reasons).max()
-    for r in reasons:
-        store.reason_counts[r] += 1
-    d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
-    q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
-    store.reason_counts[reason] += 1
-    ids, wts = _low_neighbours(cands, reason, params.h2)
-    _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
-    return q_t, reason
+    return _learn_v_at(model, pose, target, reasons, task.geometry)
 
 
 # == Directions of motion (docs/design.md §6.5) ===================================================
@@ -1205,14 +1213,7 @@ def learn_v_u(model, pose, reward, task, made):
         reasons = made[1]
     else:
         _, target, _, _, reasons = maximise_v(model, pose, task)
-    for r in reasons:
-        store.reason_counts[r] += 1
-    d, w, _ = observe3(pose[0], pose[1], 0.0, task.geometry)
-    q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
-    store.reason_counts[reason] += 1
-    ids, wts = _low_neighbours(cands, reason, params.h2)
-    _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
-    return q_t, reason
+    return _learn_v_at(model, pose, target, reasons, task.geometry)
 
 
 # == The episode loops ==========================================================================
