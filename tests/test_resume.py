@@ -175,3 +175,14 @@ def test_a_run_from_before_an_option_existed_is_the_same_run_at_its_default():
     assert not same_config(
         {**old, "gone": 1}, {"agent": {"name": "hedger", "alpha": 0.2}, "seed": 0}
     )
+
+
+def test_a_completed_run_of_an_agent_that_needs_other_actions_is_the_same_run():
+    """SAC needs env.actions=continuous; the defaults a run is compared against must not be
+    refused for it (a whole default TrainConfig with SAC's agent is)."""
+    from corridor_rl.run.app import same_config
+
+    sac = {"env": {"actions": "continuous"}, "agent": {"name": "sac", "tau": 0.005}, "seed": 3}
+    assert same_config(sac, sac)
+    assert same_config(sac, {**sac, "agent": {**sac["agent"], "batch_size": 256}})
+    assert not same_config(sac, {**sac, "agent": {**sac["agent"], "batch_size": 64}})

@@ -8,6 +8,7 @@ the code since counting as the same at its default (`same_config`).
 
 from __future__ import annotations
 
+from dataclasses import MISSING, fields, is_dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -34,8 +35,25 @@ def same_config(old: dict, new: dict) -> bool:
     (an option added since) counts as the same when this run leaves it at its default: every
     new option defaults to the behaviour that came before it, bit for bit."""
     kind = agent_schema((new.get("agent") or {}).get("name", "hedger"))
-    defaults = OmegaConf.to_container(OmegaConf.structured(TrainConfig(agent=kind())))
-    return _same(old, new, defaults)
+    return _same(old, new, section_defaults(agent=kind()))
+
+
+def section_defaults(**given) -> dict:
+    """Every section of `TrainConfig` at its default, each built alone: a whole TrainConfig
+    would check that its sections go together, and SAC's agent does not with the default
+    (discrete) actions."""
+    plain = {}
+    for spec in fields(TrainConfig):
+        if spec.name in given:
+            value = given[spec.name]
+        elif spec.default_factory is not MISSING:
+            value = spec.default_factory()
+        else:
+            value = spec.default
+        plain[spec.name] = (
+            OmegaConf.to_container(OmegaConf.structured(value)) if is_dataclass(value) else value
+        )
+    return plain
 
 
 def _same(old, new, defaults) -> bool:
