@@ -623,6 +623,9 @@ MAX_REDRAWS = 64  # bump avoidance: uniform redraws of u before the fine-lattice
 FALLBACK_POINTS = 720  # that fallback's lattice: every half degree of turn
 BRENT_XATOL = 1e-5  # scipy's default absolute tolerance in u
 BRENT_MAXITER = 500  # scipy's default
+# The lookahead's tolerance (afterstates with real actions): a thousandth of u's range moves the
+# heading by 0.18° (u·π is the turn), and the lookahead costs a prediction per evaluation (docs/design.md §6.6)
+LOOKAHEAD_XATOL = 1e-3
 _SQRT_EPS = math.sqrt(2.2e-16)  # scipy's constants, written as scipy writes them
 _GOLDEN = 0.5 * (3.0 - math.sqrt(5.0))
 
@@ -743,16 +746,17 @@ def maximise(model, state):
         return Best(lattice[0], lq.max(), lr[0], scope, lq, lr, math.nan, math.nan, -1, 0)
     u0, q0 = lattice[best], lq[best]
     lo, hi = max(u0 - 2.0 / n, -1.0), min(u0 + 2.0 / n, 1.0)
-    bu, bq, br, nfev = _brent_max(model, scope, lo, hi, work)
+    bu, bq, br, nfev = _brent_max(model, scope, lo, hi, work, BRENT_XATOL)
     if br == OK and bq >= q0:
         return Best(bu, bq, OK, scope, lq, lr, bu, bq, br, nfev)
     return Best(u0, q0, OK, scope, lq, lr, bu, bq, br, nfev)
 
 
 @njit(cache=True, error_model="numpy")
-def _brent_max(model, scope, lo, hi, work):
+def _brent_max(model, scope, lo, hi, work, xatol):
     """Maximise Q(state, u) over (lo, hi) by minimising −Q with scipy's bounded Brent method
-    (xatol BRENT_XATOL, maxiter BRENT_MAXITER); refusals count as q_default, as predicted.
+    (absolute tolerance `xatol` in u, maxiter BRENT_MAXITER); refusals count as q_default, as
+    predicted.
     `scope` is what is maximised (`_value_at`): a state's Scope (Q), or a `Lookahead`
     (afterstates with real actions). Returns (u, q, reason, evaluations) of the best point."""
     a, b = lo, hi
@@ -765,7 +769,7 @@ def _brent_max(model, scope, lo, hi, work):
     num = 1
     ffulc = fnfc = fx
     xm = 0.5 * (a + b)
-    tol1 = _SQRT_EPS * abs(xf) + BRENT_XATOL / 3.0
+    tol1 = _SQRT_EPS * abs(xf) + xatol / 3.0
     tol2 = 2.0 * tol1
     while abs(xf - xm) > (tol2 - 0.5 * (b - a)):
         golden = True
@@ -815,7 +819,7 @@ def _brent_max(model, scope, lo, hi, work):
             elif (fu <= ffulc) or (fulc == xf) or (fulc == nfc):
                 fulc, ffulc = x, fu
         xm = 0.5 * (a + b)
-        tol1 = _SQRT_EPS * abs(xf) + BRENT_XATOL / 3.0
+        tol1 = _SQRT_EPS * abs(xf) + xatol / 3.0
         tol2 = 2.0 * tol1
         if num >= BRENT_MAXITER:
             break
@@ -1181,7 +1185,7 @@ def maximise_v(model, pose, task):
         return lattice[0], lq.max(), lr[0], lq, lr
     u0, q0 = lattice[best], lq[best]
     lo, hi = max(u0 - 2.0 / n, -1.0), min(u0 + 2.0 / n, 1.0)
-    bu, bq, br, _ = _brent_max(model, Lookahead(pose, task, sup), lo, hi, work)
+    bu, bq, br, _ = _brent_max(model, Lookahead(pose, task, sup), lo, hi, work, LOOKAHEAD_XATOL)
     if br == OK and bq >= q0:
         return bu, bq, OK, lq, lr
     return u0, q0, OK, lq, lr

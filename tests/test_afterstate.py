@@ -250,12 +250,14 @@ def test_real_actions_maximise_the_lookahead_by_the_lattice_then_brent():
     lattice = np.sort([kernels.lattice_u(i, 12) for i in range(12)])
     best = lattice[np.argmax([lookahead(u) for u in lattice])]
     ref = minimize_scalar(lambda u: -lookahead(u), method="bounded",
-                          bounds=(max(best - 2 / 12, -1.0), min(best + 2 / 12, 1.0)))  # fmt: skip
+                          bounds=(max(best - 2 / 12, -1.0), min(best + 2 / 12, 1.0)),
+                          options={"xatol": kernels.LOOKAHEAD_XATOL})  # fmt: skip
     u, q, ok = h.best_move(pose)
     assert ok and u == pytest.approx(ref.x, abs=1e-6) and q == pytest.approx(-ref.fun, rel=1e-9)
     assert q >= max(lookahead(v) for v in lattice) - 1e-12  # Brent kept: at least the lattice best
-    # the heading it picks is the gradient's, atan2(1/400, 1/300) from +x
-    assert (0.3 + math.pi * u) == pytest.approx(math.atan2(1 / 400, 1 / 300), abs=1e-4)
+    # the heading it picks is the gradient's, atan2(1/400, 1/300) from +x, within the tolerance
+    gradient = math.atan2(1 / 400, 1 / 300)
+    assert (0.3 + math.pi * u) == pytest.approx(gradient, abs=math.pi * kernels.LOOKAHEAD_XATOL)
     # One step short of the reward area facing up, every forward-enough move is worth G.
     assert h.best_move((150.0, 745.0, UP))[1] == 10.0
 
