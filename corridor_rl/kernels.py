@@ -623,8 +623,8 @@ MAX_REDRAWS = 64  # bump avoidance: uniform redraws of u before the fine-lattice
 FALLBACK_POINTS = 720  # that fallback's lattice: every half degree of turn
 BRENT_XATOL = 1e-5  # scipy's default absolute tolerance in u
 BRENT_MAXITER = 500  # scipy's default
-# The lookahead's tolerance (afterstates with real actions): a thousandth of u's range moves the
-# heading by 0.18° (u·π is the turn), and the lookahead costs a prediction per evaluation (docs/design.md §6.6)
+# The lookahead's tolerance (afterstates with real actions, docs/design.md §6.6): 1e-3 in u is a
+# heading within 0.18° (u·π is the turn), and each evaluation costs a lookahead prediction
 LOOKAHEAD_XATOL = 1e-3
 _SQRT_EPS = math.sqrt(2.2e-16)  # scipy's constants, written as scipy writes them
 _GOLDEN = 0.5 * (3.0 - math.sqrt(5.0))
