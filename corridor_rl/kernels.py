@@ -2027,3 +2027,13 @@ def backups_v(model, poses, task):
     for i in range(poses.shape[0]):
         out[i] = lookahead(model, (poses[i, 0], poses[i, 1], poses[i, 2]), task, reasons).max()
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def backups_v_u(model, poses, task):
+    """Afterstates with real actions: max over u of r(s_i, u) + γ·V̂(p'(s_i, u)) at each pose by
+    the policy's maximiser (`maximise_v`), Algorithm 2's target."""
+    out = np.empty(poses.shape[0])
+    for i in range(poses.shape[0]):
+        out[i] = maximise_v(model, (poses[i, 0], poses[i, 1], poses[i, 2]), task)[1]
+    return out

@@ -241,6 +241,22 @@ def test_the_compiled_backups_are_each_kinds_greedy_value():
         assert np.array_equal(got, by_hand)
 
 
+def test_the_real_afterstate_backup_is_the_maximiser_at_each_position():
+    """Rung 2 with real actions over afterstates: each pose's target is best_move's value,
+    compared with the Python interface one pose at a time (heading 0, as the kind takes it)."""
+    env = CorridorEnv(actions="continuous")
+    h = Hedger(HedgerConfig(values="afterstate", bandwidth=0.2), 12, "continuous", env.task)
+    rng = np.random.default_rng(5)
+    for d, w in rng.uniform(0.1, 0.9, (300, 2)):
+        h.add([d, w, 0.0, 0.0], float(rng.uniform(0, 5)))
+    h.r_max = G
+    data = kinds.REAL_AFTERSTATES.transitions(h, ideal(actions="continuous"), None)
+    g = env.geometry
+    assert np.allclose(data[:, 0], g.width * h.points[:, 1]) and np.all(data[:, 2] == 0.0)
+    by_hand = [h.best_move(tuple(p), env.task)[1] for p in data[:25]]
+    assert np.array_equal(kinds.REAL_AFTERSTATES.backups(h, data[:25], GAMMA, env.task), by_hand)
+
+
 # -- agreement with Rung 0 for real actions --------------------------------------------------------
 @pytest.mark.parametrize("offset, agrees", [(0.05, 1.0), (0.1, 0.0)])
 def test_real_actions_agree_within_half_a_lattice_step(offset, agrees):
@@ -260,6 +276,7 @@ def test_real_actions_agree_within_half_a_lattice_step(offset, agrees):
 # -- `corridor-rl ladder` end to end, every kind, with and without obstacles -----------------------
 KINDS = {
     "afterstate": ["agent.values=afterstate"],
+    "afterstate_real": ["agent.values=afterstate", "env.actions=continuous"],
     "continuous": ["env.actions=continuous", "agent.alpha=1.0"],
     "direction": ["agent.action_input=direction", "agent.bandwidth=0.03"],
     "discrete": [],
@@ -280,7 +297,7 @@ def kinds_sweep(tmp_path_factory):
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_every_kind_climbs_every_rung(kinds_sweep, kind):
     proc = run_cli("ladder", str(kinds_sweep / kind), "--episodes", "2", "--jobs", "1")
-    fitted = "fitted V iteration" if kind == "afterstate" else "fitted Q iteration"
+    fitted = "fitted V iteration" if kind.startswith("afterstate") else "fitted Q iteration"
     for run in range(3):  # default, pillar, slalom
         frame = pd.read_csv(kinds_sweep / kind / str(run) / ld.LADDER_FILE)
         assert list(frame.columns) == list(ld.LADDER_COLUMNS)

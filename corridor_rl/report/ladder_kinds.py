@@ -148,10 +148,43 @@ class Afterstates(Kind):
             return kernels.backups_v(agent.model, data, task)
 
 
-ACTIONS, DIRECTIONS, REAL_ACTIONS, AFTERSTATES = Kind(), Directions(), RealActions(), Afterstates()
+class RealAfterstates(Afterstates):
+    """V over (d, w) with real actions, chosen by the maximiser of r + γ·V̂(p'(s, u)) over u
+    (§6.6). Rung 0 is the real-action planner (the lookahead on V*_ideal is Q*_ideal over u);
+    Rung 2 backs every stored V up by that maximiser from the point's position. A point's
+    heading is not stored, and none is needed: the turns u ∈ [−1, 1] reach every heading from
+    any pose, so heading 0 is taken (it only places the maximiser's lattice)."""
+
+    name = "V over (d, w), lookahead over real u"
+
+    def greedy(self, agent, task):
+        def choose(obs, pose, rng):  # the maximiser's u; none `ok`: a uniform u, as greedy_v_u
+            u, _, ok = agent.best_move(pose, task)
+            return u if ok else random_u(rng)
+
+        return Greedy(choose)
+
+    def transitions(self, agent, ideal, run_dir):
+        g, points = ideal.geometry, np.asarray(agent.points)
+        x, y = g.width * points[:, 1], g.length * (1.0 - points[:, 0])
+        return np.column_stack((x, y, np.zeros(len(points))))
+
+    def backups(self, agent, data, gamma, task):
+        with held():
+            return kernels.backups_v_u(agent.model, data, task)
 
 
-KINDS = {"turn": ACTIONS, "direction": DIRECTIONS, "real": REAL_ACTIONS, "afterstate": AFTERSTATES}
+ACTIONS, DIRECTIONS, REAL_ACTIONS = Kind(), Directions(), RealActions()
+AFTERSTATES, REAL_AFTERSTATES = Afterstates(), RealAfterstates()
+
+
+KINDS = {
+    "turn": ACTIONS,
+    "direction": DIRECTIONS,
+    "real": REAL_ACTIONS,
+    "afterstate": AFTERSTATES,
+    "afterstate_real": REAL_AFTERSTATES,
+}
 
 
 def kind_of(agent) -> Kind:
