@@ -190,10 +190,7 @@ def common(places: Places) -> dict:
         "tune": STUDY["tune"],
         "fqi_seeds": STUDY["ladder_fqi_seeds"],
         "ladder": {"tol": ld.FQI_TOL, "sweeps": ld.FQI_SWEEPS, "episodes": ld.EPISODES},
-        "best_search": {
-            **STUDY["best_search"],
-            "present": (places.docs / STUDY["best_search"]["table"]).is_file(),
-        },
+        "searches": [search_files(n, cmd, places) for n, cmd in STUDY["searches"].items()],
         "lab_command": lab["command"],
         "lab_commit": lab["commit"],
         "start": PEERS_START,
@@ -201,20 +198,44 @@ def common(places: Places) -> dict:
     }
 
 
+SEARCH_FILES = ("trials.csv", "runs.csv", "best.yaml", "optimization_history.png")
+
+
+def kept_search(name: str, places: Places) -> Path:
+    """Where a search's files are kept beside the study: those of outputs/tune/NAME (what
+    `corridor-rl tune` wrote) when they are there, or as the last study kept them."""
+    found = ROOT / "outputs" / "tune" / name
+    kept = places.figures / ("tuning" if name == "default" else f"tuning_{name}")
+    if (found / "trials.csv").is_file():
+        kept.mkdir(parents=True, exist_ok=True)
+        for file in SEARCH_FILES:
+            if (found / file).is_file():
+                shutil.copy(found / file, kept / file)
+    return kept
+
+
 def tuning_files(places: Places) -> tuple[pd.DataFrame | None, int | None]:
-    """The search's trials (outputs/tune/default, copied beside the study; or as the last study
-    kept them) and how many runs it made."""
-    found = ROOT / "outputs" / "tune" / "default" / "trials.csv"  # `corridor-rl tune`
-    kept = places.figures / "tuning" / "trials.csv"
-    if found.is_file():
-        kept.parent.mkdir(parents=True, exist_ok=True)
-        for name in ("trials.csv", "runs.csv", "best.yaml", "optimization_history.png"):
-            if found.with_name(name).is_file():
-                shutil.copy(found.with_name(name), kept.with_name(name))
-    if not kept.is_file():
+    """The default search's trials (behind conf/experiment/tuned.yaml) and how many runs it
+    made."""
+    kept = kept_search("default", places)
+    if not (kept / "trials.csv").is_file():
         return None, None
-    runs = kept.with_name("runs.csv")
-    return pd.read_csv(kept), (len(pd.read_csv(runs)) if runs.is_file() else None)
+    runs = kept / "runs.csv"
+    return pd.read_csv(kept / "trials.csv"), (len(pd.read_csv(runs)) if runs.is_file() else None)
+
+
+def search_files(name: str, command: str, places: Places) -> dict:
+    """A best preset's search for the words: its command, trials and where they are kept."""
+    kept = kept_search(name, places)
+    if not (kept / "trials.csv").is_file():
+        return {"command": command, "trials": None}
+    trials = pd.read_csv(kept / "trials.csv")
+    return {
+        "command": command,
+        "trials": len(trials),
+        "pruned": int((trials["state"] == "PRUNED").sum()),
+        "table": f"study/{kept.name}/trials.csv",
+    }
 
 
 def write_section(entry: dict, by: dict, places: Places, c: dict) -> str:

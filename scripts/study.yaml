@@ -19,15 +19,17 @@ sweeps:  # `make study`
   direction: the direction-input learner on unseen seeds
   best_obstacles: the best learner on the obstacle tasks
   best_scripted: the best learner taught by the scripted controller
+  best_continuous: the best learner with real actions on unseen seeds
+  best_scratch: the best learner without a teacher
 
 peers:  # `make study-peers`, run apart (hours): Stable-Baselines3's learners, docs/design.md §8
   peers_sac: Stable-Baselines3's SAC on real actions, taught
   peers_dqn: Stable-Baselines3's DQN, taught
   peers_sac_scratch: SAC with no teacher
   peers_dqn_scratch: DQN with no teacher
-peers_reference: [report, tuned, best, continuous_study]  # HEDGER's arms beside them
+peers_reference: [report, tuned, best, best_continuous]  # HEDGER's arms beside them
 
-ladders: [report, tuned]  # the sweeps whose every seed climbs the value ladder
+ladders: [report, tuned, best, best_continuous]  # the sweeps whose every seed climbs the ladder
 ladder_fqi_seeds: 5  # Rung 2 (fitted Q iteration, the slow rung) on the lowest seeds of each
 
 sections:  # in the page's order: the template's macro, its title, the sweeps it needs
@@ -36,15 +38,22 @@ sections:  # in the page's order: the template's macro, its title, the sweeps it
   - {macro: baselines, title: "3. Close to optimal, and better than its teacher?",
      needs: [report, tuned, controllers, tabular]}
   - {macro: tuned, title: 4. The tuned preset, needs: [tuned]}
-  - {macro: ladder, title: "5. Where the steps are lost: the value ladder", needs: [report, tuned]}
+  - {macro: ladder, title: "5. Where the steps are lost: the value ladder",
+     needs: [report, tuned, best, best_continuous]}
   - {macro: teachers, title: "6. Teachers: does a better teacher make a better learner?",
      needs: [teachers, controllers]}
   - {macro: obstacles, title: "7. Harder tasks: obstacles", needs: [obstacles]}
   - {macro: continuous, title: 8. Continuous actions, needs: [continuous_study]}
   - {macro: learner, title: 9. A learner near the optimum,
-     needs: [best, direction, tuned, controllers]}
+     needs: [best, direction, tuned, controllers, best_obstacles, best_scripted, best_continuous,
+             best_scratch]}
 
 names:  # readers' names
+  ladders:  # the ladders' arms, in their table's order
+    report: the report's settings
+    tuned: tuned
+    best: "best: afterstates"
+    best_continuous: "best continuous: afterstates, real u"
   teachers:
     supplied: supplied (random forward)
     scripted: scripted (heads for the target)
@@ -62,10 +71,7 @@ lab:  # the learning-rule lab (scripts/lab/): its sweeps, and its flags in words
     lower: {true: values ≥ observed return}
     double: {true: double estimator}
     tval: {true: steps-to-go values}
-best_search:  # the afterstate grid behind conf/experiment/best.yaml, on seeds 0-19
-  table: study/best_search/summary.csv  # beside docs/study.md
-  command: >-
-    corridor-rl train -m agent.values=afterstate agent.alpha=0.5,0.7,0.9
-    agent.bandwidth=0.04,0.05,0.06 'seed=range(0,10)' hydra.sweep.dir=outputs/best_search
-    (then the chosen α 0.9, h 0.04 on seeds 10-19), plotted with `corridor-rl plot
-    outputs/best_search --out docs/study/best_search`
+searches:  # the searches behind the best presets, on seeds 0-19 (outputs/tune/NAME, copied beside
+  # docs/study.md into study/tuning_NAME by the report)
+  best: corridor-rl tune tune=best
+  best_continuous: corridor-rl tune tune=best_continuous

@@ -327,6 +327,12 @@ def test_every_section_of_the_template_renders_from_groups_of_runs(study, tmp_pa
     by["best_scripted"] = [
         g("bs", dataclasses.replace(base, teacher=TeacherConfig("scripted")), 88)
     ]
+    by["best_continuous"] = [g("bc", dataclasses.replace(real, agent=real.agent), 80)]
+    alone = ScheduleConfig(0, 80)
+    by["best_scratch"] = [
+        g("b0", dataclasses.replace(base, schedule=alone), 150),
+        g("b0p", dataclasses.replace(base, schedule=alone, env=EnvConfig(obstacles=pillar)), 400),
+    ]
     places = study.Places(tmp_path / "runs", tmp_path / "docs")
     places.figures.mkdir(parents=True)
     # Every sweep complete: as many runs as the groups hold (the real sweeps have 20 seeds).
@@ -356,7 +362,7 @@ def test_every_section_of_the_template_renders_from_groups_of_runs(study, tmp_pa
         "| HEDGER 30/50 | 4 |",
         "| Stable-Baselines3 SAC (real u), no teacher | 4 |",
         "| HEDGER over afterstates (best) | 4 |",
-        "| HEDGER best continuous (real u) | 4 |",
+        "| HEDGER over afterstates, real u (best continuous) | 4 |",
     ):
         assert row in text, row
     assert "the teacher helps Stable-Baselines3 SAC (real u)" in text

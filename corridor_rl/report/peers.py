@@ -354,7 +354,7 @@ def section(
                     "scratch": len(scratch.runs),
                 }
             )
-    hedger_sweeps = dict(zip(hedger, ("report", "tuned", "best", "continuous_study"), strict=False))
+    hedger_sweeps = dict(zip(hedger, ("report", "tuned", "best", "best_continuous"), strict=False))
 
     def sweep_time(group: an.Group, sweep: str | None) -> str:
         if sweep_times.get(sweep):
@@ -393,18 +393,13 @@ def section(
 
 
 def hedger_arms(by: dict[str, list[an.Group]], sweeps: list[str]) -> dict[str, an.Group]:
-    """HEDGER's arms of the peers section by name, from the reference sweeps (their continuous
-    arm only, from continuous_study)."""
-    names = {"tuned": "HEDGER, tuned", "best": "HEDGER over afterstates (best)"}
-    arms = {}
-    for sweep in sweeps:
-        for g in by.get(sweep, []):
-            if sweep == "continuous_study":
-                if g.config.env.actions == "continuous":
-                    arms["HEDGER best continuous (real u)"] = g
-            else:
-                arms[names.get(sweep) or tb.arm_name(g)] = g
-    return arms
+    """HEDGER's arms of the peers section by name, from the reference sweeps."""
+    names = {
+        "tuned": "HEDGER, tuned",
+        "best": "HEDGER over afterstates (best)",
+        "best_continuous": "HEDGER over afterstates, real u (best continuous)",
+    }
+    return {names.get(sweep) or tb.arm_name(g): g for sweep in sweeps for g in by.get(sweep, [])}
 
 
 def hedger_teacher(phases: list[an.Group], report: an.Group) -> tb.Comparison | None:

@@ -354,23 +354,55 @@ def lab(path: Path, options: dict, direction_bandwidth: float) -> dict | None:
     }
 
 
-def learner(best, direction, tuned, tasks, continuous, supplied, names) -> dict:
-    arms = [best, direction, tuned, *tasks, *continuous]
+def learner(
+    best, direction, tuned, tasks, continuous, scratch, real_q, supplied, names, figure
+) -> dict:
+    """Section 9: the best learner and its variants on unseen seeds; `scratch` are the best
+    learner's runs without a teacher, each compared with the taught runs of its task."""
+    arms = [best, direction, tuned, *tasks, *continuous, *scratch]
     table, summary = tb.results_table(arms, names)
     row = summary.set_index("arm")
     steps = []
-    for name, group in zip(names[:3], arms[:3], strict=True):
+    reached = [(names[i], arms[i]) for i in range(3)]
+    if continuous:
+        reached.append((names[3 + len(tasks)], continuous[0]))
+    for name, group in reached:
         median, seeds = tb.env_steps_to(group, 1.2)
         steps.append(
             {"name": name.split(" (")[0], "steps": median, "seeds": seeds, "of": len(group.runs)}
         )
     supplied_ratio = facts(supplied)["median_ratio"]
     ratios = an.group_final_steps(best) / best.optimal_steps
+    taught = {tb.task_name(g): g for g in [best, *tasks] if g.config.teacher.name == "supplied"}
+    without = []
+    for group, name in zip(scratch, names[len(names) - len(scratch) :], strict=True):
+        task = tb.task_name(group)
+        with_teacher = taught.get(task)
+        without.append(
+            {
+                **row.loc[name].to_dict(),
+                "task": task,
+                "cutoff": group.config.env.max_steps,
+                "compare": None
+                if with_teacher is None
+                else tb.compare(with_teacher, group, "taught", "from scratch"),
+            }
+        )
+    if scratch:
+        pairs = [(g, taught.get(tb.task_name(g))) for g in scratch]
+        shown = [x for pair in pairs for x in pair if x is not None]
+        alone = {id(g) for g in scratch}
+        labels = [
+            f"{tb.task_name(g)}, {'no teacher' if id(g) in alone else 'taught'}" for g in shown
+        ]
+        tb.curves_figure(shown, labels, figure, "The best learner with and without the teacher")
     return {
         "table": table,
         "best": row.loc[names[0]].to_dict(),
         "direction": row.loc[names[1]].to_dict(),
-        "continuous": row.loc[names[-1]].to_dict() if continuous else None,
+        "continuous": row.loc[names[3 + len(tasks)]].to_dict() if continuous else None,
+        "scratch": without,
+        "real_q": facts(real_q[0]) if real_q else None,
         "steps": steps,
         "supplied": supplied_ratio,
         "better": int((ratios < supplied_ratio).sum()),
@@ -424,7 +456,7 @@ def numbers(
     if name == "tuned":
         return tuned(tuned_, *trials, (root / "conf" / "experiment" / "tuned.yaml").read_text())
     if name == "ladder":
-        return ladder({"the report's settings": report, "tuned": tuned_})
+        return ladder({label: first(n) for n, label in names["ladders"].items() if by.get(n)})
     if name == "teachers":
         return teachers(
             by["teachers"],
@@ -440,7 +472,8 @@ def numbers(
     if name != "learner":
         raise KeyError(f"no section {name!r}")
     tasks = by["best_obstacles"] + by["best_scripted"]
-    real = [g for g in by["continuous_study"] if g.config.env.actions == "continuous"]
+    real = by.get("best_continuous", [])
+    scratch = by.get("best_scratch", [])
 
     def task(g):
         if g.config.env.obstacles:
@@ -452,6 +485,18 @@ def numbers(
         "direction input (`+experiment=direction`)",
         "tuned (`+experiment=tuned`)",
         *[f"best, {task(g)}" for g in tasks],
-        *["best continuous (`+experiment=best_continuous`)" for _ in real],
+        *["best continuous: afterstates, real u (`+experiment=best_continuous`)" for _ in real],
+        *[f"best, {tb.task_name(g)}, no teacher (`best_scratch`)" for g in scratch],
     ]
-    return learner(first("best"), first("direction"), tuned_, tasks, real, supplied, labels)
+    return learner(
+        first("best"),
+        first("direction"),
+        tuned_,
+        tasks,
+        real,
+        scratch,
+        [g for g in by.get("continuous_study", []) if g.config.env.actions == "continuous"],
+        supplied,
+        labels,
+        figures / "best_scratch_curves.png",
+    )
