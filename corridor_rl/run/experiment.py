@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from corridor_rl.common.schema import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, final_steps
 from corridor_rl.learn.registry import make_agent
@@ -44,6 +43,16 @@ class Streams:
         )
 
 
+def round_bar(total: int, show: bool):
+    """tqdm's bar over the rounds on a terminal, else None: a run without a bar (a script, a
+    sweep's job, a pipe) never imports tqdm, a few hundredths of a second of its start-up."""
+    if not (show and sys.stderr.isatty()):
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="train", unit="round")
+
+
 def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
     """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then what the
     agent learned (`Agent.save`); returns the summary, which the caller writes last."""
@@ -59,10 +68,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     eval_rounds = {0, schedule.total} | set(
         range(cfg.eval.every, schedule.total + 1, cfg.eval.every)
     )
-    show = cfg.progress if progress is None else progress
-    bar = tqdm(
-        total=schedule.total, desc="train", unit="round", disable=not (show and sys.stderr.isatty())
-    )
+    bar = round_bar(schedule.total, cfg.progress if progress is None else progress)
     eval_rows = []  # (round, steps) of every evaluation episode, for the final steps
     with (
         CsvLog(out_dir / "eval.csv", EVAL_COLUMNS) as eval_log,
@@ -117,13 +123,15 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
                 )
             )
             env_steps, rounds = env_steps + ep.steps, round_
-            bar.set_postfix(phase=phase, steps=ep.steps, points=agent.n)
-            bar.update()
+            if bar is not None:
+                bar.set_postfix(phase=phase, steps=ep.steps, points=agent.n)
+                bar.update()
             if round_ in eval_rounds:
                 mean = evaluate(round_)
                 if schedule.stops_early and schedule.stop(round_, mean, env_steps, optimum):
                     break
-    bar.close()
+    if bar is not None:
+        bar.close()
 
     save_agent(agent, out_dir)
     summary = {
