@@ -214,6 +214,9 @@ PRESETS = {
     ("+experiment=best_continuous",): (30, 50, 2000, None),
     ("+experiment=direction",): (20, 60, 2000, None),
     ("+sweep=best",): (30, 50, 2000, {"+experiment": "best", "seed": "range(20,40)"}),
+    ("+sweep=best_continuous",): (
+        30, 50, 2000, {"+experiment": "best_continuous", "seed": "range(20,40)"},
+    ),
     ("+sweep=direction",): (30, 50, 2000, {"+experiment": "direction", "seed": "range(20,40)"}),
     ("+sweep=best_obstacles",): (
         30, 50, 2000, {"+experiment": "best", "env": "pillar,slalom", "seed": "range(20,40)"},
