@@ -106,7 +106,8 @@ def report(search, result: dict) -> None:
     if best is None:
         print("no trial has completed yet: no best.yaml", file=sys.stderr)
     else:
-        print(f"best: trial {best.number}, score {best.value:.4f}, {best.params}")
+        params = {k: search.space[k].shown(v) for k, v in best.params.items()}
+        print(f"best: trial {best.number}, score {best.value:.4f}, {params}")
     for why in result["skipped"]:
         print(f"corridor-rl: warning: plot skipped, {why}", file=sys.stderr)
     print(f"wrote {', '.join(str(p) for p in result['written'])}")

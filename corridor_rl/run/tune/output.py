@@ -1,15 +1,16 @@
 """What a search leaves in tune.out, rewritten from the whole study after every command:
-trials.csv (one row per trial), runs.csv (one row per seed run), best.yaml (the best complete
-trial as a preset in the form of conf/experiment/ files) and Optuna's matplotlib plots."""
+trials.csv, runs.csv, best.yaml (the best complete trial as a conf/experiment/ preset) and
+Optuna's matplotlib plots."""
 
 from __future__ import annotations
 
-import math
 import warnings
 from pathlib import Path
 
 import pandas as pd
 from omegaconf import OmegaConf
+from optuna.storages import RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
 
 from corridor_rl.common.checks import first_line, override_values
 from corridor_rl.run.tune.config import EXPERIMENT_GROUPS, Search
@@ -18,49 +19,30 @@ PLOTS = ("optimization_history", "intermediate_values", "param_importances", "sl
 
 
 def trials_table(search: Search, study) -> pd.DataFrame:
-    """One row per trial that has started, from Optuna's own table of the study."""
-    attrs = ("number", "value", "state", "intermediate_values", "params", "user_attrs")
-    df = study.trials_dataframe(attrs=(*attrs, "system_attrs"), multi_index=True)
-    if df.empty:
-        return df
-
-    def column(group: str, key="", default=math.nan) -> pd.Series:
-        return df[group, key] if (group, key) in df.columns else pd.Series(default, df.index)
-
-    runs, state = column("user_attrs", "runs", None), column("state")
-    timed_out = column("user_attrs", "timed_out", False).fillna(False).astype(bool)
-    table = pd.DataFrame(
-        {
-            "number": column("number"),
-            "state": state,
-            "score": column("value"),
-            "seeds": runs.map(lambda r: len({x["seed"] for x in r}) if isinstance(r, list) else 0),
-            "stopped_by": (state == "PRUNED").map({True: "pruner", False: ""}),
-            # RetryHeartbeatStaleTrialCallback.retried_trial_number: the first of a series
-            "retry_of": column("system_attrs", "failed_trial").astype("Int64"),
-            "wall_s": column("user_attrs", "wall_s"),
-        }
-    )
-    table.loc[timed_out, "stopped_by"] = "time limit"
-    rungs = {search.settings.reduction_factor**i: n for i, n in enumerate(search.settings.stages)}
-    for step, seeds in rungs.items():
-        table[f"score_{seeds}_seeds"] = column("intermediate_values", step)
-    params = [key for group, key in df.columns if group == "params"]
-    table[params] = df[[("params", key) for key in params]].to_numpy()
-    return table[state != "WAITING"].reset_index(drop=True)
-
-
-def runs_table(study) -> pd.DataFrame:
-    trials = study.get_trials(deepcopy=False)
-    return pd.DataFrame(
-        [{"trial": t.number, **r} for t in trials for r in t.user_attrs.get("runs", [])]
-    )
-
-
-def write_csv(table: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    table.to_csv(tmp, index=False)
-    tmp.replace(path)
+    """One row per trial that has started: its state and score, the score after each stage,
+    what stopped it, the first trial of its series of retries, and its settings."""
+    s, rows = search.settings, []
+    for t in study.get_trials(deepcopy=False):
+        if t.state == TrialState.WAITING:
+            continue
+        stopped = "pruner" if t.state == TrialState.PRUNED else ""
+        rows.append(
+            {
+                "number": t.number,
+                "state": t.state.name,
+                "score": t.value,
+                "seeds": len({r["seed"] for r in t.user_attrs.get("runs", [])}),
+                "stopped_by": "time limit" if t.user_attrs.get("timed_out") else stopped,
+                "retry_of": RetryHeartbeatStaleTrialCallback.retried_trial_number(t),
+                "wall_s": t.user_attrs.get("wall_s"),
+                **{
+                    f"score_{n}_seeds": t.intermediate_values.get(s.reduction_factor**i)
+                    for i, n in enumerate(s.stages)
+                },
+                **{k: search.space[k].shown(v) for k, v in sorted(t.params.items())},
+            }
+        )
+    return pd.DataFrame(rows).astype({"retry_of": "Int64"}) if rows else pd.DataFrame()
 
 
 def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> str:
@@ -81,24 +63,22 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
     for name, value in trial.params.items():
         for key, v in search.space[name].assignments(value).items():
             OmegaConf.update(body, key, v)
-    s = search.settings
-    seeds = f"{s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
+    s, complete = search.settings, counts["COMPLETE"]
     tasks = (
         f" over the tasks {', '.join(search.tasks)}" if list(search.tasks) != ["default"] else ""
     )
     queued = " (queued: tune.baseline or tune.enqueue)" if trial.user_attrs.get("queued") else ""
-    complete, pruned = counts["COMPLETE"], counts["PRUNED"]
     header = [
         "@package _global_",
         f"Written by `{command}`:",
         f"trial {trial.number}{queued} of study '{search.study_name}' in",
         f"{search.storage}, the best of {complete} complete trial{'s' if complete != 1 else ''}",
-        f"({pruned} pruned) on seeds {seeds}{tasks}:",
+        f"({counts['PRUNED']} pruned) on seeds {s.first_seed}-{s.first_seed + s.stages[-1] - 1}"
+        f"{tasks}:",
         f"score {trial.value:.4f} = median final steps / optimum + {s.late_penalty} per seed",
         "missing the goal after the middle of training.",
+        *([f"Also tuned with: {' '.join(other)}"] if other else []),
     ]
-    if other:
-        header.append(f"Also tuned with: {' '.join(other)}")
     text = "".join(f"# {line}\n" for line in header)
     if defaults:
         text += OmegaConf.to_yaml({"defaults": [*defaults, "_self_"]})
@@ -122,31 +102,37 @@ def plot(study, out: Path) -> tuple[list[Path], list[str]]:
                 warnings.simplefilter("ignore")
                 ax = getattr(ov, f"plot_{name}")(study)
             ax = ax.flat[0] if isinstance(ax, np.ndarray) else ax
-            path = out / f"{name}.png"
-            ax.figure.savefig(path, dpi=110, bbox_inches="tight")
-            plt.close(ax.figure)
-            written.append(path)
+            ax.figure.savefig(out / f"{name}.png", dpi=110, bbox_inches="tight")
+            written.append(out / f"{name}.png")
         except Exception as ex:
             skipped.append(f"{name}: {first_line(ex)}")
-            plt.close("all")
+        plt.close("all")
     return written, skipped
 
 
 def write_outputs(search: Search, study, command: str) -> dict:
-    """Everything in tune.out; returns what was written and the study's counts."""
-    out = search.out
-    out.mkdir(parents=True, exist_ok=True)
+    """Everything in tune.out, each file whole or not at all; returns what was written and the
+    study's counts."""
     trials = trials_table(search, study)
-    states = trials["state"] if len(trials) else pd.Series(dtype=str)
-    counts = {k: int((states == k).sum()) for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
-    counts["timed_out"] = int((trials["stopped_by"] == "time limit").sum()) if len(trials) else 0
-    write_csv(trials, out / "trials.csv")
-    write_csv(runs_table(study), out / "runs.csv")
-    written, best = [out / "trials.csv", out / "runs.csv"], None
-    if counts["COMPLETE"]:
-        best = study.best_trial
-        (out / "best.yaml.tmp").write_text(best_preset(search, best, command, counts))
-        (out / "best.yaml.tmp").replace(out / "best.yaml")
-        written.append(out / "best.yaml")
-    plots, skipped = plot(study, out)
-    return {"counts": counts, "best": best, "written": written + plots, "skipped": skipped}
+    runs = [
+        {"trial": t.number, **r}
+        for t in study.get_trials(deepcopy=False)
+        for r in t.user_attrs.get("runs", [])
+    ]
+    states = list(trials.get("state", []))
+    counts = {k: states.count(k) for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
+    counts["timed_out"] = list(trials.get("stopped_by", [])).count("time limit")
+    best = study.best_trial if counts["COMPLETE"] else None
+    files = {
+        "trials.csv": trials.to_csv(index=False),
+        "runs.csv": pd.DataFrame(runs).to_csv(index=False),
+    }
+    if best is not None:
+        files["best.yaml"] = best_preset(search, best, command, counts)
+    search.out.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (search.out / f"{name}.tmp").write_text(text)
+        (search.out / f"{name}.tmp").replace(search.out / name)
+    plots, skipped = plot(study, search.out)
+    written = [search.out / name for name in files] + plots
+    return {"counts": counts, "best": best, "written": written, "skipped": skipped}

@@ -1,19 +1,9 @@
-"""The study: storage, the trials' loop in every worker, and one trial's seeds in stages.
+"""The study: its storage and folder, the workers' loop, and one trial's seeds in stages.
 
-A trial draws its settings, then runs seeds first_seed.. in stages (tune.stages, e.g. 4, 10 and
-20 seeds in all), each seed a full `run_experiment` in tune.out/trials/<n>/seed<k>/, skipped
-when that run already completed there (run/resume.py, as `train`'s resume). After each stage it
-reports its score so far to the pruner at step reduction_factor**stage, which makes every stage
-one rung of successive halving (the best 1/reduction_factor of a rung go on).
-
-Workers (tune.jobs processes here, cluster jobs, or other commands on the same storage) share one
-study. Under a lock file in tune.out each worker counts the study's trials and asks for a new one
-only while complete + pruned + running < tune.trials, so the study ends with exactly tune.trials.
-A trial whose process is gone is failed and queued again with the same settings and directory
-(Optuna's RetryHeartbeatStaleTrialCallback): at once for a dead pid on this host, else after
-tune.grace_s without a heartbeat (Optuna's own on a database; a user attribute on a journal file,
-which has none), so an interrupted study resumes where it stopped.
-"""
+Each stage's score is reported at step reduction_factor**stage: one rung of successive halving.
+Workers ask under a lock in tune.out, only while complete + pruned + running < tune.trials, so
+the study ends with exactly that many; a trial whose process is gone is failed and queued again
+for the same directory (Optuna's RetryHeartbeatStaleTrialCallback)."""
 
 from __future__ import annotations
 
@@ -39,16 +29,15 @@ from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
 from corridor_rl.common.schema import reached_goal_late
+from corridor_rl.common.signals import interruption, raise_interrupted
 from corridor_rl.run.files import SUMMARY
 from corridor_rl.run.resume import record_completed, same_completed_run
-from corridor_rl.run.tune.config import Search, baseline_params, check_enqueued, train_config
+from corridor_rl.run.tune.config import Search, queued_trials, train_config
 
 SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
-MARKER = "study.json"  # in tune.out: which study its trial directories belong to
-LOCK = ".ask.lock"
+MARKER, LOCK = "study.json", ".ask.lock"  # in tune.out: the study it belongs to; the ask lock
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
-# What a study's numbers depend on (resuming with any of it changed is refused), and its name.
-SIGNATURE_NAMES = {
+SIGNATURE_NAMES = {  # what a study's scores depend on: resuming with any of it changed is refused
     "space": "another search space (tune.space)",
     "experiment": "another experiment (its overrides or tune.tasks)",
     "stages": "other stages (tune.stages)",
@@ -62,80 +51,119 @@ SAMPLERS = {
     "cmaes": lambda seed: optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False),
 }
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-# Our Heartbeat beats around ask and tell as optimize's own thread would.
+# Our heartbeat beats around ask and tell as optimize's own thread would.
 warnings.filterwarnings("ignore", "Heartbeat of storage is supposed to be used with")
 
 
-class TrialTimeout(Exception):
-    """A trial ran past tune.timeout_s."""
+class SubmittedJobFailed(RuntimeError):
+    """A cluster job of the search ended without its result; the message names its log."""
 
 
-# -- storage, study and tune.out -----------------------------------------------------------------
 def open_storage(search: Search):
-    """An SQLAlchemy URL (anything with ://), with Optuna's heartbeat and retry of stale trials,
+    """An SQLAlchemy URL (anything with ://) with Optuna's heartbeat and retry of stale trials,
     else a journal file (several processes, NFS)."""
     where = search.storage
     path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
     if path != Path() and not path.parent.is_dir():
         raise ConfigError("tune.storage", where, f"no directory {path.parent}")
-    try:
-        if "://" not in where:
-            return JournalStorage(optuna.storages.journal.JournalFileBackend(where))
-        return optuna.storages.RDBStorage(
-            where,
-            engine_kwargs={"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {},
-            heartbeat_interval=heartbeat_every(search),
-            grace_period=math.ceil(search.settings.grace_s),
-            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
-        )
-    except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
-        raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
+    if "://" not in where:
+        return JournalStorage(optuna.storages.journal.JournalFileBackend(where))
+    return optuna.storages.RDBStorage(
+        where,
+        engine_kwargs={"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {},
+        heartbeat_interval=heartbeat_every(search),
+        grace_period=math.ceil(search.settings.grace_s),
+        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
+    )
 
 
 def heartbeat_every(search: Search) -> int:
-    """Seconds between a running trial's heartbeats: five or more in tune.grace_s."""
-    return max(1, min(30, int(search.settings.grace_s / 5)))
+    return max(1, min(30, int(search.settings.grace_s / 5)))  # five or more in tune.grace_s
+
+
+def load(search: Search):
+    s = search.settings
+    if s.pruner == "none" or len(s.stages) == 1:
+        pruner = optuna.pruners.NopPruner()
+    elif s.pruner == "hyperband":
+        top = s.reduction_factor ** (len(s.stages) - 1)
+        pruner = optuna.pruners.HyperbandPruner(1, top, reduction_factor=s.reduction_factor)
+    else:
+        pruner = optuna.pruners.SuccessiveHalvingPruner(1, s.reduction_factor, 0)
+    sampler = SAMPLERS[s.sampler](seed=s.seed)
+    return optuna.load_study(
+        study_name=search.study_name, storage=open_storage(search), sampler=sampler, pruner=pruner
+    )
+
+
+def open_study(search: Search):
+    """The study, created with its first trials queued, or loaded and checked against this
+    search. Every refusal comes before anything is written (the storage aside, when new)."""
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sub, name = search.settings.submit, search.study_name
+    if sub.jobs and sub.cluster == "slurm" and search.storage.startswith("sqlite"):
+        why = "SQLite does not take jobs on several nodes: give a journal file on a shared file "
+        raise ConfigError(
+            "tune.storage", search.storage, why + "system (or a database URL) with tune.submit"
+        )
+    queued = queued_trials(search)
+    check_out_dir(search)
+    with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
+        try:
+            storage = open_storage(search)
+            study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True)
+        except ConfigError:
+            raise
+        except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
+            raise ConfigError(
+                "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
+            ) from None
+        theirs, ours, where = (
+            study.user_attrs.get(SIGNATURE),
+            signature(search),
+            f"exists in {search.storage}",
+        )
+        if theirs is None and study.get_trials(deepcopy=False):
+            raise ConfigError(
+                "tune.study_name",
+                name,
+                f"{where} but was not made by corridor-rl tune; choose another",
+            )
+        for key, what in SIGNATURE_NAMES.items() if theirs is not None else ():
+            if theirs.get(key) != ours.get(key):
+                why = f"{where} with {what}; choose another tune.study_name or tune.storage"
+                raise ConfigError("tune.study_name", name, f"{why} to start a new study")
+        if theirs is None:
+            study.set_user_attr(SIGNATURE, ours)
+            for params in queued:
+                study.enqueue_trial(params, user_attrs={"queued": True})
+    if not (search.out / MARKER).is_file():
+        (search.out / MARKER).write_text(json.dumps(marker(search), indent=2) + "\n")
+    return study
 
 
 def signature(search: Search) -> dict:
-    s = search.settings
-    ours = {"space": s.space, "experiment": search.tasks, "stages": list(s.stages)}
-    ours.update(first_seed=s.first_seed, late_penalty=s.late_penalty)
-    ours.update(reduction_factor=s.reduction_factor)
-    return json.loads(json.dumps(ours, sort_keys=True))
+    ours = {key: getattr(search.settings, key, None) for key in SIGNATURE_NAMES}
+    return json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))
 
 
-def make_pruner(search: Search):
-    s = search.settings
-    if s.pruner == "none" or len(s.stages) == 1:
-        return optuna.pruners.NopPruner()
-    if s.pruner == "hyperband":
-        top = s.reduction_factor ** (len(s.stages) - 1)
-        return optuna.pruners.HyperbandPruner(1, top, reduction_factor=s.reduction_factor)
-    return optuna.pruners.SuccessiveHalvingPruner(1, s.reduction_factor, 0)
-
-
-def load(search: Search, storage=None):
-    storage = storage if storage is not None else open_storage(search)
-    sampler = SAMPLERS[search.settings.sampler](seed=search.settings.seed)
-    return optuna.load_study(
-        study_name=search.study_name, storage=storage, sampler=sampler, pruner=make_pruner(search)
-    )
+def marker(search: Search) -> dict:
+    return {"storage": search.storage, "study_name": search.study_name}
 
 
 def check_out_dir(search: Search) -> None:
     """tune.out is absent, empty, or this study's own folder (its marker names this study)."""
-    out, marker = search.out, search.out / MARKER
+    out, path = search.out, search.out / MARKER
     if out.exists() and not out.is_dir():
         raise ConfigError("tune.out", str(out), "exists and is not a directory")
     try:
-        owner = json.loads(marker.read_text()) if marker.is_file() else None
+        owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
         owner = "unreadable"
-    if owner == {"storage": search.storage, "study_name": search.study_name}:
+    if owner == marker(search):
         return
     if owner is not None:
-        why = f"holds the trials of another study ({marker}: {owner}); choose another tune.out"
+        why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
         raise ConfigError("tune.out", str(out), why)
     ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
     others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
@@ -164,75 +192,12 @@ def out_made(out: Path):
         raise
 
 
-def open_study(search: Search):
-    """The study, created with its first trials queued, or loaded and checked against this
-    search. Every refusal comes before anything is written (the storage aside, when new)."""
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sub = search.settings.submit
-    if sub.jobs and sub.cluster == "slurm" and search.storage.startswith("sqlite"):
-        raise ConfigError(
-            "tune.storage",
-            search.storage,
-            "SQLite does not take jobs on several nodes: give a journal file on a shared file "
-            "system (or a database URL) with tune.submit",
-        )
-    queued = check_enqueued(search)
-    if search.settings.baseline:
-        queued.insert(0, baseline_params(search))
-    check_out_dir(search)
-    with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
-        storage = open_storage(search)
-        try:
-            study = optuna.create_study(
-                study_name=search.study_name, storage=storage, load_if_exists=True
-            )
-        except Exception as ex:
-            why = f"cannot open: {first_line(ex)}"
-            raise ConfigError("tune.storage", search.storage, why) from None
-        if SIGNATURE in study.user_attrs or study.get_trials(deepcopy=False):
-            check_signature(search, study.user_attrs.get(SIGNATURE))
-        else:
-            study.set_user_attr(SIGNATURE, signature(search))
-            for params in queued:
-                study.enqueue_trial(params, user_attrs={"queued": True})
-    if not (search.out / MARKER).is_file():
-        owner = {"storage": search.storage, "study_name": search.study_name}
-        (search.out / MARKER).write_text(json.dumps(owner, indent=2) + "\n")
-    return study
-
-
-def check_signature(search: Search, theirs: dict | None) -> None:
-    ours = signature(search)
-    where = f"exists in {search.storage}"
-    if theirs is None:
-        why = f"{where} but was not made by corridor-rl tune; choose another"
-        raise ConfigError("tune.study_name", search.study_name, why)
-    for key, what in SIGNATURE_NAMES.items():
-        if theirs.get(key) != ours.get(key):
-            why = f"{where} with {what}; choose another tune.study_name or tune.storage"
-            raise ConfigError("tune.study_name", search.study_name, f"{why} to start a new study")
-
-
-# -- the workers --------------------------------------------------------------------------------
 @contextlib.contextmanager
 def ask_lock(out: Path):
     out.mkdir(parents=True, exist_ok=True)
     with open(out / LOCK, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass
-    return True
+        fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
+        yield
 
 
 def requeue(study, number: int) -> None:
@@ -255,37 +220,43 @@ def requeue_lost(study, search: Search) -> None:
             requeue(study, trial.number)
 
 
-def owner() -> dict:
-    """Who runs a trial: this host and process, and the SLURM job when in one."""
-    env = os.environ
-    job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
-    if "SLURM_ARRAY_TASK_ID" in env:
-        job = f"{job}_{env['SLURM_ARRAY_TASK_ID']}"
-    return {"host": socket.gethostname(), "pid": os.getpid(), **({"slurm_job": job} if job else {})}
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's
+        pass
+    return True
 
 
 def next_trial(study, search: Search):
-    """A new trial, or None when the study has its tune.trials (counted under the lock)."""
+    """A new trial and the experiment keys it sets, or (None, None) once the study has its
+    tune.trials (counted under the lock)."""
+    s, env = search.settings, os.environ
     with ask_lock(search.out):
         requeue_lost(study, search)
         trials = study.get_trials(deepcopy=False)
-        if (
-            sum(t.state in (*FINISHED, TrialState.RUNNING) for t in trials)
-            >= search.settings.trials
-        ):
+        if sum(t.state in (*FINISHED, TrialState.RUNNING) for t in trials) >= s.trials:
             return None, None
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
-        study.sampler = SAMPLERS[search.settings.sampler](seed=search.settings.seed + len(trials))
-        trial = study.ask()
-        trial.set_user_attr("owner", owner())
+        study.sampler = SAMPLERS[s.sampler](seed=s.seed + len(trials))
+        trial = study.ask({name: p.distribution for name, p in search.space.items()})
+        owner = {"host": socket.gethostname(), "pid": os.getpid()}  # and the SLURM job, if any
+        job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
+        if job:
+            owner["slurm_job"] = job + (
+                f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
+            )
+        trial.set_user_attr("owner", owner)
         trial.set_user_attr("heartbeat", time.time())
-        values = {}
-        for param in search.space.values():
-            values.update(param.assignments(param.suggest(trial)))
+    values = {}
+    for name, param in search.space.items():
+        values.update(param.assignments(trial.params[name]))
     return trial, values
 
 
-def work(search: Search, worker: int = 0) -> int:
+def work(search: Search) -> int:
     """One worker: trials until the study has its total. Returns how many it ran."""
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study, ran = load(search), 0
@@ -296,23 +267,19 @@ def work(search: Search, worker: int = 0) -> int:
 
 
 @contextlib.contextmanager
-def heartbeat(study, trial, every: float):
-    """While a trial runs, a thread beats every few seconds: Optuna's heartbeat on a database,
-    the time in a user attribute on a journal file."""
-    if isinstance(study._storage, JournalStorage):
-        record = lambda: trial.set_user_attr("heartbeat", time.time())  # noqa: E731
-    else:
-        record = lambda: study._storage.record_heartbeat(trial._trial_id)  # noqa: E731
+def repeating(call, every: float):
+    """call() in a thread now and every `every` seconds while the block runs (a call that
+    fails, the storage busy, say, waits for the next)."""
     stop = threading.Event()
 
-    def beat():
+    def loop():
         while True:
-            with contextlib.suppress(Exception):  # finished meanwhile, or the storage busy
-                record()
+            with contextlib.suppress(Exception):
+                call()
             if stop.wait(every):
                 return
 
-    thread = threading.Thread(target=beat, daemon=True)
+    thread = threading.Thread(target=loop, daemon=True)
     thread.start()
     try:
         yield
@@ -323,33 +290,19 @@ def heartbeat(study, trial, every: float):
 
 @contextlib.contextmanager
 def time_limit(seconds: float):
-    """TrialTimeout after `seconds` (SIGALRM; only on a main thread, as workers run)."""
+    """Interrupted("SIGALRM") after `seconds` (only on a main thread, as workers run)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     if seconds <= 0:
-        raise TrialTimeout
-
-    def expire(signum, frame):
-        raise TrialTimeout
-
-    previous = signal.signal(signal.SIGALRM, expire)
+        raise_interrupted(signal.SIGALRM, None)
+    previous = signal.signal(signal.SIGALRM, raise_interrupted)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
-
-
-def timed_out(ex: BaseException | None) -> bool:
-    """Whether `ex` is, or was raised from, a TrialTimeout (numba wraps it in a SystemError
-    when the alarm fires while a kernel calls back into Python)."""
-    seen = set()
-    while ex is not None and id(ex) not in seen and not isinstance(ex, TrialTimeout):
-        seen.add(id(ex))
-        ex = ex.__cause__ or ex.__context__
-    return isinstance(ex, TrialTimeout)
 
 
 def trial_dir(search: Search, study, trial) -> Path:
@@ -362,21 +315,21 @@ def trial_dir(search: Search, study, trial) -> Path:
 def run_trial(study, trial, values: dict, search: Search) -> None:
     """The trial's seeds, stage by stage, each stage reported to the pruner; it ends complete,
     pruned (by the pruner or the time limit), or queued again when interrupted."""
-    from corridor_rl.run.app import interruption
-
     s, tasks = search.settings, search.tasks
     deadline = time.monotonic() + s.timeout_s
     where = trial_dir(search, study, trial)
     rows: list[dict] = []
     state, score = TrialState.COMPLETE, None
+    if isinstance(study._storage, JournalStorage):  # which has no heartbeat of Optuna's
+        beat = lambda: trial.set_user_attr("heartbeat", time.time())  # noqa: E731
+    else:
+        beat = lambda: study._storage.record_heartbeat(trial._trial_id)  # noqa: E731
     try:
-        with heartbeat(study, trial, every=heartbeat_every(search)):
+        with repeating(beat, heartbeat_every(search)):
             for stage, seeds in enumerate(s.stages):
                 for seed in range(s.first_seed + len(rows) // len(tasks), s.first_seed + seeds):
                     for task, plain in tasks.items():
-                        run_dir = where / (
-                            f"seed{seed}" if len(tasks) == 1 else f"{task}/seed{seed}"
-                        )
+                        run_dir = where / (f"{task}/" if len(tasks) > 1 else "") / f"seed{seed}"
                         with time_limit(deadline - time.monotonic()):
                             rows.append(run_seed(plain, values, seed, run_dir, task))
                 score = objective(rows, s.late_penalty)
@@ -386,7 +339,7 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
                     state = TrialState.PRUNED
                     break
     except BaseException as ex:
-        if not timed_out(ex):
+        if interruption(ex) != "SIGALRM":
             if interruption(ex) is None:
                 study.tell(trial, state=TrialState.FAIL)
             else:
@@ -425,9 +378,8 @@ def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> 
 
 
 def objective(rows: list[dict], late_penalty: float) -> float:
-    """Per task: the median over seeds of final steps / optimum, plus late_penalty per seed
-    that misses the goal in an evaluation after the middle of training; then the mean over
-    tasks. Lower is better."""
+    """Per task the median over seeds of final steps / optimum, plus late_penalty per seed
+    missing the goal after the middle of training; the mean over tasks. Lower is better."""
     scores = []
     for task in dict.fromkeys(r["task"] for r in rows):
         mine = [r for r in rows if r["task"] == task]
@@ -439,18 +391,16 @@ def objective(rows: list[dict], late_penalty: float) -> float:
 def run_workers(search: Search) -> int:
     """tune.jobs workers on the study (this process alone when one is enough); returns how
     many trials they ran."""
+    s = search.settings
     done = len(load(search).get_trials(deepcopy=False, states=FINISHED))
-    workers = max(1, min(search.settings.workers, search.settings.trials - done))
+    workers = max(1, min(s.jobs or os.cpu_count() or 1, s.trials - done))
     if workers == 1:
         return work(search)
     from joblib import Parallel, delayed
 
-    ran = Parallel(n_jobs=workers, backend="loky")(delayed(work)(search, i) for i in range(workers))
-    return int(sum(ran))
-
-
-class SubmittedJobFailed(RuntimeError):
-    """A cluster job of the search ended without its result; the message names its log."""
+    return sum(
+        Parallel(n_jobs=workers, backend="loky")(delayed(work)(search) for _ in range(workers))
+    )
 
 
 def submit_workers(search: Search) -> int:
@@ -461,12 +411,11 @@ def submit_workers(search: Search) -> int:
     sub = search.settings.submit
     executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
     params = {"timeout_min": sub.timeout_min, "cpus_per_task": sub.cpus_per_task}
-    params["name"] = f"tune-{search.study_name}"
     if sub.cluster == "slurm":
-        params["mem_gb"] = sub.mem_gb
-        if sub.partition:
-            params["slurm_partition"] = sub.partition
-    executor.update_parameters(**params)
+        params.update(
+            mem_gb=sub.mem_gb, **({"slurm_partition": sub.partition} if sub.partition else {})
+        )
+    executor.update_parameters(name=f"tune-{search.study_name}", **params)
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
     jobs = executor.map_array(
         run_workers, [dataclasses.replace(search, settings=settings)] * sub.jobs
