@@ -100,3 +100,16 @@ def test_plot_stops_on_a_signal(sweep, tmp_path, sig, code):
     assert err.strip().splitlines()[-1].startswith(f"corridor-rl: plot: interrupted by {sig.name}")
     assert "Traceback" not in err
     assert not [p for p in workers if alive(p)]
+
+
+def test_a_signal_that_omegaconf_raised_again_is_still_named():
+    """OmegaConf re-raises an error from inside its code as the same type with its key and
+    node type on further lines (omegaconf._utils.format_and_raise); the signal is the first."""
+    from corridor_rl.common.signals import Interrupted, interruption
+
+    reraised = Interrupted("SIGTERM\n    full_key: index\n    object_type=dict")
+    assert interruption(reraised) == "SIGTERM"
+    try:
+        raise RuntimeError("wrapped") from Interrupted("SIGALRM")
+    except RuntimeError as ex:
+        assert interruption(ex) == "SIGALRM"

@@ -50,8 +50,8 @@ def interruption(ex: BaseException | None) -> str | None:
         seen.add(id(ex))
         if isinstance(ex, KeyboardInterrupt):
             return "SIGINT"
-        if isinstance(ex, Interrupted):
-            return ex.args[0] if ex.args else "SIGTERM"
+        if isinstance(ex, Interrupted):  # OmegaConf re-raises it with lines of its own after
+            return str(ex.args[0]).partition("\n")[0] if ex.args else "SIGTERM"
         ex = ex.__cause__ if ex.__cause__ is not None or ex.__suppress_context__ else ex.__context__
     return None
 

@@ -5,6 +5,7 @@ each bound and choice checked against the experiment before any trial runs (docs
 from __future__ import annotations
 
 import copy
+import itertools
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -46,14 +47,11 @@ class SubmitConfig:
         check(self, SUBMIT_RULES, "tune.submit.")
 
 
+RISING = "must be a rising list of seed counts >= 1, e.g. [4,10,20]"
 TUNE_RULES = {
     "trials": Rule("int", low=1),
     "stages": Rule(
-        "int",
-        low=1,
-        form="list",
-        test=lambda v: all(a < b for a, b in zip(v, v[1:], strict=False)),
-        reason="must be a rising list of seed counts >= 1, e.g. [4,10,20]",
+        "int", low=1, form="list", test=lambda v: list(v) == sorted(set(v)), reason=RISING
     ),
     "first_seed": Rule("int", low=0),
     "sampler": Rule("str", choices=("tpe", "random", "cmaes")),
@@ -146,18 +144,16 @@ def compose_search(
             ovr = [*settings.overrides, *extra, *experiment_overrides]
             for text in ovr:  # the keys a search sets itself
                 key, _, value = text.lstrip("~+").partition("=")
-                root = key.partition(".")[0].partition("/")[0]
-                if root in REFUSED:
-                    raise ConfigError(key, value, REFUSED[root])
+                head = key.partition(".")[0].partition("/")[0]
+                if head in REFUSED:
+                    raise ConfigError(key, value, REFUSED[head])
             try:
                 cfg = compose(config_name="config", overrides=ovr)
             except Exception as ex:
                 raise config_error_from(ex, ovr) from None
             build(cfg)  # the experiment itself: unknown keys, types, ranges
             tasks[task] = {k: v for k, v in comparable_config(cfg).items() if k != "seed"}
-    space = parse_space(settings.space, next(iter(tasks.values())))
-    for plain in tasks.values():
-        check_space_against(space, plain)
+    space = parse_space(settings.space, *tasks.values())
     out = Path(settings.out or f"outputs/tune/{name}")
     storage = settings.storage or f"sqlite:///{(out / 'study.db').as_posix()}"
     shared = [*settings.overrides, *experiment_overrides]
@@ -233,10 +229,27 @@ def label_of(choice: dict) -> str:
     return " ".join(f"{k}={v}" for k, v in choice.items())
 
 
-def parse_space(space: dict, experiment: dict) -> dict[str, Param]:
-    """The YAML space as Params; a ConfigError naming the first malformed parameter."""
+def parse_space(space: dict, *experiments: dict) -> dict[str, Param]:
+    """The YAML space as Params, each key one every experiment has and each bound and choice
+    one it takes (a run config built with it, the rest left as they are); else a ConfigError
+    naming the first malformed parameter."""
     params = {name: parse_param(name, spec) for name, spec in space.items()}
-    check_space_against(params, experiment)
+    for experiment, param in itertools.product(experiments, params.values()):
+        cfg, where, d = OmegaConf.create(experiment), f"tune.space.{param.name}", param.distribution
+        for corner in d.choices if isinstance(d, CategoricalDistribution) else (d.low, d.high):
+            sets = param.assignments(corner)
+            for key in sets:
+                if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
+                    agent = experiment["agent"]["name"]
+                    why = f"{where}: no key {key} in the experiment (agent={agent})"
+                    raise ConfigError(None, None, why)
+            try:
+                train_config(experiment, sets, seed=0)
+            except ConfigError as ex:
+                why = f"outside what the experiment takes: {ex}"
+                raise ConfigError(where, corner, why) from None
+            except Exception as ex:  # a wrong type, caught by OmegaConf
+                raise ConfigError(where, corner, f"{config_error_from(ex)}") from None
     return params
 
 
@@ -274,29 +287,6 @@ def parse_param(name: str, spec) -> Param:
         flow = yaml.safe_dump(spec, default_flow_style=True, sort_keys=False).strip()
         raise ConfigError(None, None, f"{where}={flow}: {first_line(ex)}") from None
     return Param(name, dist, labels)
-
-
-def check_space_against(params: dict[str, Param], experiment: dict) -> None:
-    """Every key the space sets exists in the experiment, and every bound and choice passes
-    the experiment's checks (one run config built with each, the others left as they are)."""
-    cfg = OmegaConf.create(experiment)
-    for param in params.values():
-        where, d = f"tune.space.{param.name}", param.distribution
-        for corner in d.choices if isinstance(d, CategoricalDistribution) else (d.low, d.high):
-            sets = param.assignments(corner)
-            for key in sets:
-                if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
-                    agent = experiment["agent"]["name"]
-                    why = f"{where}: no key {key} in the experiment (agent={agent})"
-                    raise ConfigError(None, None, why)
-            try:
-                train_config(experiment, sets, seed=0)
-            except ConfigError as ex:
-                raise ConfigError(
-                    where, corner, f"outside what the experiment takes: {ex}"
-                ) from None
-            except Exception as ex:  # a wrong type, caught by OmegaConf
-                raise ConfigError(where, corner, f"{config_error_from(ex)}") from None
 
 
 def queued_trials(search: Search) -> list[dict]:

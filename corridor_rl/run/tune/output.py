@@ -25,23 +25,16 @@ def trials_table(search: Search, study) -> pd.DataFrame:
     for t in study.get_trials(deepcopy=False):
         if t.state == TrialState.WAITING:
             continue
-        stopped = "pruner" if t.state == TrialState.PRUNED else ""
-        rows.append(
-            {
-                "number": t.number,
-                "state": t.state.name,
-                "score": t.value,
-                "seeds": len({r["seed"] for r in t.user_attrs.get("runs", [])}),
-                "stopped_by": "time limit" if t.user_attrs.get("timed_out") else stopped,
-                "retry_of": RetryHeartbeatStaleTrialCallback.retried_trial_number(t),
-                "wall_s": t.user_attrs.get("wall_s"),
-                **{
-                    f"score_{n}_seeds": t.intermediate_values.get(s.reduction_factor**i)
-                    for i, n in enumerate(s.stages)
-                },
-                **{k: search.space[k].shown(v) for k, v in sorted(t.params.items())},
-            }
-        )
+        row = {"number": t.number, "state": t.state.name, "score": t.value}
+        row["seeds"] = len({r["seed"] for r in t.user_attrs.get("runs", [])})
+        row["stopped_by"] = "pruner" if t.state == TrialState.PRUNED else ""
+        if t.user_attrs.get("timed_out"):
+            row["stopped_by"] = "time limit"
+        row["retry_of"] = RetryHeartbeatStaleTrialCallback.retried_trial_number(t)
+        row["wall_s"] = t.user_attrs.get("wall_s")
+        for i, seeds in enumerate(s.stages):
+            row[f"score_{seeds}_seeds"] = t.intermediate_values.get(s.reduction_factor**i)
+        rows.append(row | {k: search.space[k].shown(v) for k, v in sorted(t.params.items())})
     return pd.DataFrame(rows).astype({"retry_of": "Int64"}) if rows else pd.DataFrame()
 
 

@@ -1,6 +1,6 @@
-"""The study: its storage and folder, the workers' loop, and one trial's seeds in stages.
+"""The study: its storage and folder, the workers' loop, and one trial's seeds in stages, each
+stage's score reported at step reduction_factor**stage (one rung of successive halving).
 
-Each stage's score is reported at step reduction_factor**stage: one rung of successive halving.
 Workers ask under a lock in tune.out, only while complete + pruned + running < tune.trials, so
 the study ends with exactly that many; a trial whose process is gone is failed and queued again
 for the same directory (Optuna's RetryHeartbeatStaleTrialCallback)."""
@@ -59,30 +59,23 @@ class SubmittedJobFailed(RuntimeError):
     """A cluster job of the search ended without its result; the message names its log."""
 
 
-def open_storage(search: Search):
-    """An SQLAlchemy URL (anything with ://) with Optuna's heartbeat and retry of stale trials,
-    else a journal file (several processes, NFS)."""
-    where = search.storage
+def load(search: Search):
+    """The study on its storage: an SQLAlchemy URL (anything with ://) with Optuna's heartbeat
+    and retry of stale trials, else a journal file (several processes, NFS)."""
+    s, where = search.settings, search.storage
     path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
     if path != Path() and not path.parent.is_dir():
         raise ConfigError("tune.storage", where, f"no directory {path.parent}")
     if "://" not in where:
-        return JournalStorage(optuna.storages.journal.JournalFileBackend(where))
-    return optuna.storages.RDBStorage(
-        where,
-        engine_kwargs={"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {},
-        heartbeat_interval=heartbeat_every(search),
-        grace_period=math.ceil(search.settings.grace_s),
-        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
-    )
-
-
-def heartbeat_every(search: Search) -> int:
-    return max(1, min(30, int(search.settings.grace_s / 5)))  # five or more in tune.grace_s
-
-
-def load(search: Search):
-    s = search.settings
+        storage = JournalStorage(optuna.storages.journal.JournalFileBackend(where))
+    else:
+        storage = optuna.storages.RDBStorage(
+            where,
+            engine_kwargs={"connect_args": {"timeout": 120}} if where.startswith("sqlite") else {},
+            heartbeat_interval=heartbeat_every(search),
+            grace_period=math.ceil(s.grace_s),
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
+        )
     if s.pruner == "none" or len(s.stages) == 1:
         pruner = optuna.pruners.NopPruner()
     elif s.pruner == "hyperband":
@@ -90,51 +83,39 @@ def load(search: Search):
         pruner = optuna.pruners.HyperbandPruner(1, top, reduction_factor=s.reduction_factor)
     else:
         pruner = optuna.pruners.SuccessiveHalvingPruner(1, s.reduction_factor, 0)
-    sampler = SAMPLERS[s.sampler](seed=s.seed)
-    return optuna.load_study(
-        study_name=search.study_name, storage=open_storage(search), sampler=sampler, pruner=pruner
+    sampler, name = SAMPLERS[s.sampler](seed=s.seed), search.study_name
+    return optuna.create_study(
+        storage=storage, sampler=sampler, pruner=pruner, study_name=name, load_if_exists=True
     )
+
+
+def heartbeat_every(search: Search) -> int:
+    return max(1, min(30, int(search.settings.grace_s / 5)))  # five or more in tune.grace_s
 
 
 def open_study(search: Search):
     """The study, created with its first trials queued, or loaded and checked against this
     search. Every refusal comes before anything is written (the storage aside, when new)."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sub, name = search.settings.submit, search.study_name
-    if sub.jobs and sub.cluster == "slurm" and search.storage.startswith("sqlite"):
-        why = "SQLite does not take jobs on several nodes: give a journal file on a shared file "
-        raise ConfigError(
-            "tune.storage", search.storage, why + "system (or a database URL) with tune.submit"
-        )
+    sub, where = search.settings.submit, search.storage
+    if sub.jobs and sub.cluster == "slurm" and where.startswith("sqlite"):
+        why = "SQLite does not take jobs on several nodes: give a journal file on a shared file"
+        why += " system (or a database URL) with tune.submit"
+        raise ConfigError("tune.storage", where, why)
     queued = queued_trials(search)
     check_out_dir(search)
     with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
         try:
-            storage = open_storage(search)
-            study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True)
+            study = load(search)
         except ConfigError:
             raise
         except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
-            raise ConfigError(
-                "tune.storage", search.storage, f"cannot open: {first_line(ex)}"
-            ) from None
-        theirs, ours, where = (
-            study.user_attrs.get(SIGNATURE),
-            signature(search),
-            f"exists in {search.storage}",
-        )
-        if theirs is None and study.get_trials(deepcopy=False):
-            raise ConfigError(
-                "tune.study_name",
-                name,
-                f"{where} but was not made by corridor-rl tune; choose another",
-            )
-        for key, what in SIGNATURE_NAMES.items() if theirs is not None else ():
-            if theirs.get(key) != ours.get(key):
-                why = f"{where} with {what}; choose another tune.study_name or tune.storage"
-                raise ConfigError("tune.study_name", name, f"{why} to start a new study")
+            raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
+        theirs = study.user_attrs.get(SIGNATURE)
+        if theirs is not None or study.get_trials(deepcopy=False):
+            check_signature(search, theirs)
         if theirs is None:
-            study.set_user_attr(SIGNATURE, ours)
+            study.set_user_attr(SIGNATURE, signature(search))
             for params in queued:
                 study.enqueue_trial(params, user_attrs={"queued": True})
     if not (search.out / MARKER).is_file():
@@ -145,6 +126,17 @@ def open_study(search: Search):
 def signature(search: Search) -> dict:
     ours = {key: getattr(search.settings, key, None) for key in SIGNATURE_NAMES}
     return json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))
+
+
+def check_signature(search: Search, theirs: dict | None) -> None:
+    ours, where = signature(search), f"exists in {search.storage}"
+    if theirs is None:
+        why = f"{where} but was not made by corridor-rl tune; choose another"
+        raise ConfigError("tune.study_name", search.study_name, why)
+    for key, what in SIGNATURE_NAMES.items():
+        if theirs.get(key) != ours[key]:
+            why = f"{where} with {what}; choose another tune.study_name or tune.storage"
+            raise ConfigError("tune.study_name", search.study_name, f"{why} to start a new study")
 
 
 def marker(search: Search) -> dict:
@@ -160,14 +152,12 @@ def check_out_dir(search: Search) -> None:
         owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
         owner = "unreadable"
-    if owner == marker(search):
-        return
-    if owner is not None:
+    if owner is not None and owner != marker(search):
         why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
         raise ConfigError("tune.out", str(out), why)
     ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
     others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
-    if others:
+    if owner is None and others:
         why = f"holds other files ({', '.join(others[:3])}...), not this study's; choose a new one"
         raise ConfigError("tune.out", str(out), why)
 
@@ -186,15 +176,14 @@ def out_made(out: Path):
     except BaseException:
         if new:
             (out / LOCK).unlink(missing_ok=True)
-            for path in new:
-                with contextlib.suppress(OSError):
-                    path.rmdir()
+        for path in new:
+            with contextlib.suppress(OSError):
+                path.rmdir()
         raise
 
 
 @contextlib.contextmanager
 def ask_lock(out: Path):
-    out.mkdir(parents=True, exist_ok=True)
     with open(out / LOCK, "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
         yield
@@ -242,13 +231,10 @@ def next_trial(study, search: Search):
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
         study.sampler = SAMPLERS[s.sampler](seed=s.seed + len(trials))
         trial = study.ask({name: p.distribution for name, p in search.space.items()})
-        owner = {"host": socket.gethostname(), "pid": os.getpid()}  # and the SLURM job, if any
         job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
-        if job:
-            owner["slurm_job"] = job + (
-                f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
-            )
-        trial.set_user_attr("owner", owner)
+        task = f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
+        slurm = {"slurm_job": f"{job}{task}"} if job else {}
+        trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid(), **slurm})
         trial.set_user_attr("heartbeat", time.time())
     values = {}
     for name, param in search.space.items():
@@ -290,15 +276,12 @@ def repeating(call, every: float):
 
 @contextlib.contextmanager
 def time_limit(seconds: float):
-    """Interrupted("SIGALRM") after `seconds` (only on a main thread, as workers run)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    """Interrupted("SIGALRM") once `seconds` have passed (SIGALRM: on a worker's main thread)."""
     if seconds <= 0:
         raise_interrupted(signal.SIGALRM, None)
     previous = signal.signal(signal.SIGALRM, raise_interrupted)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
+        signal.setitimer(signal.ITIMER_REAL, seconds)
         yield
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
@@ -339,8 +322,9 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
                     state = TrialState.PRUNED
                     break
     except BaseException as ex:
-        if interruption(ex) != "SIGALRM":
-            if interruption(ex) is None:
+        signame = interruption(ex)
+        if signame != "SIGALRM":  # an error (the trial failed), SIGINT or SIGTERM (queued again)
+            if signame is None:
                 study.tell(trial, state=TrialState.FAIL)
             else:
                 with ask_lock(search.out):  # so no worker counts the study between the steps
@@ -389,15 +373,12 @@ def objective(rows: list[dict], late_penalty: float) -> float:
 
 
 def run_workers(search: Search) -> int:
-    """tune.jobs workers on the study (this process alone when one is enough); returns how
-    many trials they ran."""
-    s = search.settings
-    done = len(load(search).get_trials(deepcopy=False, states=FINISHED))
-    workers = max(1, min(s.jobs or os.cpu_count() or 1, s.trials - done))
-    if workers == 1:
-        return work(search)
+    """tune.jobs workers on the study (joblib runs one in this process); returns how many
+    trials they ran."""
     from joblib import Parallel, delayed
 
+    s, done = search.settings, len(load(search).get_trials(deepcopy=False, states=FINISHED))
+    workers = max(1, min(s.jobs or os.cpu_count() or 1, s.trials - done))
     return sum(
         Parallel(n_jobs=workers, backend="loky")(delayed(work)(search) for _ in range(workers))
     )
@@ -412,9 +393,9 @@ def submit_workers(search: Search) -> int:
     executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
     params = {"timeout_min": sub.timeout_min, "cpus_per_task": sub.cpus_per_task}
     if sub.cluster == "slurm":
-        params.update(
-            mem_gb=sub.mem_gb, **({"slurm_partition": sub.partition} if sub.partition else {})
-        )
+        params["mem_gb"] = sub.mem_gb
+        if sub.partition:
+            params["slurm_partition"] = sub.partition
     executor.update_parameters(name=f"tune-{search.study_name}", **params)
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
     jobs = executor.map_array(
