@@ -245,7 +245,11 @@ def test_the_best_presets_select_the_learners_they_name():
         tuned = OmegaConf.to_object(
             compose(config_name="config", overrides=["+experiment=tuned_continuous"])
         )
-    assert (best.agent.values, best.agent.alpha, best.agent.bandwidth) == ("afterstate", 0.9, 0.04)
+    assert (best.agent.values, best.agent.alpha, best.agent.bandwidth) == (
+        "afterstate",
+        0.78,
+        [0.028, 0.117],
+    )
     assert cont == tuned  # no option of the search takes real actions
 
 

@@ -1,10 +1,25 @@
 # @package _global_
-# The best learner of the study's search for issue 18 (docs/study.md section 9): HEDGER over
-# afterstates (agent.values=afterstate, docs/design.md §6.4) with α = 0.9 and h = 0.04, the
-# report's settings otherwise. Chosen on seeds 0-19 among α in {0.5, 0.7, 0.9} × h in
-# {0.04, 0.05, 0.06} (median 1.18× the optimum, worst seed 1.32×); reported on seeds 20-39 with
-# `corridor-rl train +sweep=best`.
+# The best learner: HEDGER over afterstates (agent.values=afterstate, docs/design.md §6.4) with a
+# bandwidth per input (§3.2: [h_d, h_w], along and across the corridor), the best of the search
+# `corridor-rl tune tune=best` (conf/tune/best.yaml) on seeds 0-19; reported on seeds 20-39 with
+# `corridor-rl train +sweep=best` (docs/study.md section 9). The search's own header:
+# Written by `corridor-rl tune tune=best tune.out=outputs/tune/best tune.jobs=2`:
+# trial 22 of study 'best' in
+# sqlite:///outputs/tune/best/study.db, the best of 10 complete trials
+# (30 pruned) on seeds 0-19:
+# score 1.0822 = median final steps / optimum + 0.1 per seed
+# missing the goal after the middle of training.
 agent:
   values: afterstate
-  alpha: 0.9
-  bandwidth: 0.04
+  alpha: 0.78
+  bandwidth:
+  - 0.028
+  - 0.117
+  gamma: 0.97
+  kappa: 0.007980555637874028
+  min_points: 6
+policy:
+  epsilon: 0.085
+schedule:
+  phase1_rounds: 30
+  phase2_rounds: 50
