@@ -225,7 +225,7 @@ PRESETS = {
         30, 50, 2000, {"+experiment": "best", "teacher": "scripted", "seed": "range(20,40)"},
     ),
     ("+sweep=best_scratch",): (
-        0, 80, 500, {"+experiment": "best", "env": "default,pillar", "seed": "range(20,40)"},
+        0, 80, 500, {"+experiment": "best", "env": "default,pillar", "seed": "range(20,25)"},
     ),
     # the peers' long budgets (docs/design.md §8): composed without the extra
     ("+sweep=peers_dqn",): (30, 970, 2000, {"seed": "range(0,10)"}),

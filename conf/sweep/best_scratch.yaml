@@ -1,8 +1,9 @@
 # @package _global_
 # The teacher question asked of the best learner (conf/experiment/best.yaml): all 80 rounds under
 # its own control from an empty training set (schedule.phase1_rounds=0), in the empty corridor
-# and on the pillar, seeds 20-39, with the 500-step cut-off of the phases sweep (a learner from
-# scratch wanders for most of 2,000 steps).
+# and on the pillar, seeds 20-24, with the 500-step cut-off of the phases sweep (a learner from
+# scratch wanders for most of 2,000 steps). Five seeds a task: a run that never finds the goal
+# keeps every one of its 40,000 steps and costs about 220 CPU s, 45 default runs.
 env:
   max_steps: 500
 schedule:
@@ -14,4 +15,4 @@ hydra:
     params:
       +experiment: best
       env: default,pillar
-      seed: range(20,40)
+      seed: range(20,25)
