@@ -165,20 +165,14 @@ def compare_continuous(tmp: Path, repeats: int, add, rows) -> None:
     rows[-1]["scipy_vs_compiled"] = rows[-1]["wall_s"] / rows[-2]["wall_s"]
 
 
-def afterstate_continuous() -> TrainConfig:
-    """The best preset's afterstates with real actions (docs/design.md §6.6)."""
-    cfg = preset("best")
-    cfg.env = EnvConfig(actions="continuous")
-    return cfg
-
-
 def compare_best(tmp: Path, repeats: int, add, rows) -> None:
     """The best learner (conf/experiment/best.yaml: HEDGER over afterstates), the direction input
-    and afterstates with real actions against the default experiment, side by side and
-    alternating, in process (targets: best at most 3x, afterstates with real actions 5x)."""
+    and the best with real actions (best_continuous.yaml: afterstates, real u) against the
+    default experiment, side by side and alternating, in process (targets: best at most 3x,
+    best_continuous 5x)."""
     settings = {"default": experiment_config("grid"), "best": preset("best"),
                 "direction": preset("direction"),
-                "afterstate_continuous": afterstate_continuous()}  # fmt: skip
+                "best_continuous": preset("best_continuous")}  # fmt: skip
     walls = {name: [] for name in settings}
     infos = {}
     for _ in tqdm(range(repeats), desc="default vs best", leave=False):

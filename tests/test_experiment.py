@@ -211,7 +211,7 @@ PRESETS = {
                        "+experiment": "no_supplied,tuned_obstacles_scratch"},
     ),
     ("+experiment=best",): (30, 50, 2000, None),
-    ("+experiment=best_continuous",): (30, 50, 2000, None),
+    ("+experiment=best_continuous",): (40, 40, 2000, None),
     ("+experiment=direction",): (20, 60, 2000, None),
     ("+sweep=best",): (30, 50, 2000, {"+experiment": "best", "seed": "range(20,40)"}),
     ("+sweep=best_continuous",): (
@@ -242,15 +242,16 @@ def test_the_best_presets_select_the_learners_they_name():
         cont = OmegaConf.to_object(
             compose(config_name="config", overrides=["+experiment=best_continuous"])
         )
-        tuned = OmegaConf.to_object(
-            compose(config_name="config", overrides=["+experiment=tuned_continuous"])
-        )
     assert (best.agent.values, best.agent.alpha, best.agent.bandwidth) == (
         "afterstate",
         0.78,
         [0.028, 0.117],
     )
-    assert cont == tuned  # no option of the search takes real actions
+    assert (cont.agent.values, cont.env.actions, cont.agent.bandwidth) == (
+        "afterstate",
+        "continuous",
+        [0.047, 0.184],
+    )
 
 
 @pytest.mark.parametrize("overrides", list(PRESETS), ids=lambda o: " ".join(o) or "default")

@@ -1,7 +1,28 @@
 # @package _global_
-# The best continuous-action learner found: the tuned continuous preset (agent.alpha=1.0).
-# Neither learning-rule option of issue 18 takes real actions (afterstates and the direction
-# input look ahead over or input the 12 lattice turns), so nothing beat it (docs/study.md
-# section 9); reported on seeds 20-39 by the continuous_study sweep.
-defaults:
-  - tuned_continuous
+# The best learner with real actions: HEDGER over afterstates with real u (agent.values=afterstate
+# env.actions=continuous, docs/design.md §6.6) and a bandwidth per input (§3.2: [h_d, h_w]), the
+# best of the search `corridor-rl tune tune=best_continuous` (conf/tune/best_continuous.yaml) on
+# seeds 0-19; reported on seeds 20-39 with `corridor-rl train +sweep=best_continuous`
+# (docs/study.md section 9). The search's own header:
+# Written by `corridor-rl tune tune=best_continuous tune.out=outputs/tune/best_continuous tune.jobs=2`:
+# trial 22 of study 'best_continuous' in
+# sqlite:///outputs/tune/best_continuous/study.db, the best of 5 complete trials
+# (25 pruned) on seeds 0-19:
+# score 1.0610 = median final steps / optimum + 0.1 per seed
+# missing the goal after the middle of training.
+agent:
+  values: afterstate
+  alpha: 0.69
+  bandwidth:
+  - 0.047
+  - 0.184
+  gamma: 0.995
+  kappa: 0.016275599213457767
+  min_points: 8
+env:
+  actions: continuous
+policy:
+  epsilon: 0.113
+schedule:
+  phase1_rounds: 40
+  phase2_rounds: 40
