@@ -137,7 +137,7 @@ def run_ladder(name: str, places: Places) -> float:
         "ladder",
         str(places.runs / name),
         "--fqi-seeds",
-        str(STUDY["ladder_fqi_seeds"]),
+        str(STUDY["ladder_fqi_seeds"][name]),
     ]
     with open(log, "w") as out:
         done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)

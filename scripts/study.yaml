@@ -30,7 +30,11 @@ peers:  # `make study-peers`, run apart (hours): Stable-Baselines3's learners, d
 peers_reference: [report, tuned, best, best_continuous]  # HEDGER's arms beside them
 
 ladders: [report, tuned, best, best_continuous]  # the sweeps whose every seed climbs the ladder
-ladder_fqi_seeds: 5  # Rung 2 (fitted Q iteration, the slow rung) on the lowest seeds of each
+ladder_fqi_seeds:  # Rung 2 (fitted Q or V iteration, the slow rung) on the lowest seeds of each
+  report: 5
+  tuned: 5
+  best: 0  # fitted V iteration over afterstates: 12 lookahead predictions a point a sweep, minutes
+  best_continuous: 0  # a seed (with real u, Brent's too); the afterstate ladders stop at Rung 1
 
 sections:  # in the page's order: the template's macro, its title, the sweeps it needs
   - {macro: ablation, title: 1. Safe approximation works, needs: [ablation]}
