@@ -35,6 +35,9 @@ def rows(by: dict[str, list[an.Group]], peer_sweeps: list[str]) -> tuple[list[di
         arms.append(
             (f"HEDGER over afterstates (`+experiment=best`, unseen seeds {tb.seed_range(g)})", g)
         )
+    for g in by.get("best_continuous", []):
+        name = "HEDGER over afterstates, real u (`+experiment=best_continuous`, unseen seeds"
+        arms.append((f"{name} {tb.seed_range(g)})", g))
     arms += [(f"{tb.arm_name(g)} alone (`agent=controller`)", g) for g in by.get("controllers", [])]
     if by.get("tabular"):
         grid = min(by["tabular"], key=lambda g: float(np.median(an.group_final_steps(g))))
