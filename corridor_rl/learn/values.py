@@ -321,6 +321,7 @@ class AfterstateV(ValueModel):
     values = "afterstate"
     inputs = ("d", "w")
     marker = kernels.AFTERSTATE
+    learn_at = staticmethod(kernels.learn_v)  # Algorithm 2 at the pose the move started from
     needs_task = True
 
     def predict(self, x) -> Prediction:
@@ -353,8 +354,7 @@ class AfterstateV(ValueModel):
             self.refuse("learn", "it learns at the pose the move started from (pose=...)")
         self.h.reserve(1)
         with held():
-            kernels.learn_v(self.h.model, _pose(pose), float(reward), self.task,
-                            kernels.NOTHING_MADE)  # fmt: skip
+            self.learn_at(self.h.model, _pose(pose), float(reward), self.task, kernels.NOTHING_MADE)
 
 
 class DirectionQ(ValueModel):
@@ -407,6 +407,7 @@ class RealAfterstateV(AfterstateV):
     actions = "continuous"
     teachers = ("supplied",)
     marker = kernels.REAL_AFTERSTATE
+    learn_at = staticmethod(kernels.learn_v_u)  # Algorithm 2 with the maximiser over u
 
     def __init__(self, hedger, n_actions, task):
         super().__init__(hedger, n_actions, task)
@@ -437,14 +438,6 @@ class RealAfterstateV(AfterstateV):
     def greedy(self, obs, pose, geometry, rng):
         with held():
             return float(kernels.greedy_v_u(self.h.model, _pose(pose), self.task, rng)[0])
-
-    def learn(self, obs, action, reward, next_obs, terminal, pose=None) -> None:
-        if pose is None:
-            self.refuse("learn", "it learns at the pose the move started from (pose=...)")
-        self.h.reserve(1)
-        with held():
-            kernels.learn_v_u(self.h.model, _pose(pose), float(reward), self.task,
-                              kernels.NOTHING_MADE)  # fmt: skip
 
 
 VALUE_MODELS: tuple[type[ValueModel], ...] = (
