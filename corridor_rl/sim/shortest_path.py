@@ -18,6 +18,7 @@ Dijkstra over it gives the length, or infinity when the obstacles close the corr
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ class Domain:
     goal_y: float
     discs: tuple[tuple[float, float, float], ...]  # (cx, cy, radius + robot_radius)
 
-    @property
+    @functools.cached_property
     def eps(self) -> float:
         return TOL * max(self.x_max, self.goal_y, 1.0)
 
@@ -138,31 +139,78 @@ def _common_tangents(a, b) -> list[tuple[float, float]]:
     return out
 
 
-def _nodes(domain: Domain, start: tuple[float, float]) -> list[_Node]:
-    angles: list[list[float]] = [[] for _ in domain.discs]
+@dataclass(frozen=True)
+class _Fixed:
+    """What a domain's graph holds whatever the start: each disc's node angles (its leftmost and
+    rightmost points, goal-line crossings and common tangents with the other discs) with their
+    points (None where a point lies outside the bounds or inside another disc), the straight
+    edges between those points and their climbs to the goal line, and each disc's forbidden
+    arcs. Made once per domain (`_fixed`), so that a query decides only its own start's edges:
+    the ladder and the scripted teacher ask for thousands of starts in one domain."""
+
+    angles: tuple[frozenset[float], ...]
+    points: dict[tuple[int, float], tuple[float, float] | None]
+    index: dict[tuple[int, float], int]  # of the points kept, into segment and climb
+    segment: list[list[float | None]]  # [a][b]: the cost from a to b, None where blocked
+    climb: list[float | None]
+    forbidden: tuple[list[tuple[float, float]], ...]
+
+
+def _point_on(domain: Domain, i: int, t: float) -> tuple[float, float] | None:
+    cx, cy, rho = domain.discs[i]
+    x, y = cx + rho * math.cos(t), cy + rho * math.sin(t)
+    inside_other = any(
+        math.hypot(x - ox, y - oy) < orho - domain.eps
+        for j, (ox, oy, orho) in enumerate(domain.discs)
+        if j != i
+    )
+    return (x, y) if _inside_bounds(domain, x, y) and not inside_other else None
+
+
+def _segment_cost(domain: Domain, a: tuple[float, float], b: tuple[float, float]) -> float | None:
+    if not _segment_clear(domain, a[0], a[1], b[0], b[1]):
+        return None
+    return math.hypot(b[0] - a[0], b[1] - a[1])
+
+
+def _climb_cost(domain: Domain, a: tuple[float, float]) -> float | None:
+    climb = domain.goal_y - a[1]
+    if climb <= domain.eps:
+        return 0.0
+    return climb if _segment_clear(domain, a[0], a[1], a[0], domain.goal_y) else None
+
+
+@functools.lru_cache(maxsize=64)
+def _fixed(domain: Domain) -> _Fixed:
+    angles: list[set[float]] = [set() for _ in domain.discs]
     for i, disc in enumerate(domain.discs):
-        angles[i] += _circle_point_tangents(disc, *start)
-        angles[i] += [0.0, math.pi]  # where a path can leave straight up (or arrive)
+        angles[i] |= {0.0, math.pi}  # where a path can leave straight up (or arrive)
         cx, cy, rho = disc
         k = (domain.goal_y - cy) / rho
         if -1.0 <= k <= 1.0:  # crosses the goal line
             s = math.asin(k)
-            angles[i] += [s % TWO_PI, (math.pi - s) % TWO_PI]
+            angles[i] |= {s % TWO_PI, (math.pi - s) % TWO_PI}
         for j in range(i + 1, len(domain.discs)):
             for ta, tb in _common_tangents(disc, domain.discs[j]):
-                angles[i].append(ta)
-                angles[j].append(tb)
+                angles[i].add(ta)
+                angles[j].add(tb)
+    points = {(i, t): _point_on(domain, i, t) for i in range(len(domain.discs)) for t in angles[i]}
+    kept = [(key, p) for key, p in points.items() if p is not None]
+    index = {key: k for k, (key, _) in enumerate(kept)}
+    segment = [[_segment_cost(domain, pa, pb) if pa is not pb else None for _, pb in kept]
+               for _, pa in kept]  # fmt: skip
+    climb = [_climb_cost(domain, p) for _, p in kept]
+    forbidden = tuple(_forbidden_arcs(domain, i) for i in range(len(domain.discs)))
+    return _Fixed(tuple(frozenset(a) for a in angles), points, index, segment, climb, forbidden)
+
+
+def _nodes(domain: Domain, start: tuple[float, float], fixed: _Fixed) -> list[_Node]:
     nodes = [_Node(start[0], start[1], -1, 0.0)]
-    for i, (cx, cy, rho) in enumerate(domain.discs):
-        for t in sorted(set(angles[i])):
-            x, y = cx + rho * math.cos(t), cy + rho * math.sin(t)
-            inside_other = any(
-                math.hypot(x - ox, y - oy) < orho - domain.eps
-                for j, (ox, oy, orho) in enumerate(domain.discs)
-                if j != i
-            )
-            if _inside_bounds(domain, x, y) and not inside_other:
-                nodes.append(_Node(x, y, i, t))
+    for i, disc in enumerate(domain.discs):
+        for t in sorted(fixed.angles[i].union(_circle_point_tangents(disc, *start))):
+            point = fixed.points[(i, t)] if t in fixed.angles[i] else _point_on(domain, i, t)
+            if point is not None:
+                nodes.append(_Node(point[0], point[1], i, t))
     return nodes
 
 
@@ -170,7 +218,9 @@ def shortest_path(domain: Domain, start: tuple[float, float]) -> Path:
     """The shortest path of the centre from `start` to the line y = goal_y."""
     if start[1] >= domain.goal_y:
         return Path(0.0, (start,))
-    nodes = _nodes(domain, start)
+    fixed = _fixed(domain)
+    nodes = _nodes(domain, start, fixed)
+    keys = [fixed.index.get((p.disc, p.angle)) for p in nodes]  # None: this start's own
     n = len(nodes)
     edges: list[list[tuple[int, float, int]]] = [[] for _ in range(n + 1)]  # (to, cost, arc)
     goal = n  # a virtual node: the goal line
@@ -178,18 +228,19 @@ def shortest_path(domain: Domain, start: tuple[float, float]) -> Path:
         pa = nodes[a]
         for b in range(a + 1, n):
             pb = nodes[b]
-            if _segment_clear(domain, pa.x, pa.y, pb.x, pb.y):
-                cost = math.hypot(pb.x - pa.x, pb.y - pa.y)
+            if keys[a] is not None and keys[b] is not None:
+                cost = fixed.segment[keys[a]][keys[b]]
+            else:
+                cost = _segment_cost(domain, (pa.x, pa.y), (pb.x, pb.y))
+            if cost is not None:
                 edges[a].append((b, cost, 0))
                 edges[b].append((a, cost, 0))
-        climb = domain.goal_y - pa.y
-        if climb <= domain.eps:
-            edges[a].append((goal, 0.0, 0))
-        elif _segment_clear(domain, pa.x, pa.y, pa.x, domain.goal_y):
+        climb = fixed.climb[keys[a]] if keys[a] is not None else _climb_cost(domain, (pa.x, pa.y))
+        if climb is not None:
             edges[a].append((goal, climb, 0))
     for i, (_, _, rho) in enumerate(domain.discs):
         on_disc = sorted((nodes[k].angle, k) for k in range(n) if nodes[k].disc == i)
-        forbidden = _forbidden_arcs(domain, i)
+        forbidden = fixed.forbidden[i]
         for m, (t0, k0) in enumerate(on_disc):
             t1, k1 = on_disc[(m + 1) % len(on_disc)]
             sweep = (t1 - t0) % TWO_PI
