@@ -145,10 +145,16 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     draw(n - 1)  # the longest title: lay the figure out once, for every frame
     fig.canvas.draw()
     fig.set_layout_engine("none")
-    anim = animation.FuncAnimation(fig, draw, frames=n, blit=False, repeat=False)
     show = progress and sys.stderr.isatty()
-    with tqdm(total=n, desc="animate", unit="frame", disable=not show) as bar:
-        anim.save(out, writer=writer, dpi=80, progress_callback=lambda i, total: bar.update())
+    # Each frame drawn once, by the writer's grab (Animation.save would draw it twice more).
+    with (
+        writer.saving(fig, out, dpi=80),
+        tqdm(total=n, desc="animate", unit="frame", disable=not show) as bar,
+    ):
+        for i in range(n):
+            draw(i)
+            writer.grab_frame()
+            bar.update()
     return n
 
 

@@ -20,6 +20,7 @@ from corridor_rl.sim.env import CorridorEnv
 from corridor_rl.sim.obstacles import optimum
 
 TIE = 1e-12  # Q*_ideal values this close count as equally best
+DISTANCES_KEPT = 200_000  # shortest-path lengths remembered (about 30 MB at most)
 
 
 def pose_of(obs, geometry) -> tuple[float, float, float]:
@@ -45,13 +46,21 @@ class IdealValue:
         n = self.geometry.n_actions
         self.lattice_u = np.sort([kernels.lattice_u(i, n) for i in range(n)])  # ascending
         self._last_best: tuple | None = None  # (pose, best u and its value): Rung 0 asks twice
+        self._distances: dict[tuple[float, float], float] = {}
 
     def distance(self, x: float, y: float) -> float:
-        """ℓ: the shortest collision-free distance from (x, y) to the reward area."""
+        """ℓ: the shortest collision-free distance from (x, y) to the reward area. Around
+        obstacles each is a shortest-path search, kept: a ladder asks about each position
+        about three times (every rung's choice and its agreement with Rung 0)."""
         g = self.geometry
         if len(g.obstacles) == 0:
             return g.goal_y - y
-        return optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, x, y).length
+        if (x, y) not in self._distances:
+            if len(self._distances) >= DISTANCES_KEPT:
+                self._distances.clear()
+            path = optimum(g.width, g.length, g.robot_radius, g.reward_depth, g.obstacles, x, y)
+            self._distances[(x, y)] = path.length
+        return self._distances[(x, y)]
 
     def of_position(self, x: float, y: float) -> float:
         """V*_ideal: G·γ^(m−1), m = max(1, ℓ/v), for a robot standing at (x, y)."""
