@@ -113,3 +113,26 @@ def test_a_signal_that_omegaconf_raised_again_is_still_named():
         raise RuntimeError("wrapped") from Interrupted("SIGALRM")
     except RuntimeError as ex:
         assert interruption(ex) == "SIGALRM"
+
+
+@pytest.mark.parametrize(
+    ("sig", "raised"), [(signal.SIGTERM, "Interrupted"), (signal.SIGINT, "KeyboardInterrupt")]
+)
+def test_a_signal_a_c_import_swallowed_is_still_the_signal(sig, raised):
+    """numba's C code turns an exception raised during its import into
+    `ImportError: numba._devicearray failed to import`, the signal's exception lost; leaving
+    sigterm_raises's block, that error is the signal again (the plot test above met it)."""
+    from corridor_rl.common.signals import Interrupted, interruption, sigterm_raises
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with pytest.raises((Interrupted, KeyboardInterrupt)) as caught:
+        with sigterm_raises():
+            try:
+                os.kill(os.getpid(), sig)
+                time.sleep(5)  # the handler raises here
+            except (Interrupted, KeyboardInterrupt):
+                raise ImportError("numba._devicearray failed to import") from None
+    assert type(caught.value).__name__ == raised
+    assert interruption(caught.value) == sig.name
+    assert isinstance(caught.value.__cause__, ImportError)
+    assert {s: signal.getsignal(s) for s in before} == before  # the handlers were put back

@@ -59,12 +59,28 @@ def interruption(ex: BaseException | None) -> str | None:
 @contextlib.contextmanager
 def sigterm_raises():
     """SIGTERM raises Interrupted in the main thread for the block, as Ctrl-C raises
-    KeyboardInterrupt, so that one `except` stops a command's workers for both."""
-    previous = signal.signal(signal.SIGTERM, raise_interrupted)
+    KeyboardInterrupt, so that one `except` stops a command's workers for both. A signal that
+    lands inside a C extension's import (numba's, at start-up) comes out as that module's
+    ImportError, the exception it raised lost: the block's handlers note each signal, and an
+    error that leaves the block after one is raised again as that signal's exception."""
+    arrived: list[str] = []
+
+    def on_signal(signum, frame):
+        arrived.append(signal.Signals(signum).name)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise_interrupted(signum, frame)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
+    except BaseException as ex:
+        if not arrived or interruption(ex) is not None:
+            raise
+        raise (KeyboardInterrupt() if arrived[-1] == "SIGINT" else Interrupted(arrived[-1])) from ex
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def stop_joblib_workers() -> None:
