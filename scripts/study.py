@@ -34,6 +34,7 @@ from corridor_rl.report import ladder as ld
 from corridor_rl.report import peers as pr
 from corridor_rl.report import sections as sc
 from corridor_rl.report import tables as tb
+from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = yaml.safe_load((ROOT / "scripts" / "study.yaml").read_text())
@@ -95,16 +96,8 @@ def run_sweep(name: str, places: Places, extra: list[str]) -> float:
     runs = places.runs / name
     runs.mkdir(parents=True, exist_ok=True)
     log = places.runs / f"{name}.log"
-    train = [
-        *CLI,
-        "train",
-        f"+sweep={name}",
-        f"hydra.sweep.dir={runs}",
-        "hydra/launcher=joblib",
-        "progress=false",
-        "resume=true",
-        *extra,
-    ]
+    train = [*CLI, "train", f"+sweep={name}", f"hydra.sweep.dir={runs}", "hydra/launcher=joblib",
+             "progress=false", "resume=true", *extra]  # fmt: skip
     plot = [*CLI, "plot", str(runs), "--out", str(places.figures / name)]
 
     def done() -> int:
@@ -122,9 +115,7 @@ def run_sweep(name: str, places: Places, extra: list[str]) -> float:
             job.returncode
             or subprocess.run(plot, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT).returncode
         )
-    if code != 0:
-        tail = log.read_text().strip().splitlines()[-1:]
-        raise SystemExit(f"study: {name} failed ({code}): {tail[0] if tail else ''} ({log})")
+    check(code, f"{name} failed ({code})", log)
     return time.perf_counter() - start
 
 
@@ -141,19 +132,15 @@ def run_ladder(name: str, places: Places) -> float:
     ]
     with open(log, "w") as out:
         done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
-    if done.returncode != 0:
-        tail = log.read_text().strip().splitlines()[-1:]
-        raise SystemExit(f"study: ladder of {name} failed: {tail[0] if tail else ''} ({log})")
+    check(done.returncode, f"ladder of {name} failed", log)
     return time.perf_counter() - start
 
 
-def groups_of(runs: Path) -> list[an.Group]:
-    """The sweep's groups of completed runs; none when it has none yet."""
-    try:
-        loaded, _ = an.load_runs(runs)
-    except an.PlotError:
-        return []
-    return an.group_runs(loaded)[0]
+def check(code: int, what: str, log: Path) -> None:
+    """Stop the study at a failed command, with its log's last line."""
+    if code != 0:
+        tail = log.read_text().strip().splitlines()[-1:]
+        raise SystemExit(f"study: {what}: {tail[0] if tail else ''} ({log})")
 
 
 # -- the words ------------------------------------------------------------------------------
@@ -252,10 +239,6 @@ def write_section(entry: dict, by: dict, places: Places, c: dict) -> str:
     return getattr(WORDS, entry["macro"])(numbers, {**c, "title": entry["title"]})
 
 
-def sweep_time(name: str, walls: dict) -> str | None:
-    return f"{pr.duration(walls[name])} (timed from nothing)" if name in walls else None
-
-
 def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
     """docs/study.md §10, the peers, with HEDGER's arms beside them (the report's and the
     tuned sweeps at least)."""
@@ -269,7 +252,8 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
     hedger = pr.hedger_arms(by, STUDY["peers_reference"])
     peers = {n: by[n][0] for n in STUDY["peers"] if by.get(n)}
     against = pr.hedger_teacher(by.get("phases", []), by["report"][0])
-    s = pr.section(hedger, peers, places.figures, {n: sweep_time(n, walls) for n in walls}, against)
+    timed = {n: f"{pr.duration(t)} (timed from nothing)" for n, t in walls.items()}
+    s = pr.section(hedger, peers, places.figures, timed, against)
     s["sched"] = {n: dict(composed(n).schedule) for n in STUDY["peers"]}
     s["hedger_seeds"] = [tb.seed_range(g) for g in list(hedger.values())[:2]]
     rows = [
@@ -320,20 +304,27 @@ def update_readme(table: str, places: Places) -> None:
 
 
 def load_all(places: Places) -> dict:
-    return {n: groups_of(places.runs / n) for n in [*STUDY["sweeps"], *STUDY["peers"]]}
+    """Each sweep's groups of completed runs; none for a sweep with none yet."""
+    by = {}
+    for name in [*STUDY["sweeps"], *STUDY["peers"]]:
+        try:
+            by[name] = an.group_runs(an.load_runs(places.runs / name)[0])[0]
+        except an.PlotError:
+            by[name] = []
+    return by
 
 
 def write_report(places: Places, walls: dict) -> None:
     by = load_all(places)
     c = common(places)
-    lab = STUDY["lab"]
     direction = by["direction"][0].config.agent.bandwidth if by["direction"] else None
-    c["lab"] = sc.lab(ROOT / lab["results"], lab["options"], direction)
+    c["lab"] = sc.lab(ROOT / STUDY["lab"]["results"], STUDY["lab"]["options"], direction)
     sections = [write_section(e, by, places, c) for e in STUDY["sections"]]
     if any((places.runs / n).is_dir() for n in STUDY["peers"]):  # `make study-peers` ran
         sections.append(peer_section(by, places, c, walls))
     runs = sum(len(g.runs) for n in STUDY["sweeps"] for g in by[n])
-    optimum = by["report"][0].optimal_steps if by["report"] else 71
+    env = CorridorEnv()  # the default corridor's optimum
+    optimum = optimal_steps(env.geometry, env.config.start_y)
     header = WORDS.header({"runs": runs, "timing": timing(walls, by), "optimum": optimum})
     table = headline(by)
     places.report.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
@@ -348,12 +339,11 @@ def write_peers(places: Places, walls: dict) -> None:
         raise SystemExit(f"study: no peer runs under {places.runs}")
     section = peer_section(by, places, common(places), walls)
     text = places.report.read_text() if places.report.is_file() else ""
-    if PEERS_START in text:
+    if PEERS_START in text:  # replaced between its markers, else added at the end
         before, rest = text.split(PEERS_START, 1)
-        text = before + section.strip() + rest.split(PEERS_END, 1)[1]
+        places.report.write_text(before + section.strip() + rest.split(PEERS_END, 1)[1])
     else:
-        text = text.rstrip() + "\n\n" + section
-    places.report.write_text(text)
+        places.report.write_text(text.rstrip() + "\n\n" + section)
     update_readme(headline(by), places)
 
 
@@ -380,9 +370,7 @@ def main() -> None:
     known = [*STUDY["sweeps"], *STUDY["peers"]]
     unknown = [n for n in args.only or [] if n not in known and not peers_only]
     if unknown:
-        parser.exit(
-            2, f"study: --only {unknown[0]}: not a sweep of the study ({', '.join(known)})\n"
-        )
+        parser.error(f"--only {unknown[0]}: not a sweep of the study ({', '.join(known)})")
     if peers_only:
         chosen = [*STUDY["peers_reference"], *STUDY["peers"]]
     else:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import tempfile
 import threading
 from pathlib import Path
 
@@ -15,9 +16,55 @@ from helpers import CLI, assert_refused, run_cli, train_refusals
 __all__ = ["CLI", "assert_refused", "run_cli", "train_refusals", "smoke_run"]
 
 
+# The learners' kinds, in two halves of about equal compilation time (together about 130 CPU s
+# from an empty cache): each pytest-xdist worker compiles its half first, so that the two cores
+# compile different kernels side by side instead of one waiting for the other's lock.
+WARM_KINDS = (
+    ([], ["agent.action_input=direction"], ["agent=tabular"]),
+    (
+        ["agent.values=afterstate", "env.actions=continuous"],
+        ["env.actions=continuous"],
+        ["agent.values=afterstate"],
+    ),
+)
+
+
 def pytest_configure(config):
-    if os.environ.get("PYTEST_XDIST_WORKER"):
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker:
         lock_kernel_compilation()
+        if not kernels_cached():
+            warm_kernels(WARM_KINDS[int(worker.removeprefix("gw")) % len(WARM_KINDS)])
+
+
+# The modules that take longest (CPU seconds, `pytest --durations`), handed to the two workers
+# first: started last, one of them would keep a worker busy after the other has finished.
+SLOWEST_MODULES = (
+    "test_tune.py",
+    "test_continuous.py",
+    "test_ladder_kinds.py",
+    "test_signals.py",
+    "test_experiment.py",
+    "test_ladder.py",
+    "test_interrupt.py",
+    "test_plot.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item) -> int:
+        name = item.path.name
+        return SLOWEST_MODULES.index(name) if name in SLOWEST_MODULES else len(SLOWEST_MODULES)
+
+    items.sort(key=rank)  # stable: the other modules, and every module's tests, keep their order
+
+
+def kernels_cached() -> bool:
+    """Whether numba's cache holds episodes compiled from today's kernels.py (an index file
+    newer than the source; numba itself drops an index whose source has changed)."""
+    source = Path(__file__).parents[1] / "corridor_rl" / "kernels.py"
+    found = source.parent.glob("__pycache__/kernels.train_episode-*.nbi")
+    return any(p.stat().st_mtime >= source.stat().st_mtime for p in found)
 
 
 def lock_kernel_compilation() -> None:
@@ -50,6 +97,15 @@ def lock_kernel_compilation() -> None:
                 mine.discard(name)
 
     Dispatcher.compile = compile_locked
+
+
+def warm_kernels(kinds) -> None:
+    """A two-round run of each kind, in this process: its kernels compiled (or loaded)."""
+    with tempfile.TemporaryDirectory() as root:
+        for i, overrides in enumerate(kinds):
+            run_cli("train", "+experiment=smoke", "schedule.phase1_rounds=1",
+                    "schedule.phase2_rounds=1", "env.max_steps=30", "eval.every=1",
+                    "eval.episodes=1", *overrides, f"hydra.run.dir={root}/{i}")  # fmt: skip
 
 
 @pytest.fixture(scope="session")

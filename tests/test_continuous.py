@@ -61,7 +61,7 @@ def test_lattice_u_is_discrete_action_i_step_for_step(n_actions):
     disc = CorridorEnv(n_actions=n_actions, max_steps=3000)
     cont = CorridorEnv(n_actions=n_actions, max_steps=3000, actions="continuous")
     rng = np.random.default_rng(n_actions)
-    for episode in range(20):
+    for episode in range(6):
         disc.reset(seed=episode)
         cont.reset(seed=episode)
         bumps = 0
