@@ -287,6 +287,8 @@ def test_a_trial_over_its_time_limit_is_pruned_and_recorded(tmp_path):
     ("args", "message"),
     [
         (("tune.trails=3",), "tune.trails=3: unknown key"),
+        (("+tune.nope=1",), "tune.nope=1: unknown key"),  # + and ++ add keys Hydra allows
+        (("++tune.submit.nope=2",), "tune.submit.nope=2: unknown key"),
         (("agent.nope=1",), "agent.nope=1: unknown key"),
         (("tune.stages=[3,2]",), "tune.stages"),
         (("++tune.space={agent.gamma:{type:float,low:0.1}}",), "tune.space.agent.gamma.high"),

@@ -149,9 +149,9 @@ def build(cfg: DictConfig) -> TrainConfig:
         raise config_error_from(ex, config=cfg) from None
 
 
-def reject_unknown_keys(node: DictConfig, schema: type) -> None:
+def reject_unknown_keys(node: DictConfig, schema: type, prefix: str = "") -> None:
     """Hydra lets `+key=value` add keys to a structured config; no key outside it is used."""
-    _reject_unknown(OmegaConf.to_container(node, resolve=False), schema, prefix="")
+    _reject_unknown(OmegaConf.to_container(node, resolve=False), schema, prefix)
 
 
 def _reject_unknown(raw: dict, schema: type, prefix: str) -> None:

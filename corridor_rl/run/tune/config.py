@@ -18,7 +18,13 @@ from omegaconf import DictConfig, OmegaConf
 from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
 from corridor_rl.common.checks import ConfigError, Rule, check, config_error_from, first_line
-from corridor_rl.run.config import TrainConfig, build, register_configs, structured
+from corridor_rl.run.config import (
+    TrainConfig,
+    build,
+    register_configs,
+    reject_unknown_keys,
+    structured,
+)
 from corridor_rl.run.resume import comparable_config
 
 # The experiment's groups: `G=V` on the command line chooses a file, for best.yaml's defaults.
@@ -135,6 +141,7 @@ def compose_search(
             raise error from None
         if not isinstance(root.get("tune"), DictConfig):
             raise ConfigError("tune", name, "not a search (conf/tune/NAME.yaml)")
+        reject_unknown_keys(root.tune, TuneConfig, "tune.")  # `+tune.nope=1` adds a key
         try:
             settings: TuneConfig = OmegaConf.to_object(root.tune)
         except Exception as ex:
