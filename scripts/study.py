@@ -249,11 +249,12 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
             "10. Peers: Stable-Baselines3's DQN and SAC through the same experiment", where
         )
         return f"{PEERS_START}\n{stub}{PEERS_END}\n"
-    hedger = pr.hedger_arms(by, STUDY["peers_reference"])
+    arms = pr.hedger_arms(by, STUDY["peers_reference"])
+    hedger, sweeps = {n: g for n, _, g in arms}, {n: s for n, s, _ in arms}
     peers = {n: by[n][0] for n in STUDY["peers"] if by.get(n)}
     against = pr.hedger_teacher(by.get("phases", []), by["report"][0])
     timed = {n: f"{pr.duration(t)} (timed from nothing)" for n, t in walls.items()}
-    s = pr.section(hedger, peers, places.figures, timed, against)
+    s = pr.section(hedger, peers, places.figures, timed, against, sweeps)
     s["sched"] = {n: dict(composed(n).schedule) for n in STUDY["peers"]}
     s["hedger_seeds"] = [tb.seed_range(g) for g in list(hedger.values())[:2]]
     rows = [

@@ -321,12 +321,13 @@ def section(
     figures: Path,
     sweep_times: dict[str, str],
     hedger_teacher: tb.Comparison | None,
+    hedger_sweeps: dict[str, str],
 ) -> dict:
     """docs/study.md §10 (the peers' settings from their runs' configs, or before any run has
     completed, the defaults). `hedger`: HEDGER's arms by name (the first two are 80-round
     references, the rest join the environment-steps table and figure); `peers`: the peer
     sweeps' groups by sweep name (the sweeps with completed runs); `sweep_times`: each sweep's
-    wall time in words, where one was measured."""
+    wall time in words, where one was measured; `hedger_sweeps`: each HEDGER arm's sweep."""
     from corridor_rl.learn.config import DQNConfig, SACConfig
 
     ref = list(hedger.items())[:2]
@@ -354,7 +355,6 @@ def section(
                     "scratch": len(scratch.runs),
                 }
             )
-    hedger_sweeps = dict(zip(hedger, ("report", "tuned", "best", "best_continuous"), strict=False))
 
     def sweep_time(group: an.Group, sweep: str | None) -> str:
         if sweep_times.get(sweep):
@@ -392,14 +392,16 @@ def section(
     }
 
 
-def hedger_arms(by: dict[str, list[an.Group]], sweeps: list[str]) -> dict[str, an.Group]:
-    """HEDGER's arms of the peers section by name, from the reference sweeps."""
+def hedger_arms(
+    by: dict[str, list[an.Group]], sweeps: list[str]
+) -> list[tuple[str, str, an.Group]]:
+    """HEDGER's arms of the peers section, from the reference sweeps: (name, sweep, group)."""
     names = {
         "tuned": "HEDGER, tuned",
         "best": "HEDGER over afterstates (best)",
         "best_continuous": "HEDGER over afterstates, real u (best continuous)",
     }
-    return {names.get(sweep) or tb.arm_name(g): g for sweep in sweeps for g in by.get(sweep, [])}
+    return [(names.get(s) or tb.arm_name(g), s, g) for s in sweeps for g in by.get(s, [])]
 
 
 def hedger_teacher(phases: list[an.Group], report: an.Group) -> tb.Comparison | None:
