@@ -20,7 +20,7 @@ from corridor_rl.sim.env import CorridorEnv
 from corridor_rl.sim.obstacles import optimum
 
 TIE = 1e-12  # Q*_ideal values this close count as equally best
-DISTANCES_KEPT = 200_000  # shortest-path lengths remembered (about 30 MB at most)
+DISTANCES_KEPT = 200_000  # shortest-path lengths remembered (some 40 MB at most)
 
 
 def pose_of(obs, geometry) -> tuple[float, float, float]:
