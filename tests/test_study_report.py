@@ -367,3 +367,19 @@ def test_every_section_of_the_template_renders_from_groups_of_runs(study, tmp_pa
         assert row in text, row
     assert "the teacher helps Stable-Baselines3 SAC (real u)" in text
     assert (places.figures / "peers_env_steps.png").is_file()
+
+
+def test_the_teacher_question_compares_each_seed_where_its_budget_ended(tmp_path):
+    """With no teacher every failed round runs to the cut-off, so the same environment-step
+    budget ends those runs long before round 80: the comparison takes each seed's final steps
+    when its run ended (at round 80 there would be nothing to compare)."""
+    taught = an.Group("t", [fake_run(tmp_path, f"t{s}", [100] * 85,
+                                     {0: 2000, 40: 300, 80: 110, 85: 105 + s}, seed=s)
+                            for s in range(3)])  # fmt: skip
+    scratch = an.Group("s", [fake_run(tmp_path, f"s{s}", [2000] * 20,
+                                      {0: 2000, 10: 2000, 20: 2000}, seed=s)
+                             for s in range(3)])  # fmt: skip
+    assert len(pr.final80(scratch)) == 0
+    c = pr.compare_at_end(taught, scratch, "taught", "no teacher")
+    assert c.p == 1.0
+    assert c.line.startswith("P(taught needs fewer final steps when its budget ended than no")

@@ -242,9 +242,12 @@ def span_seconds(group: an.Group) -> float:
     return max(ends) - min(starts)
 
 
-def compare_80(a: an.Group, b: an.Group, name_a: str, name_b: str) -> tb.Comparison:
-    """Probability of improvement on the final steps at round 80."""
-    return tb.compare_steps(final80(a), final80(b), name_a, name_b, "final steps at round 80")
+def compare_at_end(a: an.Group, b: an.Group, name_a: str, name_b: str) -> tb.Comparison:
+    """Probability of improvement on each seed's final steps when its run ended: on the same
+    environment-step budget, which a run with no teacher spends in fewer rounds (every failed
+    round runs to the cut-off), so that most of them never reach round 80."""
+    ends = [np.array([seed_facts(r)["final_end"] for r in g.runs]) for g in (a, b)]
+    return tb.compare_steps(*ends, name_a, name_b, "final steps when its budget ended")
 
 
 def curve_on_grid(run: an.Run, grid: np.ndarray) -> np.ndarray:
@@ -347,13 +350,17 @@ def section(
     for kind in ("sac", "dqn"):
         taught, scratch = peers.get(f"peers_{kind}"), peers.get(f"peers_{kind}_scratch")
         if taught and scratch:
-            c = compare_80(taught, scratch, f"{peer_name(taught)}, taught", "no teacher")
+            c = compare_at_end(taught, scratch, f"{peer_name(taught)}, taught", "no teacher")
+            facts = [seed_facts(r) for r in scratch.runs]
             teacher.append(
                 {
                     "name": peer_name(taught),
                     "compare": c,
                     "taught": len(taught.runs),
                     "scratch": len(scratch.runs),
+                    "budget": scratch.config.schedule.max_env_steps,
+                    "scratch_rounds": [f["last"] for f in facts],
+                    "scratch_within": sum(f["first"] is not None for f in facts),
                 }
             )
 
