@@ -25,7 +25,8 @@ def headline_row(name: str, final: np.ndarray, optimum: float) -> dict:
 
 def rows(by: dict[str, list[an.Group]], peer_sweeps: list[str]) -> tuple[list[dict], str]:
     """README's headline rows for the arms whose sweeps have completed runs, the peers at
-    their 80-round row with their seed counts; and the header's words for the seeds."""
+    their 80-round row with their seed counts (where most seeds reach round 80); and the
+    header's words for the seeds."""
     first = lambda name: by[name][0] if by.get(name) else None  # noqa: E731
     arms = [("HEDGER, the report's settings", first("report"))]
     if by.get("tuned"):
@@ -48,11 +49,14 @@ def rows(by: dict[str, list[an.Group]], peer_sweeps: list[str]) -> tuple[list[di
     seeds = f"{counts.pop()} seeds each" if len(counts) == 1 else "seeds: see each section"
     for g in (by[n][0] for n in peer_sweeps if by.get(n)):
         final = pr.final80(g)
-        if len(final):
+        # A row only where most seeds reach round 80: the budget ends a failing seed's run
+        # sooner, so a few seeds that got there would stand for the ones that learned.
+        if 2 * len(final) > len(g.runs):
             teacher = "" if g.config.schedule.phase1_rounds else " `schedule.phase1_rounds=0`,"
+            of = "" if len(final) == len(g.runs) else f" of {len(g.runs)}"
             name = (
                 f"{pr.peer_name(g)}, 80 rounds (`agent={g.config.agent.name}`,{teacher} "
-                f"{len(final)} seed{'' if len(final) == 1 else 's'})"
+                f"{len(final)}{of} seeds{' reaching round 80' if of else ''})"
             )
             rows.append(headline_row(name, final, g.optimal_steps))
     return rows, seeds
