@@ -60,6 +60,7 @@ def test_a_comparison_is_better_worse_or_alike_by_where_its_interval_lies():
     assert same.line.startswith("P(A needs fewer final steps than B) = 0.50 [")
     one = tb.compare_steps([1.0], [2.0], "A", "B")  # no interval from one seed: never a verdict
     assert math.isnan(one.low) and one.verdict == "alike"
+    assert one.line.endswith("= 1.00 [–, –]")  # no interval is not "never"
 
 
 def group(seeds) -> an.Group:

@@ -119,8 +119,8 @@ def short_row(name: str, facts: list[dict], opt: float) -> str:
     low, high = an.bootstrap_ci(final)
     s80 = np.array([f["steps80"] for f in facts])
     return (
-        f"| {name} | {len(facts)} | {final.mean():.1f} [{tb.fmt(float(low))}, "
-        f"{tb.fmt(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
+        f"| {name} | {len(facts)} | {final.mean():.1f} [{tb.bound(float(low))}, "
+        f"{tb.bound(float(high))}] | {np.median(final) / opt:.2f} | {an.iqm(final) / opt:.2f} "
         f"| {np.median(s80):,.0f} [{s80.min():,}, {s80.max():,}] |"
     )
 

@@ -45,6 +45,11 @@ def fmt(value: float, digits: int = 1) -> str:
     return "never" if not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def bound(value: float, digits: int = 1) -> str:
+    """An interval's end; "–" where there is none (fewer than two seeds)."""
+    return "–" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
 def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.DataFrame]:
     """The study's table: one row per group, steps as raw numbers and ratios to the optimum."""
     summary = an.summarize(groups)
@@ -58,9 +63,9 @@ def results_table(groups: list[an.Group], names: list[str]) -> tuple[str, pd.Dat
     for row in summary.to_dict("records"):
         lines.append(
             f"| {row['arm']} | {row['seeds']} | {row['final_steps']:.1f} "
-            f"[{fmt(row['final_steps_low'])}, {fmt(row['final_steps_high'])}] "
-            f"| {row['final_steps_iqm']:.1f} [{fmt(row['final_steps_iqm_low'])}, "
-            f"{fmt(row['final_steps_iqm_high'])}] | {row['median_ratio']:.2f} "
+            f"[{bound(row['final_steps_low'])}, {bound(row['final_steps_high'])}] "
+            f"| {row['final_steps_iqm']:.1f} [{bound(row['final_steps_iqm_low'])}, "
+            f"{bound(row['final_steps_iqm_high'])}] | {row['median_ratio']:.2f} "
             f"| {row['worst_ratio']:.2f} | {fmt(row['round_within_1.5x'], 0)} "
             f"({row['seeds_within_1.5x']} seeds) | {row['seeds_goal_late']} of {row['seeds']} |"
         )
@@ -88,7 +93,8 @@ class Comparison:
 def compare_steps(x, y, name_a: str, name_b: str, what: str = "final steps") -> Comparison:
     p = an.probability_of_improvement(x, y)
     low, high = an.improvement_ci(x, y)
-    line = f"P({name_a} needs fewer {what} than {name_b}) = {p:.2f} [{fmt(low, 2)}, {fmt(high, 2)}]"
+    interval = f"[{bound(low, 2)}, {bound(high, 2)}]"
+    line = f"P({name_a} needs fewer {what} than {name_b}) = {p:.2f} {interval}"
     return Comparison(float(p), float(low), float(high), line)
 
 
