@@ -23,6 +23,8 @@ from corridor_rl.common.signals import (
     stop_joblib_workers,
 )
 
+LOKY_TRACKER_QUIET = "ignore::UserWarning:joblib.externals.loky.backend.resource_tracker"
+
 
 def ladder_command(argv: list[str]) -> int:
     args = parse(command_parser("ladder"), argv)
@@ -66,6 +68,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"corridor-rl: warning: {message}: its runs are left out", file=sys.stderr)
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
     frames = {}
+    # loky's resource tracker, a process of its own, warns as it exits about the semaphores of
+    # workers stopped mid-task: after an interruption, lines after the command's one line.
+    # It takes its warning filters from this process's -W options when it starts.
+    if LOKY_TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(LOKY_TRACKER_QUIET)
     try:
         with sigterm_raises():
             work = Parallel(n_jobs=args.jobs, return_as="generator")(
