@@ -42,6 +42,17 @@ def save(fig: Figure, path: Path) -> Path:
     return path
 
 
+def legend_below(ax, handles=None) -> None:
+    """The legend in two columns below the axes, the figure made taller to hold it: for
+    figures whose curves spread from the optimum to the cut-off, where a legend inside the
+    axes covers one of them."""
+    handles = handles if handles is not None else ax.get_legend_handles_labels()[0]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
+              fontsize=7, frameon=False)  # fmt: skip
+    fig = ax.figure
+    fig.set_size_inches(fig.get_figwidth(), fig.get_figheight() + 0.22 * (len(handles) + 1) / 2)
+
+
 def wrap_title(text: str, width: int = 70) -> str:
     """A title in lines that fit the figure, however long the group's name."""
     import textwrap
@@ -80,6 +91,7 @@ def plot_steps_to_goal(
     ax=None,
     x: str = "round",
     title: str = "",
+    legend: str = "inside",
 ):
     """Steps to goal against training round (or `x="env_steps"`: the training transitions
     taken before each evaluation, a curve's `env_steps` column), one line per group.
@@ -87,7 +99,8 @@ def plot_steps_to_goal(
     `curves` maps a group's label to its learning curve (columns round, mean, low, high,
     seeds); the band is drawn where low/high are finite (two seeds or more). `phase_switch`:
     the last round(s) of phase one; `cutoff`: the step limit of an episode; `episodes`: how
-    many evaluation episodes each point averages, for the axis label."""
+    many evaluation episodes each point averages, for the axis label; `legend`: "inside" the
+    axes (beside them for many lines), or "below" them (legend_below)."""
     if ax is None:
         ax = new_figure(7.5, 4.6).add_subplot()
     values = []
@@ -169,7 +182,9 @@ def plot_steps_to_goal(
     )
     ax.set_xlabel(X_LABELS[x])
     ax.grid(True, which="major", alpha=0.3)
-    if len(curves) > MANY_LINES:  # beside the axes, the figure widened to hold it
+    if legend == "below":
+        legend_below(ax, handles)
+    elif len(curves) > MANY_LINES:  # beside the axes, the figure widened to hold it
         fig = ax.figure
         if len(fig.axes) == 1:  # a figure of its own (a panel's figure keeps its size)
             fig.set_size_inches(

@@ -266,7 +266,7 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int =
     seeds still running and a band from their 25th to 75th percentile, on a log grid of
     environment steps, drawn where at least half the arm's seeds are (no seed's last
     evaluation carried past its own end)."""
-    ax = pl.new_figure(7.5, 5.6).add_subplot()
+    ax = pl.new_figure(7.5, 4.6).add_subplot()
     most = max(int(by_round(r.path)["steps"].iloc[-1]) for _, g in arms for r in g.runs)
     grid = np.geomspace(100, most, points)
     for i, (name, group) in enumerate(arms):
@@ -288,8 +288,7 @@ def env_steps_figure(arms: list[tuple[str, an.Group]], path: Path, points: int =
     ax.set_xlabel("environment steps used by training (both phases)")
     ax.set_ylabel("steps to goal (5 evaluation episodes' mean)")
     ax.set_title("Median and middle half over seeds, against the environment steps used")
-    # Below the axes: inside, it would cover the best arms' curves near the optimum.
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
+    pl.legend_below(ax)  # inside, it would cover the best arms' curves near the optimum
     return pl.save(ax.figure, path)
 
 

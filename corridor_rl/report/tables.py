@@ -125,18 +125,10 @@ def curves_figure(groups: list[an.Group], names: list[str], path: Path, title: s
         ),
         cutoff=groups[0].config.env.max_steps,
         episodes=groups[0].config.eval.episodes,
+        legend="below",  # the study's arms spread from the optimum to the cut-off
     )
     ax.set_title(title)
-    # The legend below the axes: inside, it covers some arm's curve in most of the study's
-    # figures (their arms spread from the optimum to the cut-off).
-    legend = ax.get_legend()
-    labels = [t.get_text() for t in legend.get_texts()]
-    legend.remove()
-    ax.legend(legend.legend_handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-              ncol=2, fontsize=7, frameon=False)  # fmt: skip
-    fig = ax.figure
-    fig.set_size_inches(fig.get_figwidth(), fig.get_figheight() + 0.22 * (len(labels) + 1) / 2)
-    return pl.save(fig, path)
+    return pl.save(ax.figure, path)
 
 
 def task_name(group: an.Group) -> str:
