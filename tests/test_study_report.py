@@ -381,6 +381,7 @@ def test_the_teacher_question_compares_each_seed_where_its_budget_ended(tmp_path
                                       {0: 2000, 10: 2000, 20: 2000}, seed=s)
                              for s in range(3)])  # fmt: skip
     assert len(pr.final80(scratch)) == 0
-    c = pr.compare_at_end(taught, scratch, "taught", "no teacher")
+    facts = [[pr.seed_facts(r) for r in g.runs] for g in (taught, scratch)]
+    c = pr.compare_at_end(*facts, "taught", "no teacher")
     assert c.p == 1.0
     assert c.line.startswith("P(taught needs fewer final steps when its budget ended than no")

@@ -242,11 +242,12 @@ def span_seconds(group: an.Group) -> float:
     return max(ends) - min(starts)
 
 
-def compare_at_end(a: an.Group, b: an.Group, name_a: str, name_b: str) -> tb.Comparison:
-    """Probability of improvement on each seed's final steps when its run ended: on the same
-    environment-step budget, which a run with no teacher spends in fewer rounds (every failed
-    round runs to the cut-off), so that most of them never reach round 80."""
-    ends = [np.array([seed_facts(r)["final_end"] for r in g.runs]) for g in (a, b)]
+def compare_at_end(a: list[dict], b: list[dict], name_a: str, name_b: str) -> tb.Comparison:
+    """Probability of improvement on each seed's final steps when its run ended (seed_facts
+    of two groups): on the same environment-step budget, which a run with no teacher spends
+    in fewer rounds (every failed round runs to the cut-off), so that most of them never
+    reach round 80."""
+    ends = [np.array([f["final_end"] for f in facts]) for facts in (a, b)]
     return tb.compare_steps(*ends, name_a, name_b, "final steps when its budget ended")
 
 
@@ -349,8 +350,9 @@ def section(
     for kind in ("sac", "dqn"):
         taught, scratch = peers.get(f"peers_{kind}"), peers.get(f"peers_{kind}_scratch")
         if taught and scratch:
-            c = compare_at_end(taught, scratch, f"{peer_name(taught)}, taught", "no teacher")
             facts = [seed_facts(r) for r in scratch.runs]
+            taught_facts = [seed_facts(r) for r in taught.runs]
+            c = compare_at_end(taught_facts, facts, f"{peer_name(taught)}, taught", "no teacher")
             teacher.append(
                 {
                     "name": peer_name(taught),
