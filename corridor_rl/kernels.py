@@ -903,8 +903,7 @@ def predict_low(model, z, n_in, work):
 
 @njit(cache=True, error_model="numpy")
 def _predict_low_on(model, cands, z, n_in, work):
-    """`predict_low` on the neighbours of z, found (`state_candidates`, or `_within` a
-    superset: the same points, order and distances)."""
+    """`predict_low` on the neighbours of z that `state_candidates` found."""
     store, _, params = model
     p = n_in + 1
     mats, rows = work
@@ -927,7 +926,9 @@ def _predict_low_on(model, cands, z, n_in, work):
 
 @njit(cache=True, error_model="numpy")
 def _direct_sums(cands, n, h2, xtx, xtwx, rhs, row):
-    """X'X, X'WX and X'Wq over every candidate, in index order, with rows (x_1..x_n, 1)."""
+    """X'X, X'WX and X'Wq over every candidate, in index order, with rows (x_1..x_n, 1). Only
+    the lower triangles are summed (Cholesky reads no more), then mirrored: X'X's upper
+    triangle holds the same products (x_r·x_c = x_c·x_r exactly)."""
     p = n + 1
     rhs[:] = 0.0
     xtx[:] = 0.0
@@ -939,9 +940,13 @@ def _direct_sums(cands, n, h2, xtx, xtwx, rhs, row):
             row[r] = cands.x[j, r]
         for r in range(p):
             rhs[r] += wj * row[r] * cands.q[j]
-            for c in range(p):
+            for c in range(r + 1):
                 xtx[r, c] += row[r] * row[c]
                 xtwx[r, c] += wj * row[r] * row[c]
+    for r in range(p):
+        for c in range(r):
+            xtx[c, r] = xtx[r, c]
+            xtwx[c, r] = xtwx[r, c]
 
 
 @njit(cache=True, error_model="numpy")
@@ -1001,7 +1006,7 @@ def lookahead(model, pose, task, reasons):
             continue
         d, w, _ = observe3(x, y, 0.0, geometry)
         z = (d, w, 0.0)
-        v, reasons[a], _ = _predict_low_on(model, _within(sup, z, params), z, 2, work)
+        v, reasons[a] = _predict_within(model, sup, z, work)
         out[a] = params.gamma * v
     return out
 
@@ -1021,21 +1026,82 @@ def _superset(model, pose, task):
 
 
 @njit(cache=True, error_model="numpy")
-def _within(sup, z, params):
-    """The points of `sup` (in index order) closer than D to z: exactly the candidates that
-    `state_candidates` finds at z (the same test on the same numbers), without a search."""
-    m = sup.ids.shape[0]
-    keep = np.empty(m, dtype=np.int64)
-    part = np.empty(m)
-    k = 0
-    for j in range(m):
-        p = _partial_d2(sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales)
-        if p < params.radius2:
-            keep[k] = j
-            part[k] = p
-            k += 1
-    keep = keep[:k]
-    return Candidates(sup.ids[keep], sup.x[keep], sup.q[keep], part[:k])
+def _predict_within(model, sup, z, work):
+    """`predict_low` over afterstates at z = (d, w, 0) on the points of `sup` (in index order)
+    closer than D to z: exactly the neighbours `state_candidates` finds at z (the same test on
+    the same numbers), read in place, with the same sums in the same order as `_direct_sums`
+    and the same hull test. Returns (v, reason). A choice asks this a dozen times of one
+    superset, so nothing is copied: the test is repeated for the hull instead."""
+    store, _, params = model
+    mats, rows = work
+    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    rhs, row = rows[0, :3], rows[1, :3]
+    # `_direct_sums` with rows (x0, x1, 1), written out: a product with the row's 1 is exact,
+    # so x0 stands for 1·x0 and wj for (wj·1)·1, and each sum adds the same terms in the same
+    # order. Only the lower triangles are summed: Cholesky reads no more of either, and X'X's
+    # upper triangle holds the same products (x0·x1 = x1·x0 exactly).
+    a00 = a10 = a11 = a20 = a21 = a22 = 0.0
+    b00 = b10 = b11 = b20 = b21 = b22 = 0.0
+    r0 = r1 = r2 = 0.0
+    count = 0
+    for j in range(sup.ids.shape[0]):
+        part = _partial_d2(sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales)
+        if not part < params.radius2:
+            continue
+        count += 1
+        wj = state_factor(part, params.h2)
+        x0, x1, qj = sup.x[j, 0], sup.x[j, 1], sup.q[j]
+        t0, t1 = wj * x0, wj * x1
+        r0 += t0 * qj
+        r1 += t1 * qj
+        r2 += wj * qj
+        a00 += x0 * x0
+        a10 += x1 * x0
+        a11 += x1 * x1
+        a20 += x0
+        a21 += x1
+        a22 += 1.0
+        b00 += t0 * x0
+        b10 += t1 * x0
+        b11 += t1 * x1
+        b20 += t0
+        b21 += t1
+        b22 += wj
+    xtx[0, 0], xtx[1, 1], xtx[2, 2] = a00, a11, a22
+    xtx[1, 0] = xtx[0, 1] = a10
+    xtx[2, 0] = xtx[0, 2] = a20
+    xtx[2, 1] = xtx[1, 2] = a21
+    xtwx[0, 0], xtwx[1, 1], xtwx[2, 2] = b00, b11, b22
+    xtwx[1, 0] = xtwx[0, 1] = b10
+    xtwx[2, 0] = xtwx[0, 2] = b20
+    xtwx[2, 1] = xtwx[1, 2] = b21
+    rhs[0], rhs[1], rhs[2] = r0, r1, r2
+    # Step 1: fewer than k neighbours.
+    if count < params.min_points:
+        return params.q_default, TOO_FEW
+    # Step 2: M = (X'X)⁻¹; singular when badly conditioned.
+    if not _factor(xtx, low, inv, params):
+        return params.q_default, SINGULAR
+    # Step 3: the hull, as `_inside_hull_low` over the same neighbours.
+    if params.use_ivh:
+        row[0], row[1], row[2] = z[0], z[1], 1.0
+        lev = _lower_norm2_low(inv, row)
+        inside = False
+        for j in range(sup.ids.shape[0]):
+            part = _partial_d2(
+                sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales
+            )
+            if not part < params.radius2:
+                continue
+            row[0] = sup.x[j, 0]
+            row[1] = sup.x[j, 1]
+            if _lower_norm2_low(inv, row) >= lev:
+                inside = True
+                break
+        if not inside:
+            return params.q_default, OUTSIDE_HULL
+    # Steps 4 and 5: the weighted fit and the Q bounds.
+    return _fit(xtwx, rhs, z, 2, low, mats[4, 0], params, q_bounds(store, params))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1146,7 +1212,7 @@ def lookahead_u(model, sup, pose, task, u, work):
         return task.goal_reward, OK
     d, w, _ = observe3(x, y, 0.0, geometry)
     z = (d, w, 0.0)
-    v, reason, _ = _predict_low_on(model, _within(sup, z, model.params), z, 2, work)
+    v, reason = _predict_within(model, sup, z, work)
     return model.params.gamma * v, reason
 
 
