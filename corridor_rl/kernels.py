@@ -1327,9 +1327,53 @@ class RealAfterstateKind(NamedTuple):
     code: int = 5
 
 
+class TabularKind(NamedTuple):
+    """Not HEDGER: tabular Q-learning (learn/tabular.py), its model a `Table`; actions are
+    indices. Its episodes run here too: a run that fails takes 2,000 steps a round, and the
+    Python loop costs a hundred microseconds a step."""
+
+    code: int = 6
+
+
 TURN, REAL, AFTERSTATE, DIRECTION = TurnKind(), RealKind(), AfterstateKind(), DirectionKind()
 REAL_AFTERSTATE = RealAfterstateKind()
-KINDS = (TURN, REAL, AFTERSTATE, DIRECTION, REAL_AFTERSTATE)
+KINDS = (TURN, REAL, AFTERSTATE, DIRECTION, REAL_AFTERSTATE)  # HEDGER's value models
+TABULAR = TabularKind()
+
+
+class Table(NamedTuple):
+    """Tabular Q-learning's state for the compiled episodes: Q[d bin, w bin, θ bin, action],
+    the reward range seen (r_min, r_max) and the transitions learned from (one entry)."""
+
+    q: np.ndarray
+    rewards: np.ndarray
+    size: np.ndarray
+    alpha: float
+    gamma: float
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def table_cell(table, obs):
+    """The grid cell of an observation, as `TabularQ.cell`: 1.0 falls in the last bin."""
+    nd, nw, nt = table.q.shape[0], table.q.shape[1], table.q.shape[2]
+    i = min(int(obs[0] * nd), nd - 1)
+    return i, min(int(obs[1] * nw), nw - 1), min(int(obs[2] * nt), nt - 1)
+
+
+@njit(cache=True, error_model="numpy")
+def table_learn(table, transition):
+    """`TabularQ.update`: Q(s, a) += α (r + γ max_a' Q(s', a') − Q(s, a)), 0 past a terminal."""
+    obs, action, reward, next_obs, terminal = transition
+    q_next = 0.0
+    if not terminal:
+        i, j, k = table_cell(table, next_obs)
+        q_next = table.q[i, j, k].max()
+    i, j, k = table_cell(table, obs)
+    q = table.q[i, j, k, action]
+    table.q[i, j, k, action] = q + table.alpha * (reward + table.gamma * q_next - q)
+    table.rewards[0] = min(table.rewards[0], reward)
+    table.rewards[1] = max(table.rewards[1], reward)
+    table.size[0] += 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -1430,16 +1474,25 @@ def _is(kind, marker) -> bool:
 
 def _real(kind) -> bool:
     """Whether actions are real u (REAL, REAL_AFTERSTATE) or indices (TURN, AFTERSTATE,
-    DIRECTION)."""
+    DIRECTION, TABULAR)."""
     if _is(kind, REAL) or _is(kind, REAL_AFTERSTATE):
         return True
-    if any(_is(kind, k) for k in KINDS):
+    if any(_is(kind, k) for k in (*KINDS, TABULAR)):
         return False
     raise TypeError(f"episode kind must be one of kernels.KINDS, not {kind}")
 
 
 @overload(_choose, jit_options=JIT)
 def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
+    if _is(kind, TABULAR):
+
+        def tabular(kind, model, obs, pose, task, rng, supplied, epsilon):
+            if supplied:
+                return supplied_action(pose[2], task.geometry, rng), 0
+            i, j, k = table_cell(model, obs)
+            return epsilon_greedy_action(model.q[i, j, k], epsilon, rng), 0
+
+        return tabular
     if _is(kind, REAL_AFTERSTATE):
 
         def real_afterstate(kind, model, obs, pose, task, rng, supplied, epsilon):
@@ -1498,6 +1551,13 @@ def _random_kind(kind, geometry, rng):
 
 @overload(_greedy, jit_options=JIT)
 def _greedy_kind(kind, model, obs, pose, task, rng):
+    if _is(kind, TABULAR):
+
+        def tabular(kind, model, obs, pose, task, rng):
+            i, j, k = table_cell(model, obs)
+            return greedy_action(model.q[i, j, k], rng)
+
+        return tabular
     if _is(kind, REAL_AFTERSTATE):
         return lambda kind, model, obs, pose, task, rng: greedy_v_u(model, pose, task, rng)[0]
     if _is(kind, AFTERSTATE):
@@ -1538,6 +1598,8 @@ def _step_kind(kind, pose, action, task):
 
 @overload(_learn, jit_options=JIT)
 def _learn_kind(kind, model, transition, made, where):
+    if _is(kind, TABULAR):
+        return lambda kind, model, transition, made, where: table_learn(model, transition)
     if _is(kind, REAL_AFTERSTATE):
         return lambda kind, model, transition, made, where: learn_v_u(
             model, where[0], transition[2], where[1], made

@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 from helpers import run_cli
 
-from corridor_rl.learn.agent import ValueAgent
+from corridor_rl.learn.agent import Agent, ValueAgent
 from corridor_rl.learn.config import ControllerConfig, TabularConfig
 from corridor_rl.learn.controllers import FixedController
 from corridor_rl.learn.tabular import TabularQ
-from corridor_rl.learn.teachers import scripted_action
+from corridor_rl.learn.teachers import Supplied, scripted_action
 from corridor_rl.sim.env import CorridorEnv, turn
 
 DEG = math.pi / 180.0
@@ -130,6 +130,27 @@ def test_tabular_update_by_hand():
     assert agent.update(s_next, 0, 10.0, s, True) == pytest.approx(5.5, rel=1e-15)
     assert agent.table[1, 0, 0].tolist() == pytest.approx([0.0, 3.3, 0.0])
     assert agent.n == 2 and agent.q_bounds == (0.0, pytest.approx(100.0))
+
+
+def test_tabular_compiled_episodes_equal_the_python_loop():
+    """The compiled episodes (kernels.TABULAR) against the agents' Python loop on twin tables:
+    three supplied rounds, five of its own, three recorded evaluations, the same table, counts,
+    episodes and draws, bit for bit."""
+    twins = []
+    for python in (False, True):
+        agent = TabularQ(TabularConfig(bins_d=8), 12)
+        env = CorridorEnv(max_steps=300)
+        env.reset(seed=4)
+        rng = np.random.default_rng(5)
+        train = Agent.train_episode if python else TabularQ.train_episode
+        episodes = [train(agent, env, Supplied() if k < 3 else None, 0.1, rng, k) for k in range(8)]
+        run = Agent.eval_episode if python else TabularQ.eval_episode
+        episodes += [run(agent, env, 0.05, rng, True) for _ in range(3)]
+        twins.append((agent.table, (agent.n, agent.r_min, agent.r_max), episodes, rng.random()))
+    (t1, c1, e1, d1), (t2, c2, e2, d2) = twins
+    assert np.array_equal(t1, t2) and c1 == c2 and e1 == e2 and d1 == d2
+    assert c1[0] == sum(e.steps for e in e1[:8]) and c1[2] == 10.0  # the goal was reached
+    assert len({e.steps for e in e1}) > 2 and all(len(e.poses) == e.steps + 1 for e in e1[8:])
 
 
 def test_tabular_run_is_deterministic(tmp_path):

@@ -3,6 +3,9 @@
 A user who does not want locally weighted regression would bin (d, w, θ) and run Watkins'
 Q-learning (Sutton and Barto, section 6.5) through the same schedule, teacher and evaluation;
 `agent=tabular` is that learner, so HEDGER's gain over it is measured, not assumed.
+
+Its episodes run compiled (`kernels.TABULAR`) with the supplied teacher or none, as HEDGER's do:
+the same draws in the same order as the agents' Python loop, which the other teachers take.
 """
 
 from __future__ import annotations
@@ -10,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from corridor_rl import kernels
-from corridor_rl.learn.agent import ValueAgent
+from corridor_rl.common.signals import held
+from corridor_rl.learn.agent import Agent, Episode, ValueAgent
 from corridor_rl.learn.config import TabularConfig
 
 
@@ -45,6 +49,38 @@ class TabularQ(ValueAgent):
 
     def save(self, path) -> None:
         np.savez_compressed(path, table=self.table)
+
+    def train_episode(self, env, teacher, epsilon, rng, k=0) -> Episode:
+        if teacher is not None and teacher.name != "supplied":
+            return Agent.train_episode(self, env, teacher, epsilon, rng, k)
+        _, info = env.reset()
+        table = self._compiled()
+        with held():  # a Ctrl-C waits for the episode's end (see signals.py)
+            steps, terminated, ret = kernels.train_episode(
+                table, env.task, info["pose"], rng, teacher is not None, float(epsilon),
+                kernels.TABULAR,
+            )  # fmt: skip
+        self.r_min, self.r_max = (float(r) for r in table.rewards)
+        self.n = int(table.size[0])
+        return Episode(int(steps), bool(terminated), float(ret))
+
+    def eval_episode(self, env, noise, rng, record) -> Episode:
+        _, info = env.reset()
+        buffer = np.empty((env.max_steps + 1 if record else 0, 3))
+        with held():
+            steps, terminated, ret = kernels.eval_episode(
+                self._compiled(), env.task, info["pose"], rng, float(noise), buffer,
+                kernels.TABULAR,
+            )  # fmt: skip
+        poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
+        return Episode(int(steps), bool(terminated), float(ret), poses)
+
+    def _compiled(self) -> kernels.Table:
+        """The table (shared, updated in place) with this agent's counters, for the kernels."""
+        return kernels.Table(
+            self.table, np.array([self.r_min, self.r_max]), np.array([self.n], dtype=np.int64),
+            float(self.config.alpha), float(self.config.gamma),
+        )  # fmt: skip
 
     @property
     def q_bounds(self) -> tuple[float, float]:
