@@ -32,7 +32,7 @@ N_INPUTS = 4  # Q over (s, a) or (s, u): x = (d, w, θ, a)
 P = N_INPUTS + 1  # regression parameters: 4 inputs + intercept
 NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
 CHUNK = 16  # points per chunk of a grid bucket's chain
-SUBDIV = 3  # grid cells per radius D along each coordinate
+SUBDIV = 2  # grid cells per radius D along each coordinate (the cost, not the result: design.md §3)
 JIT = {"cache": True, "error_model": "numpy"}  # every kernel's options
 
 
