@@ -68,7 +68,7 @@ def tune_command(argv: list[str]) -> int:
     previous = signal.signal(signal.SIGTERM, app.raise_interrupted)
     try:
         search = compose_search(name, search_overrides, experiment_overrides, app.find_conf_dir())
-        from corridor_rl.run.tune.search import run_search
+        from corridor_rl.run.tune.study import run_search
 
         command = "corridor-rl tune " + " ".join(shlex.quote(a) for a in argv)
         result = run_search(search, command)

@@ -4,7 +4,6 @@ each bound and choice checked against the experiment before any trial runs (docs
 
 from __future__ import annotations
 
-import copy
 import itertools
 import re
 import warnings
@@ -18,17 +17,11 @@ from omegaconf import DictConfig, OmegaConf
 from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 
 from corridor_rl.common.checks import ConfigError, Rule, check, config_error_from, first_line
-from corridor_rl.run.config import (
-    TrainConfig,
-    build,
-    register_configs,
-    reject_unknown_keys,
-    structured,
-)
+from corridor_rl.run.config import GROUPS, build, register_configs, reject_unknown_keys, structured
 from corridor_rl.run.resume import comparable_config
 
 # The experiment's groups: `G=V` on the command line chooses a file, for best.yaml's defaults.
-EXPERIMENT_GROUPS = ("env", "agent", "policy", "schedule", "eval", "teacher")
+EXPERIMENT_GROUPS = ("agent", *GROUPS)
 SUBMIT_RULES = {
     "jobs": Rule("int", low=0),
     "cluster": Rule("str", choices=("slurm", "local")),
@@ -174,14 +167,12 @@ REFUSED = {  # the experiment's keys a search sets itself
 }
 
 
-def train_config(plain: dict, values: dict[str, Any], seed: int) -> tuple[TrainConfig, dict]:
-    """The checked TrainConfig of one run of a trial, and its comparable config."""
-    run = OmegaConf.create(copy.deepcopy(plain))
+def train_config(plain: dict, values: dict[str, Any], seed: int) -> tuple:
+    """One run of a trial: its config as `train` keeps it in .hydra/, and its TrainConfig."""
+    cfg = OmegaConf.create({**plain, "seed": seed, "progress": False, "resume": False})
     for key, value in values.items():
-        OmegaConf.update(run, key, value, merge=False)
-    run.seed = seed
-    comparable = OmegaConf.to_container(run)
-    return build(structured(OmegaConf.merge(run, {"progress": False}))), comparable
+        OmegaConf.update(cfg, key, value, merge=False)
+    return cfg, build(structured(cfg))
 
 
 ABSENT = object()  # OmegaConf.select's answer for a key the experiment lacks

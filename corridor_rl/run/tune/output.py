@@ -113,7 +113,7 @@ def write_outputs(search: Search, study, command: str) -> dict:
         for r in t.user_attrs.get("runs", [])
     ]
     states = list(trials.get("state", []))
-    counts = {k: states.count(k) for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
+    counts = {k: states.count(k) for k in ("COMPLETE", "PRUNED", "FAIL")}
     counts["timed_out"] = list(trials.get("stopped_by", [])).count("time limit")
     best = study.best_trial if counts["COMPLETE"] else None
     files = {

@@ -1,5 +1,6 @@
-"""The study: its storage and folder, the workers' loop, and one trial's seeds in stages, each
-stage's score reported at step reduction_factor**stage (one rung of successive halving).
+"""The study of one `corridor-rl tune` command: its storage and folder, its workers, and one
+trial's seeds in stages, each stage's score reported at step reduction_factor**stage (one rung
+of successive halving); then tune.out's files, written from the whole study (output.py).
 
 Workers ask under a lock in tune.out, only while complete + pruned + running < tune.trials, so
 the study ends with exactly that many; a trial whose process is gone is failed and queued again
@@ -31,8 +32,9 @@ from corridor_rl.common.checks import ConfigError, first_line
 from corridor_rl.common.schema import reached_goal_late
 from corridor_rl.common.signals import interruption, raise_interrupted
 from corridor_rl.run.files import SUMMARY
-from corridor_rl.run.resume import record_completed, same_completed_run
+from corridor_rl.run.resume import comparable_config, record_completed, same_completed_run
 from corridor_rl.run.tune.config import Search, queued_trials, train_config
+from corridor_rl.run.tune.output import write_outputs
 
 SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
 MARKER, LOCK = "study.json", ".ask.lock"  # in tune.out: the study it belongs to; the ask lock
@@ -59,13 +61,37 @@ class SubmittedJobFailed(RuntimeError):
     """A cluster job of the search ended without its result; the message names its log."""
 
 
+def run_search(search: Search, command: str) -> dict:
+    """The study to its tune.trials, then its files; returns counts, the best trial, what was
+    written, how many trials this command ran and its wall time."""
+    start = time.monotonic()
+    open_study(search)  # every refusal happens here, before a trial runs
+    try:
+        with progress_bar(search) if search.settings.progress else contextlib.nullcontext():
+            ran = submit_workers(search) if search.settings.submit.jobs else run_workers(search)
+    finally:
+        # Also after an interruption: the files then show the study as far as it got.
+        result = write_outputs(search, load(search), command)
+    return {**result, "ran": ran, "wall_s": time.monotonic() - start}
+
+
+@contextlib.contextmanager
+def progress_bar(search: Search):
+    """A bar over the study's finished trials (every worker's, read from the storage)."""
+    from tqdm import tqdm
+
+    study, total = load(search), search.settings.trials
+    done = lambda: min(len(study.get_trials(deepcopy=False, states=FINISHED)), total)  # noqa: E731
+    with tqdm(total=total, initial=done(), desc="tune", unit="trial") as bar:
+        with repeating(lambda: bar.update(done() - bar.n), 2.0):
+            yield
+        bar.update(done() - bar.n)
+
+
 def load(search: Search):
     """The study on its storage: an SQLAlchemy URL (anything with ://) with Optuna's heartbeat
     and retry of stale trials, else a journal file (several processes, NFS)."""
     s, where = search.settings, search.storage
-    path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
-    if path != Path() and not path.parent.is_dir():
-        raise ConfigError("tune.storage", where, f"no directory {path.parent}")
     if "://" not in where:
         storage = JournalStorage(optuna.storages.journal.JournalFileBackend(where))
     else:
@@ -102,20 +128,25 @@ def open_study(search: Search):
         why = "SQLite does not take jobs on several nodes: give a journal file on a shared file"
         why += " system (or a database URL) with tune.submit"
         raise ConfigError("tune.storage", where, why)
-    queued = queued_trials(search)
-    check_out_dir(search)
-    with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
+    path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
+    queued, ours = queued_trials(search), signature(search)
+    with taken_out(search):  # one process at a time sets a new study up
+        if path != Path() and not path.parent.is_dir():
+            raise ConfigError("tune.storage", where, f"no directory {path.parent}")
         try:
             study = load(search)
-        except ConfigError:
-            raise
         except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
             raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
-        theirs = study.user_attrs.get(SIGNATURE)
-        if theirs is not None or study.get_trials(deepcopy=False):
-            check_signature(search, theirs)
+        theirs, exists = study.user_attrs.get(SIGNATURE), f"exists in {where}"
+        if theirs is None and study.get_trials(deepcopy=False):
+            why = f"{exists} but was not made by corridor-rl tune; choose another"
+            raise ConfigError("tune.study_name", search.study_name, why)
+        for key, what in SIGNATURE_NAMES.items():
+            if theirs is not None and theirs.get(key) != ours[key]:
+                why = f"{exists} with {what}; choose another tune.study_name or tune.storage to"
+                raise ConfigError("tune.study_name", search.study_name, f"{why} start a new study")
         if theirs is None:
-            study.set_user_attr(SIGNATURE, signature(search))
+            study.set_user_attr(SIGNATURE, ours)
             for params in queued:
                 study.enqueue_trial(params, user_attrs={"queued": True})
     if not (search.out / MARKER).is_file():
@@ -128,23 +159,14 @@ def signature(search: Search) -> dict:
     return json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))
 
 
-def check_signature(search: Search, theirs: dict | None) -> None:
-    ours, where = signature(search), f"exists in {search.storage}"
-    if theirs is None:
-        why = f"{where} but was not made by corridor-rl tune; choose another"
-        raise ConfigError("tune.study_name", search.study_name, why)
-    for key, what in SIGNATURE_NAMES.items():
-        if theirs.get(key) != ours[key]:
-            why = f"{where} with {what}; choose another tune.study_name or tune.storage"
-            raise ConfigError("tune.study_name", search.study_name, f"{why} to start a new study")
-
-
 def marker(search: Search) -> dict:
     return {"storage": search.storage, "study_name": search.study_name}
 
 
-def check_out_dir(search: Search) -> None:
-    """tune.out is absent, empty, or this study's own folder (its marker names this study)."""
+@contextlib.contextmanager
+def taken_out(search: Search):
+    """tune.out, absent, empty, or this study's own folder (its marker names this study), made
+    and locked for the block, and taken away again if the block refuses the command."""
     out, path = search.out, search.out / MARKER
     if out.exists() and not out.is_dir():
         raise ConfigError("tune.out", str(out), "exists and is not a directory")
@@ -160,25 +182,20 @@ def check_out_dir(search: Search) -> None:
     if owner is None and others:
         why = f"holds other files ({', '.join(others[:3])}...), not this study's; choose a new one"
         raise ConfigError("tune.out", str(out), why)
-
-
-@contextlib.contextmanager
-def out_made(out: Path):
-    """tune.out made (refused in one line when it cannot be), and taken away again if the
-    command is refused before its study is open."""
     new = [p for p in (out, *out.parents) if not p.exists()]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as ex:
         raise ConfigError("tune.out", str(out), f"cannot be made ({ex.strerror})") from None
     try:
-        yield
+        with ask_lock(out):
+            yield
     except BaseException:
         if new:
             (out / LOCK).unlink(missing_ok=True)
-        for path in new:
+        for folder in new:
             with contextlib.suppress(OSError):
-                path.rmdir()
+                folder.rmdir()
         raise
 
 
@@ -341,13 +358,12 @@ def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> 
     """One run of the trial, or this run completed in run_dir already (as `train` resumes)."""
     from corridor_rl.run.experiment import run_experiment
 
-    config, comparable = train_config(plain, values, seed)
-    summary = same_completed_run(run_dir, comparable)
+    cfg, config = train_config(plain, values, seed)
+    summary = same_completed_run(run_dir, comparable_config(cfg))
     if summary is None:
         (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
         (run_dir / SUMMARY).unlink(missing_ok=True)
-        cfg = OmegaConf.create({**comparable, "progress": False, "resume": False})
-        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")  # what `train` keeps there
+        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")
         summary = record_completed(run_dir, run_experiment(config, run_dir), cfg)
     evals = pd.read_csv(run_dir / "eval.csv", usecols=["round", "success"])
     return {
@@ -391,12 +407,13 @@ def submit_workers(search: Search) -> int:
 
     sub = search.settings.submit
     executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
-    params = {"timeout_min": sub.timeout_min, "cpus_per_task": sub.cpus_per_task}
-    if sub.cluster == "slurm":
-        params["mem_gb"] = sub.mem_gb
-        if sub.partition:
-            params["slurm_partition"] = sub.partition
-    executor.update_parameters(name=f"tune-{search.study_name}", **params)
+    executor.update_parameters(  # submitit leaves out None and another cluster's slurm_*
+        name=f"tune-{search.study_name}",
+        timeout_min=sub.timeout_min,
+        cpus_per_task=sub.cpus_per_task,
+        mem_gb=sub.mem_gb,
+        slurm_partition=sub.partition,
+    )
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
     jobs = executor.map_array(
         run_workers, [dataclasses.replace(search, settings=settings)] * sub.jobs
