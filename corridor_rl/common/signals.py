@@ -1,6 +1,6 @@
 """Hold SIGINT and SIGTERM while a kernel is called, and deliver them once it has returned;
 and what every command does on them (SIGTERM raised as `Interrupted`, workers stopped, the
-shell's exit codes).
+shell's exit codes); a time limit, SIGALRM raised as `Interrupted` too.
 
 numba types a named-tuple or Generator argument by running Python code inside its C dispatcher;
 a KeyboardInterrupt raised there (Ctrl-C, or SIGTERM turned into an exception by train_app) can
@@ -54,6 +54,20 @@ def interruption(ex: BaseException | None) -> str | None:
             return str(ex.args[0]).partition("\n")[0] if ex.args else "SIGTERM"
         ex = ex.__cause__ if ex.__cause__ is not None or ex.__suppress_context__ else ex.__context__
     return None
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float):
+    """Interrupted("SIGALRM") once `seconds` have passed (SIGALRM: on the main thread)."""
+    if seconds <= 0:
+        raise_interrupted(signal.SIGALRM, None)
+    previous = signal.signal(signal.SIGALRM, raise_interrupted)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, seconds)
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @contextlib.contextmanager

@@ -122,7 +122,6 @@ def write_outputs(search: Search, study, command: str) -> dict:
     }
     if best is not None:
         files["best.yaml"] = best_preset(search, best, command, counts)
-    search.out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (search.out / f"{name}.tmp").write_text(text)
         (search.out / f"{name}.tmp").replace(search.out / name)

@@ -14,7 +14,6 @@ import fcntl
 import json
 import math
 import os
-import signal
 import socket
 import threading
 import time
@@ -30,7 +29,7 @@ from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
 from corridor_rl.common.schema import reached_goal_late
-from corridor_rl.common.signals import interruption, raise_interrupted
+from corridor_rl.common.signals import interruption, time_limit
 from corridor_rl.run.files import SUMMARY
 from corridor_rl.run.resume import comparable_config, record_completed, same_completed_run
 from corridor_rl.run.tune.config import Search, queued_trials, train_config
@@ -168,8 +167,6 @@ def taken_out(search: Search):
     """tune.out, absent, empty, or this study's own folder (its marker names this study), made
     and locked for the block, and taken away again if the block refuses the command."""
     out, path = search.out, search.out / MARKER
-    if out.exists() and not out.is_dir():
-        raise ConfigError("tune.out", str(out), "exists and is not a directory")
     try:
         owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
@@ -186,7 +183,8 @@ def taken_out(search: Search):
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as ex:
-        raise ConfigError("tune.out", str(out), f"cannot be made ({ex.strerror})") from None
+        why = "exists and is not a directory" if out.exists() else f"cannot be made ({ex.strerror})"
+        raise ConfigError("tune.out", str(out), why) from None
     try:
         with ask_lock(out):
             yield
@@ -253,10 +251,8 @@ def next_trial(study, search: Search):
         slurm = {"slurm_job": f"{job}{task}"} if job else {}
         trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid(), **slurm})
         trial.set_user_attr("heartbeat", time.time())
-    values = {}
-    for name, param in search.space.items():
-        values.update(param.assignments(trial.params[name]))
-    return trial, values
+    params = {name: p.assignments(trial.params[name]) for name, p in search.space.items()}
+    return trial, {key: value for sets in params.values() for key, value in sets.items()}
 
 
 def work(search: Search) -> int:
@@ -291,20 +287,6 @@ def repeating(call, every: float):
         thread.join()
 
 
-@contextlib.contextmanager
-def time_limit(seconds: float):
-    """Interrupted("SIGALRM") once `seconds` have passed (SIGALRM: on a worker's main thread)."""
-    if seconds <= 0:
-        raise_interrupted(signal.SIGALRM, None)
-    previous = signal.signal(signal.SIGALRM, raise_interrupted)
-    try:
-        signal.setitimer(signal.ITIMER_REAL, seconds)
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def trial_dir(search: Search, study, trial) -> Path:
     """trials/<n>, n the first trial of a series of retries."""
     frozen = study.get_trials(deepcopy=False)[trial.number]
@@ -315,11 +297,9 @@ def trial_dir(search: Search, study, trial) -> Path:
 def run_trial(study, trial, values: dict, search: Search) -> None:
     """The trial's seeds, stage by stage, each stage reported to the pruner; it ends complete,
     pruned (by the pruner or the time limit), or queued again when interrupted."""
-    s, tasks = search.settings, search.tasks
+    s, tasks, where = search.settings, search.tasks, trial_dir(search, study, trial)
     deadline = time.monotonic() + s.timeout_s
-    where = trial_dir(search, study, trial)
-    rows: list[dict] = []
-    state, score = TrialState.COMPLETE, None
+    rows, state, score = [], TrialState.COMPLETE, None
     if isinstance(study._storage, JournalStorage):  # which has no heartbeat of Optuna's
         beat = lambda: trial.set_user_attr("heartbeat", time.time())  # noqa: E731
     else:
@@ -407,12 +387,10 @@ def submit_workers(search: Search) -> int:
 
     sub = search.settings.submit
     executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
-    executor.update_parameters(  # submitit leaves out None and another cluster's slurm_*
-        name=f"tune-{search.study_name}",
-        timeout_min=sub.timeout_min,
-        cpus_per_task=sub.cpus_per_task,
-        mem_gb=sub.mem_gb,
-        slurm_partition=sub.partition,
+    shared = {key: getattr(sub, key) for key in ("timeout_min", "cpus_per_task", "mem_gb")}
+    # submitit drops a None and, on another cluster, the slurm_ parameters
+    executor.update_parameters(
+        name=f"tune-{search.study_name}", slurm_partition=sub.partition, **shared
     )
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
     jobs = executor.map_array(
