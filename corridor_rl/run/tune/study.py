@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import json
 import math
 import os
-import socket
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -28,9 +25,11 @@ from optuna.storages import JournalStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
+from corridor_rl.common.processes import is_gone, locked, repeating, this_process
 from corridor_rl.common.schema import reached_goal_late
 from corridor_rl.common.signals import interruption, time_limit
 from corridor_rl.run.files import SUMMARY
+from corridor_rl.run.job_failure import last_error_line
 from corridor_rl.run.resume import comparable_config, record_completed, same_completed_run
 from corridor_rl.run.tune.config import Search, queued_trials, train_config
 from corridor_rl.run.tune.output import write_outputs
@@ -186,7 +185,7 @@ def taken_out(search: Search):
         why = "exists and is not a directory" if out.exists() else f"cannot be made ({ex.strerror})"
         raise ConfigError("tune.out", str(out), why) from None
     try:
-        with ask_lock(out):
+        with locked(out / LOCK):
             yield
     except BaseException:
         if new:
@@ -195,13 +194,6 @@ def taken_out(search: Search):
             with contextlib.suppress(OSError):
                 folder.rmdir()
         raise
-
-
-@contextlib.contextmanager
-def ask_lock(out: Path):
-    with open(out / LOCK, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
-        yield
 
 
 def requeue(study, number: int) -> None:
@@ -215,30 +207,18 @@ def requeue_lost(study, search: Search) -> None:
     older than tune.grace_s (on a database, Optuna's fail_stale_trials finds and retries them)."""
     optuna.storages.fail_stale_trials(study)
     journal = isinstance(study._storage, JournalStorage)
-    host, now = socket.gethostname(), time.time()
+    now = time.time()
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        owner = trial.user_attrs.get("owner") or {}
-        gone = owner.get("host") == host and not pid_alive(int(owner.get("pid", -1)))
         silent = journal and now - trial.user_attrs.get("heartbeat", now) > search.settings.grace_s
-        if gone or silent:
+        if is_gone(trial.user_attrs.get("owner") or {}) or silent:
             requeue(study, trial.number)
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's
-        pass
-    return True
 
 
 def next_trial(study, search: Search):
     """A new trial and the experiment keys it sets, or (None, None) once the study has its
     tune.trials (counted under the lock)."""
-    s, env = search.settings, os.environ
-    with ask_lock(search.out):
+    s = search.settings
+    with locked(search.out / LOCK):
         requeue_lost(study, search)
         trials = study.get_trials(deepcopy=False)
         if sum(t.state in (*FINISHED, TrialState.RUNNING) for t in trials) >= s.trials:
@@ -246,10 +226,7 @@ def next_trial(study, search: Search):
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
         study.sampler = SAMPLERS[s.sampler](seed=s.seed + len(trials))
         trial = study.ask({name: p.distribution for name, p in search.space.items()})
-        job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
-        task = f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
-        slurm = {"slurm_job": f"{job}{task}"} if job else {}
-        trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid(), **slurm})
+        trial.set_user_attr("owner", this_process())
         trial.set_user_attr("heartbeat", time.time())
     params = {name: p.assignments(trial.params[name]) for name, p in search.space.items()}
     return trial, {key: value for sets in params.values() for key, value in sets.items()}
@@ -263,28 +240,6 @@ def work(search: Search) -> int:
         run_trial(study, *asked, search)
         ran += 1
     return ran
-
-
-@contextlib.contextmanager
-def repeating(call, every: float):
-    """call() in a thread now and every `every` seconds while the block runs (a call that
-    fails, the storage busy, say, waits for the next)."""
-    stop = threading.Event()
-
-    def loop():
-        while True:
-            with contextlib.suppress(Exception):
-                call()
-            if stop.wait(every):
-                return
-
-    thread = threading.Thread(target=loop, daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
 
 
 def trial_dir(search: Search, study, trial) -> Path:
@@ -324,7 +279,7 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
             if signame is None:
                 study.tell(trial, state=TrialState.FAIL)
             else:
-                with ask_lock(search.out):  # so no worker counts the study between the steps
+                with locked(search.out / LOCK):  # so no worker counts the study between the steps
                     requeue(study, trial.number)
             raise
         trial.set_user_attr("runs", rows)
@@ -400,7 +355,8 @@ def submit_workers(search: Search) -> int:
     for job in jobs:
         try:
             ran += job.result()
-        except Exception as ex:
-            why = f"job {job.job_id} failed ({first_line(ex)}); log: {job.paths.stderr}"
+        except Exception as ex:  # submitit's error holds the job's traceback: its error line
+            why = last_error_line(str(ex)) or first_line(ex)
+            why = f"job {job.job_id} failed ({why}); log: {job.paths.stderr}"
             raise SubmittedJobFailed(why) from None
     return ran

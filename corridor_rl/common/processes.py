@@ -1,0 +1,63 @@
+"""What processes that share one piece of work need, whatever the work: an exclusive lock on a
+file, this process's name (host, pid, SLURM job) and whether a process so named is gone, and a
+call repeated in a background thread while a block runs (a heartbeat, a progress bar)."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import socket
+import threading
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def locked(path: Path):
+    """The block holds an exclusive lock on `path` (made if absent), as every process using it."""
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
+        yield
+
+
+def this_process() -> dict:
+    """This process's host and pid, and its SLURM job (`JOB_TASK` in an array), if any."""
+    env = os.environ
+    job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
+    task = f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
+    slurm = {"slurm_job": f"{job}{task}"} if job else {}
+    return {"host": socket.gethostname(), "pid": os.getpid(), **slurm}
+
+
+def is_gone(process: dict) -> bool:
+    """Whether the process `this_process()` named has ended: known only on its own host."""
+    if process.get("host") != socket.gethostname():
+        return False
+    try:
+        os.kill(int(process.get("pid", -1)), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # another user's
+        pass
+    return False
+
+
+@contextlib.contextmanager
+def repeating(call, every: float):
+    """call() in a thread now and every `every` seconds while the block runs (a call that
+    fails, a busy database, say, waits for the next)."""
+    stop = threading.Event()
+
+    def loop():
+        while not stop.is_set():
+            with contextlib.suppress(Exception):
+                call()
+            stop.wait(every)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
