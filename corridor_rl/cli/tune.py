@@ -28,8 +28,6 @@ USAGE = """usage: corridor-rl tune tune=NAME [tune.KEY=VALUE ...] [KEY=VALUE ...
   KEY=VALUE        the experiment being tuned, as for `corridor-rl train`
 """
 
-INTERRUPTED = {"SIGINT": 130, "SIGTERM": 143}
-
 
 def split_overrides(argv: list[str]) -> tuple[str | None, list[str], list[str]]:
     """(NAME, the search's overrides, the experiment's)."""
@@ -54,13 +52,13 @@ def tune_command(argv: list[str]) -> int:
     from omegaconf.errors import OmegaConfBaseException
 
     from corridor_rl.common.checks import ConfigError, config_error_from
+    from corridor_rl.common.conf_dir import group_options
+    from corridor_rl.common.signals import EXIT_CODES
     from corridor_rl.run import app
     from corridor_rl.run.tune.config import compose_search
     from corridor_rl.run.tune.study import SubmittedJobFailed
 
-    available = sorted(
-        p.stem for p in (app.find_conf_dir() / "tune").glob("*.yaml") if not p.stem.startswith("_")
-    )
+    available = group_options(app.find_conf_dir())["tune"]
     if not name:
         return fail(
             f"config error: tune: choose a search, tune=NAME; available: {', '.join(available)}"
@@ -87,7 +85,7 @@ def tune_command(argv: list[str]) -> int:
             f"interrupted by {signame}; the study keeps every finished trial and queues the "
             "running ones again: rerun the same command to finish it"
         )
-        return INTERRUPTED.get(signame, 130)
+        return EXIT_CODES.get(signame, 130)
     finally:
         signal.signal(signal.SIGTERM, previous)
     report(search, result)
