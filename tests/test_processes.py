@@ -59,9 +59,11 @@ def test_repeating_calls_now_and_then_every_period_until_the_block_ends():
         if len(calls) == 2:
             raise RuntimeError("a busy storage: the next call still comes")
 
+    deadline = time.monotonic() + 60
     with repeating(call, 0.01):
-        while len(calls) < 4:  # the third comes after the second raised
+        while len(calls) < 4 and time.monotonic() < deadline:
             time.sleep(0.01)
+    assert len(calls) >= 4  # the third came after the second raised
     ended = len(calls)
     time.sleep(0.05)
     assert len(calls) == ended  # none after the block
