@@ -113,7 +113,7 @@ def write_outputs(search: Search, study, command: str) -> dict:
         for r in t.user_attrs.get("runs", [])
     ]
     states = list(trials.get("state", []))
-    counts = {k: states.count(k) for k in ("COMPLETE", "PRUNED", "FAIL", "RUNNING")}
+    counts = {k: states.count(k) for k in ("COMPLETE", "PRUNED", "FAIL")}
     counts["timed_out"] = list(trials.get("stopped_by", [])).count("time limit")
     best = study.best_trial if counts["COMPLETE"] else None
     files = {
@@ -122,7 +122,6 @@ def write_outputs(search: Search, study, command: str) -> dict:
     }
     if best is not None:
         files["best.yaml"] = best_preset(search, best, command, counts)
-    search.out.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (search.out / f"{name}.tmp").write_text(text)
         (search.out / f"{name}.tmp").replace(search.out / name)

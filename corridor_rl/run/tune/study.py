@@ -1,5 +1,6 @@
-"""The study: its storage and folder, the workers' loop, and one trial's seeds in stages, each
-stage's score reported at step reduction_factor**stage (one rung of successive halving).
+"""The study of one `corridor-rl tune` command: its storage and folder, its workers, and one
+trial's seeds in stages, each stage's score reported at step reduction_factor**stage (one rung
+of successive halving); then tune.out's files, written from the whole study (output.py).
 
 Workers ask under a lock in tune.out, only while complete + pruned + running < tune.trials, so
 the study ends with exactly that many; a trial whose process is gone is failed and queued again
@@ -9,13 +10,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import json
 import math
 import os
-import signal
-import socket
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -28,11 +25,14 @@ from optuna.storages import JournalStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
+from corridor_rl.common.processes import is_gone, locked, repeating, this_process
 from corridor_rl.common.schema import reached_goal_late
-from corridor_rl.common.signals import interruption, raise_interrupted
+from corridor_rl.common.signals import interruption, time_limit
 from corridor_rl.run.files import SUMMARY
-from corridor_rl.run.resume import record_completed, same_completed_run
+from corridor_rl.run.job_failure import last_error_line
+from corridor_rl.run.resume import comparable_config, record_completed, same_completed_run
 from corridor_rl.run.tune.config import Search, queued_trials, train_config
+from corridor_rl.run.tune.output import write_outputs
 
 SIGNATURE = "corridor_rl"  # the study's user attribute: what its scores mean
 MARKER, LOCK = "study.json", ".ask.lock"  # in tune.out: the study it belongs to; the ask lock
@@ -59,13 +59,37 @@ class SubmittedJobFailed(RuntimeError):
     """A cluster job of the search ended without its result; the message names its log."""
 
 
+def run_search(search: Search, command: str) -> dict:
+    """The study to its tune.trials, then its files; returns counts, the best trial, what was
+    written, how many trials this command ran and its wall time."""
+    start = time.monotonic()
+    open_study(search)  # every refusal happens here, before a trial runs
+    try:
+        with progress_bar(search) if search.settings.progress else contextlib.nullcontext():
+            ran = submit_workers(search) if search.settings.submit.jobs else run_workers(search)
+    finally:
+        # Also after an interruption: the files then show the study as far as it got.
+        result = write_outputs(search, load(search), command)
+    return {**result, "ran": ran, "wall_s": time.monotonic() - start}
+
+
+@contextlib.contextmanager
+def progress_bar(search: Search):
+    """A bar over the study's finished trials (every worker's, read from the storage)."""
+    from tqdm import tqdm
+
+    study, total = load(search), search.settings.trials
+    done = lambda: min(len(study.get_trials(deepcopy=False, states=FINISHED)), total)  # noqa: E731
+    with tqdm(total=total, initial=done(), desc="tune", unit="trial") as bar:
+        with repeating(lambda: bar.update(done() - bar.n), 2.0):
+            yield
+        bar.update(done() - bar.n)
+
+
 def load(search: Search):
     """The study on its storage: an SQLAlchemy URL (anything with ://) with Optuna's heartbeat
     and retry of stale trials, else a journal file (several processes, NFS)."""
     s, where = search.settings, search.storage
-    path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
-    if path != Path() and not path.parent.is_dir():
-        raise ConfigError("tune.storage", where, f"no directory {path.parent}")
     if "://" not in where:
         storage = JournalStorage(optuna.storages.journal.JournalFileBackend(where))
     else:
@@ -102,20 +126,25 @@ def open_study(search: Search):
         why = "SQLite does not take jobs on several nodes: give a journal file on a shared file"
         why += " system (or a database URL) with tune.submit"
         raise ConfigError("tune.storage", where, why)
-    queued = queued_trials(search)
-    check_out_dir(search)
-    with out_made(search.out), ask_lock(search.out):  # one process sets a new study up
+    path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
+    queued, ours = queued_trials(search), signature(search)
+    with taken_out(search):  # one process at a time sets a new study up
+        if path != Path() and not path.parent.is_dir():
+            raise ConfigError("tune.storage", where, f"no directory {path.parent}")
         try:
             study = load(search)
-        except ConfigError:
-            raise
         except Exception as ex:  # a driver missing, a server unreachable, a file unwritable
             raise ConfigError("tune.storage", where, f"cannot open: {first_line(ex)}") from None
-        theirs = study.user_attrs.get(SIGNATURE)
-        if theirs is not None or study.get_trials(deepcopy=False):
-            check_signature(search, theirs)
+        theirs, exists = study.user_attrs.get(SIGNATURE), f"exists in {where}"
+        if theirs is None and study.get_trials(deepcopy=False):
+            why = f"{exists} but was not made by corridor-rl tune; choose another"
+            raise ConfigError("tune.study_name", search.study_name, why)
+        for key, what in SIGNATURE_NAMES.items():
+            if theirs is not None and theirs.get(key) != ours[key]:
+                why = f"{exists} with {what}; choose another tune.study_name or tune.storage to"
+                raise ConfigError("tune.study_name", search.study_name, f"{why} start a new study")
         if theirs is None:
-            study.set_user_attr(SIGNATURE, signature(search))
+            study.set_user_attr(SIGNATURE, ours)
             for params in queued:
                 study.enqueue_trial(params, user_attrs={"queued": True})
     if not (search.out / MARKER).is_file():
@@ -128,26 +157,15 @@ def signature(search: Search) -> dict:
     return json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))
 
 
-def check_signature(search: Search, theirs: dict | None) -> None:
-    ours, where = signature(search), f"exists in {search.storage}"
-    if theirs is None:
-        why = f"{where} but was not made by corridor-rl tune; choose another"
-        raise ConfigError("tune.study_name", search.study_name, why)
-    for key, what in SIGNATURE_NAMES.items():
-        if theirs.get(key) != ours[key]:
-            why = f"{where} with {what}; choose another tune.study_name or tune.storage"
-            raise ConfigError("tune.study_name", search.study_name, f"{why} to start a new study")
-
-
 def marker(search: Search) -> dict:
     return {"storage": search.storage, "study_name": search.study_name}
 
 
-def check_out_dir(search: Search) -> None:
-    """tune.out is absent, empty, or this study's own folder (its marker names this study)."""
+@contextlib.contextmanager
+def taken_out(search: Search):
+    """tune.out, absent, empty, or this study's own folder (its marker names this study), made
+    and locked for the block, and taken away again if the block refuses the command."""
     out, path = search.out, search.out / MARKER
-    if out.exists() and not out.is_dir():
-        raise ConfigError("tune.out", str(out), "exists and is not a directory")
     try:
         owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
@@ -160,33 +178,22 @@ def check_out_dir(search: Search) -> None:
     if owner is None and others:
         why = f"holds other files ({', '.join(others[:3])}...), not this study's; choose a new one"
         raise ConfigError("tune.out", str(out), why)
-
-
-@contextlib.contextmanager
-def out_made(out: Path):
-    """tune.out made (refused in one line when it cannot be), and taken away again if the
-    command is refused before its study is open."""
     new = [p for p in (out, *out.parents) if not p.exists()]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as ex:
-        raise ConfigError("tune.out", str(out), f"cannot be made ({ex.strerror})") from None
+        why = "exists and is not a directory" if out.exists() else f"cannot be made ({ex.strerror})"
+        raise ConfigError("tune.out", str(out), why) from None
     try:
-        yield
+        with locked(out / LOCK):
+            yield
     except BaseException:
         if new:
             (out / LOCK).unlink(missing_ok=True)
-        for path in new:
+        for folder in new:
             with contextlib.suppress(OSError):
-                path.rmdir()
+                folder.rmdir()
         raise
-
-
-@contextlib.contextmanager
-def ask_lock(out: Path):
-    with open(out / LOCK, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
-        yield
 
 
 def requeue(study, number: int) -> None:
@@ -200,30 +207,18 @@ def requeue_lost(study, search: Search) -> None:
     older than tune.grace_s (on a database, Optuna's fail_stale_trials finds and retries them)."""
     optuna.storages.fail_stale_trials(study)
     journal = isinstance(study._storage, JournalStorage)
-    host, now = socket.gethostname(), time.time()
+    now = time.time()
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        owner = trial.user_attrs.get("owner") or {}
-        gone = owner.get("host") == host and not pid_alive(int(owner.get("pid", -1)))
         silent = journal and now - trial.user_attrs.get("heartbeat", now) > search.settings.grace_s
-        if gone or silent:
+        if is_gone(trial.user_attrs.get("owner") or {}) or silent:
             requeue(study, trial.number)
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's
-        pass
-    return True
 
 
 def next_trial(study, search: Search):
     """A new trial and the experiment keys it sets, or (None, None) once the study has its
     tune.trials (counted under the lock)."""
-    s, env = search.settings, os.environ
-    with ask_lock(search.out):
+    s = search.settings
+    with locked(search.out / LOCK):
         requeue_lost(study, search)
         trials = study.get_trials(deepcopy=False)
         if sum(t.state in (*FINISHED, TrialState.RUNNING) for t in trials) >= s.trials:
@@ -231,15 +226,10 @@ def next_trial(study, search: Search):
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
         study.sampler = SAMPLERS[s.sampler](seed=s.seed + len(trials))
         trial = study.ask({name: p.distribution for name, p in search.space.items()})
-        job = env.get("SLURM_ARRAY_JOB_ID", env.get("SLURM_JOB_ID"))
-        task = f"_{env['SLURM_ARRAY_TASK_ID']}" if "SLURM_ARRAY_TASK_ID" in env else ""
-        slurm = {"slurm_job": f"{job}{task}"} if job else {}
-        trial.set_user_attr("owner", {"host": socket.gethostname(), "pid": os.getpid(), **slurm})
+        trial.set_user_attr("owner", this_process())
         trial.set_user_attr("heartbeat", time.time())
-    values = {}
-    for name, param in search.space.items():
-        values.update(param.assignments(trial.params[name]))
-    return trial, values
+    params = {name: p.assignments(trial.params[name]) for name, p in search.space.items()}
+    return trial, {key: value for sets in params.values() for key, value in sets.items()}
 
 
 def work(search: Search) -> int:
@@ -252,42 +242,6 @@ def work(search: Search) -> int:
     return ran
 
 
-@contextlib.contextmanager
-def repeating(call, every: float):
-    """call() in a thread now and every `every` seconds while the block runs (a call that
-    fails, the storage busy, say, waits for the next)."""
-    stop = threading.Event()
-
-    def loop():
-        while True:
-            with contextlib.suppress(Exception):
-                call()
-            if stop.wait(every):
-                return
-
-    thread = threading.Thread(target=loop, daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
-
-
-@contextlib.contextmanager
-def time_limit(seconds: float):
-    """Interrupted("SIGALRM") once `seconds` have passed (SIGALRM: on a worker's main thread)."""
-    if seconds <= 0:
-        raise_interrupted(signal.SIGALRM, None)
-    previous = signal.signal(signal.SIGALRM, raise_interrupted)
-    try:
-        signal.setitimer(signal.ITIMER_REAL, seconds)
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def trial_dir(search: Search, study, trial) -> Path:
     """trials/<n>, n the first trial of a series of retries."""
     frozen = study.get_trials(deepcopy=False)[trial.number]
@@ -298,11 +252,9 @@ def trial_dir(search: Search, study, trial) -> Path:
 def run_trial(study, trial, values: dict, search: Search) -> None:
     """The trial's seeds, stage by stage, each stage reported to the pruner; it ends complete,
     pruned (by the pruner or the time limit), or queued again when interrupted."""
-    s, tasks = search.settings, search.tasks
+    s, tasks, where = search.settings, search.tasks, trial_dir(search, study, trial)
     deadline = time.monotonic() + s.timeout_s
-    where = trial_dir(search, study, trial)
-    rows: list[dict] = []
-    state, score = TrialState.COMPLETE, None
+    rows, state, score = [], TrialState.COMPLETE, None
     if isinstance(study._storage, JournalStorage):  # which has no heartbeat of Optuna's
         beat = lambda: trial.set_user_attr("heartbeat", time.time())  # noqa: E731
     else:
@@ -327,7 +279,7 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
             if signame is None:
                 study.tell(trial, state=TrialState.FAIL)
             else:
-                with ask_lock(search.out):  # so no worker counts the study between the steps
+                with locked(search.out / LOCK):  # so no worker counts the study between the steps
                     requeue(study, trial.number)
             raise
         trial.set_user_attr("runs", rows)
@@ -341,13 +293,12 @@ def run_seed(plain: dict, values: dict, seed: int, run_dir: Path, task: str) -> 
     """One run of the trial, or this run completed in run_dir already (as `train` resumes)."""
     from corridor_rl.run.experiment import run_experiment
 
-    config, comparable = train_config(plain, values, seed)
-    summary = same_completed_run(run_dir, comparable)
+    cfg, config = train_config(plain, values, seed)
+    summary = same_completed_run(run_dir, comparable_config(cfg))
     if summary is None:
         (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
         (run_dir / SUMMARY).unlink(missing_ok=True)
-        cfg = OmegaConf.create({**comparable, "progress": False, "resume": False})
-        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")  # what `train` keeps there
+        OmegaConf.save(cfg, run_dir / ".hydra" / "config.yaml")
         summary = record_completed(run_dir, run_experiment(config, run_dir), cfg)
     evals = pd.read_csv(run_dir / "eval.csv", usecols=["round", "success"])
     return {
@@ -391,12 +342,11 @@ def submit_workers(search: Search) -> int:
 
     sub = search.settings.submit
     executor = submitit.AutoExecutor(folder=search.out / ".submitit", cluster=sub.cluster)
-    params = {"timeout_min": sub.timeout_min, "cpus_per_task": sub.cpus_per_task}
-    if sub.cluster == "slurm":
-        params["mem_gb"] = sub.mem_gb
-        if sub.partition:
-            params["slurm_partition"] = sub.partition
-    executor.update_parameters(name=f"tune-{search.study_name}", **params)
+    shared = {key: getattr(sub, key) for key in ("timeout_min", "cpus_per_task", "mem_gb")}
+    # submitit drops a None and, on another cluster, the slurm_ parameters
+    executor.update_parameters(
+        name=f"tune-{search.study_name}", slurm_partition=sub.partition, **shared
+    )
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
     jobs = executor.map_array(
         run_workers, [dataclasses.replace(search, settings=settings)] * sub.jobs
@@ -405,7 +355,8 @@ def submit_workers(search: Search) -> int:
     for job in jobs:
         try:
             ran += job.result()
-        except Exception as ex:
-            why = f"job {job.job_id} failed ({first_line(ex)}); log: {job.paths.stderr}"
+        except Exception as ex:  # submitit's error holds the job's traceback: its error line
+            why = last_error_line(str(ex)) or first_line(ex)
+            why = f"job {job.job_id} failed ({why}); log: {job.paths.stderr}"
             raise SubmittedJobFailed(why) from None
     return ran
