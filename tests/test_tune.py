@@ -353,3 +353,21 @@ def test_every_shipped_search_composes():
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+@pytest.mark.parametrize("name", ["tpe", "random", "cmaes"])
+def test_every_documented_sampler_draws_from_the_space(name):
+    """docs/tuning.md's samplers (cmaes needs its own package, a dependency): each draws
+    three trials inside the smoke search's ranges."""
+    from corridor_rl.run.tune.study import SAMPLERS
+
+    distributions = {
+        "agent.alpha": optuna.distributions.FloatDistribution(0.1, 1.0),
+        "agent.kappa": optuna.distributions.FloatDistribution(0.001, 0.1, log=True),
+    }
+    study = optuna.create_study(sampler=SAMPLERS[name](seed=0))
+    for _ in range(3):
+        trial = study.ask(distributions)
+        assert 0.1 <= trial.params["agent.alpha"] <= 1.0
+        assert 0.001 <= trial.params["agent.kappa"] <= 0.1
+        study.tell(trial, trial.params["agent.alpha"])
