@@ -84,6 +84,30 @@ def test_the_lookahead_by_hand_geometry():
     assert q[11] == 10.0
 
 
+@pytest.mark.parametrize("bandwidth", [0.06, [0.03, 0.12]])
+def test_the_lookahead_is_each_afterstates_own_prediction_bit_for_bit(bandwidth):
+    """A choice's dozen predictions read one superset in place (kernels._predict_within); each
+    must be exactly γ·V̂ that predict_low makes at that afterstate from its own neighbour search
+    (state_candidates, _direct_sums), reasons included, on a set with gaps and edges so that
+    some predictions fall back (too few, outside the hull)."""
+    env = CorridorEnv()
+    g = env.geometry
+    rng = np.random.default_rng(4)
+    pts = np.r_[rng.uniform(0.2, 0.5, (1500, 2)), rng.uniform(0.6, 0.62, (6, 2))]
+    h = fill(v_learner(bandwidth=bandwidth), pts, rng.normal(3.0, 1.0, len(pts)))
+    seen = set()
+    for x, y, heading in zip(rng.uniform(20, 280, 200), rng.uniform(100, 700, 200),
+                             rng.uniform(0, 2 * math.pi, 200)):  # fmt: skip
+        q, reasons = h.action_values((x, y, heading), env.task)
+        for a in range(12):
+            nx, ny, _, _ = kernels.move(x, y, heading, a, g)
+            d, w, _ = kernels.observe3(nx, ny, 0.0, g)
+            v, reason = predict(h, d, w)
+            assert (q[a], reasons[a]) == (GAMMA * v, reason)
+            seen.add(reason)
+    assert {kernels.OK, kernels.TOO_FEW, kernels.OUTSIDE_HULL} <= seen
+
+
 def test_one_learning_step_by_hand():
     env = CorridorEnv()
     h = v_learner()
