@@ -96,8 +96,9 @@ def test_the_lookahead_is_each_afterstates_own_prediction_bit_for_bit(bandwidth)
     pts = np.r_[rng.uniform(0.2, 0.5, (1500, 2)), rng.uniform(0.6, 0.62, (6, 2))]
     h = fill(v_learner(bandwidth=bandwidth), pts, rng.normal(3.0, 1.0, len(pts)))
     seen = set()
-    for x, y, heading in zip(rng.uniform(20, 280, 200), rng.uniform(100, 700, 200),
-                             rng.uniform(0, 2 * math.pi, 200)):  # fmt: skip
+    poses = np.c_[rng.uniform(20, 280, 200), rng.uniform(100, 700, 200),
+                  rng.uniform(0, 2 * math.pi, 200)]  # fmt: skip
+    for x, y, heading in poses:
         q, reasons = h.action_values((x, y, heading), env.task)
         for a in range(12):
             nx, ny, _, _ = kernels.move(x, y, heading, a, g)
