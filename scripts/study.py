@@ -286,7 +286,7 @@ def timing(walls: dict, by: dict) -> str:
         text += f" ({', '.join(untimed)}: run before it with the same commands, not timed)"
     ladders = [f"{n[7:]} {walls[n]:.0f} s" for n in walls if n.startswith("ladder ")]
     if ladders:
-        text += f"; the ladders {', '.join(ladders)} (reusing ladder.csv files already made)"
+        text += f"; the ladders {', '.join(ladders)}, each timed when it ran from nothing"
     return text
 
 
@@ -385,8 +385,10 @@ def main() -> None:
             walls_path.write_text(json.dumps(walls, indent=2))
     for name in STUDY["ladders"]:
         if not args.report_only and not peers_only and (not args.only or name in args.only):
-            walls[f"ladder {name}"] = run_ladder(name, places)
-            walls_path.write_text(json.dumps(walls, indent=2))
+            fresh = not any((places.runs / name).glob("*/ladder.csv"))
+            if (seconds := run_ladder(name, places)) and fresh:  # timed as a sweep is
+                walls[f"ladder {name}"] = seconds
+                walls_path.write_text(json.dumps(walls, indent=2))
     if peers_only or (args.only and set(args.only) <= set(STUDY["peers"])):
         write_peers(places, walls)
     elif not args.only or args.report_only:
