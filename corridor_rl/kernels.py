@@ -1479,7 +1479,7 @@ def _real(kind) -> bool:
         return True
     if any(_is(kind, k) for k in (*KINDS, TABULAR)):
         return False
-    raise TypeError(f"episode kind must be one of kernels.KINDS, not {kind}")
+    raise TypeError(f"episode kind must be one of kernels.KINDS or TABULAR, not {kind}")
 
 
 @overload(_choose, jit_options=JIT)
