@@ -123,13 +123,8 @@ def run_ladder(name: str, places: Places) -> float:
     """`corridor-rl ladder` over a sweep's runs (each run's ladder.csv is made once)."""
     start = time.perf_counter()
     log = places.runs / f"ladder-{name}.log"
-    command = [
-        *CLI,
-        "ladder",
-        str(places.runs / name),
-        "--fqi-seeds",
-        str(STUDY["ladder_fqi_seeds"][name]),
-    ]
+    fqi_seeds = str(STUDY["ladder_fqi_seeds"][name])
+    command = [*CLI, "ladder", str(places.runs / name), "--fqi-seeds", fqi_seeds]
     with open(log, "w") as out:
         done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
     check(done.returncode, f"ladder of {name} failed", log)
@@ -376,19 +371,21 @@ def main() -> None:
         chosen = [*STUDY["peers_reference"], *STUDY["peers"]]
     else:
         chosen = [n for n in known if n in args.only] if args.only else list(STUDY["sweeps"])
+
+    def keep_time(key: str, name: str, made: str, run, *extra) -> None:
+        """Run; keep its wall time only if it ran from nothing (no `made` file yet)."""
+        fresh = not any((places.runs / name).glob(f"*/{made}"))
+        seconds = run(name, places, *extra)
+        if fresh:  # a resumed sweep only redraws; a rerun ladder reuses its ladder.csv files
+            walls[key] = seconds
+            walls_path.write_text(json.dumps(walls, indent=2))
+
     start = time.perf_counter()
     for name in tqdm([] if args.report_only else chosen, desc="study", unit="sweep"):
-        fresh = not any((places.runs / name).glob("*/summary.json"))
-        seconds = run_sweep(name, places, args.set)
-        if fresh:  # a sweep's time from nothing; a resumed one only redraws
-            walls[name] = seconds
-            walls_path.write_text(json.dumps(walls, indent=2))
+        keep_time(name, name, "summary.json", run_sweep, args.set)
     for name in STUDY["ladders"]:
         if not args.report_only and not peers_only and (not args.only or name in args.only):
-            fresh = not any((places.runs / name).glob("*/ladder.csv"))
-            if (seconds := run_ladder(name, places)) and fresh:  # timed as a sweep is
-                walls[f"ladder {name}"] = seconds
-                walls_path.write_text(json.dumps(walls, indent=2))
+            keep_time(f"ladder {name}", name, "ladder.csv", run_ladder)
     if peers_only or (args.only and set(args.only) <= set(STUDY["peers"])):
         write_peers(places, walls)
     elif not args.only or args.report_only:
