@@ -1352,23 +1352,25 @@ class Table(NamedTuple):
     gamma: float
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def table_cell(table, obs):
-    """The grid cell of an observation, as `TabularQ.cell`: 1.0 falls in the last bin."""
-    nd, nw, nt = table.q.shape[0], table.q.shape[1], table.q.shape[2]
+@njit(cache=True, error_model="numpy")
+def table_cell(q, obs):
+    """The cell of Q[d bin, w bin, θ bin, action] an observation falls in: 1.0 falls in the
+    last bin."""
+    nd, nw, nt = q.shape[0], q.shape[1], q.shape[2]
     i = min(int(obs[0] * nd), nd - 1)
     return i, min(int(obs[1] * nw), nw - 1), min(int(obs[2] * nt), nt - 1)
 
 
 @njit(cache=True, error_model="numpy")
 def table_learn(table, transition):
-    """`TabularQ.update`: Q(s, a) += α (r + γ max_a' Q(s', a') − Q(s, a)), 0 past a terminal."""
+    """Tabular Q-learning's rule, for the compiled episodes and `TabularQ.update`:
+    Q(s, a) += α (r + γ max_a' Q(s', a') − Q(s, a)), max_a' Q = 0 past a terminal."""
     obs, action, reward, next_obs, terminal = transition
     q_next = 0.0
     if not terminal:
-        i, j, k = table_cell(table, next_obs)
+        i, j, k = table_cell(table.q, next_obs)
         q_next = table.q[i, j, k].max()
-    i, j, k = table_cell(table, obs)
+    i, j, k = table_cell(table.q, obs)
     q = table.q[i, j, k, action]
     table.q[i, j, k, action] = q + table.alpha * (reward + table.gamma * q_next - q)
     table.rewards[0] = min(table.rewards[0], reward)
@@ -1489,7 +1491,7 @@ def _choose_kind(kind, model, obs, pose, task, rng, supplied, epsilon):
         def tabular(kind, model, obs, pose, task, rng, supplied, epsilon):
             if supplied:
                 return supplied_action(pose[2], task.geometry, rng), 0
-            i, j, k = table_cell(model, obs)
+            i, j, k = table_cell(model.q, obs)
             return epsilon_greedy_action(model.q[i, j, k], epsilon, rng), 0
 
         return tabular
@@ -1554,7 +1556,7 @@ def _greedy_kind(kind, model, obs, pose, task, rng):
     if _is(kind, TABULAR):
 
         def tabular(kind, model, obs, pose, task, rng):
-            i, j, k = table_cell(model, obs)
+            i, j, k = table_cell(model.q, obs)
             return greedy_action(model.q[i, j, k], rng)
 
         return tabular

@@ -18,6 +18,10 @@ from corridor_rl.learn.agent import Agent, Episode, ValueAgent
 from corridor_rl.learn.config import TabularConfig
 
 
+def _state(obs) -> tuple[float, float, float]:
+    return float(obs[0]), float(obs[1]), float(obs[2])
+
+
 class TabularQ(ValueAgent):
     """Q[d bin, w bin, θ bin, action], updated by one-step Q-learning. It never falls back: its
     reason counters stay at zero."""
@@ -32,20 +36,19 @@ class TabularQ(ValueAgent):
 
     def cell(self, obs) -> tuple[int, int, int]:
         """The grid cell of an observation; 1.0 falls in the last bin."""
-        return tuple(min(int(v * n), n - 1) for v, n in zip(obs, self.shape, strict=True))
+        return tuple(int(c) for c in kernels.table_cell(self.table, _state(obs)))
 
     def q_values(self, obs) -> np.ndarray:
         return self.table[self.cell(obs)].copy()
 
     def update(self, obs, action: int, reward: float, next_obs, terminal: bool) -> float:
-        """Q(s, a) += α (r + γ max_a' Q(s', a') − Q(s, a)); max_a' Q is 0 past a terminal."""
-        c = self.config
-        q_next = 0.0 if terminal else float(self.table[self.cell(next_obs)].max())
-        index = (*self.cell(obs), action)
-        self.table[index] += c.alpha * (reward + c.gamma * q_next - self.table[index])
-        self.r_min, self.r_max = min(self.r_min, reward), max(self.r_max, reward)
-        self.n += 1
-        return float(self.table[index])
+        """Q(s, a) += α (r + γ max_a' Q(s', a') − Q(s, a)); max_a' Q is 0 past a terminal: the
+        compiled episodes' own rule (kernels.table_learn), for the Python loop."""
+        table = self._compiled()
+        transition = (_state(obs), int(action), float(reward), _state(next_obs), bool(terminal))
+        kernels.table_learn(table, transition)
+        self._take_counters(table)
+        return float(self.table[(*self.cell(obs), action)])
 
     def save(self, path) -> None:
         np.savez_compressed(path, table=self.table)
@@ -60,8 +63,7 @@ class TabularQ(ValueAgent):
                 table, env.task, info["pose"], rng, teacher is not None, float(epsilon),
                 kernels.TABULAR,
             )  # fmt: skip
-        self.r_min, self.r_max = (float(r) for r in table.rewards)
-        self.n = int(table.size[0])
+        self._take_counters(table)
         return Episode(int(steps), bool(terminated), float(ret))
 
     def eval_episode(self, env, noise, rng, record) -> Episode:
@@ -74,6 +76,10 @@ class TabularQ(ValueAgent):
             )  # fmt: skip
         poses = [tuple(p) for p in buffer[: steps + 1].tolist()] if record else None
         return Episode(int(steps), bool(terminated), float(ret), poses)
+
+    def _take_counters(self, table: kernels.Table) -> None:
+        self.r_min, self.r_max = (float(r) for r in table.rewards)
+        self.n = int(table.size[0])
 
     def _compiled(self) -> kernels.Table:
         """The table (shared, updated in place) with this agent's counters, for the kernels."""
