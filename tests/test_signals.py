@@ -136,3 +136,50 @@ def test_a_signal_a_c_import_swallowed_is_still_the_signal(sig, raised):
     assert interruption(caught.value) == sig.name
     assert isinstance(caught.value.__cause__, ImportError)
     assert {s: signal.getsignal(s) for s in before} == before  # the handlers were put back
+
+
+def test_a_signal_whose_exception_was_swallowed_is_raised_on_leaving_the_block():
+    """importlib ignores an exception raised in its module-lock callback ("Exception ignored
+    in: <function _get_module_lock.<locals>.cb>"): plot went on and exited 0 after a Ctrl-C
+    that landed there. The block raises the signal it noted once it is left."""
+    from corridor_rl.common.signals import sigterm_raises
+
+    with pytest.raises(KeyboardInterrupt):
+        with sigterm_raises():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(5)
+            except KeyboardInterrupt:
+                pass  # swallowed, as importlib's callback does
+    with sigterm_raises():  # no signal: the block ends as it would
+        pass
+
+
+def test_python_m_exits_with_the_commands_code_after_a_handled_interrupt(tmp_path):
+    """A KeyboardInterrupt that ended a string exec (a namedtuple's, while importing) and was
+    handled later made `python -m corridor_rl plot` die by SIGINT (-2) instead of exiting 130.
+    Here a package of the test's own, run with -m, has the command handle one last (after any
+    string exec of its own, which would hide it) and runs corridor_rl's __main__, which must
+    exit with the command's code (0 for --version)."""
+    package = tmp_path / "handled_first"
+    package.mkdir()
+    (package / "__main__.py").write_text(
+        "import runpy, sys\n"
+        "import corridor_rl.cli.main as cli\n"
+        "command = cli.main\n"
+        "def main_then_a_handled_interrupt():\n"
+        "    code = command()\n"
+        "    try:\n"
+        "        exec('raise KeyboardInterrupt', {})\n"
+        "    except KeyboardInterrupt:\n"
+        "        pass\n"
+        "    return code\n"
+        "cli.main = main_then_a_handled_interrupt\n"
+        "sys.argv = ['corridor-rl', '--version']\n"
+        "runpy.run_module('corridor_rl', run_name='__main__')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-m", "handled_first"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("corridor-rl ")

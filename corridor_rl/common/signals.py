@@ -76,7 +76,9 @@ def sigterm_raises():
     KeyboardInterrupt, so that one `except` stops a command's workers for both. A signal that
     lands inside a C extension's import (numba's, at start-up) comes out as that module's
     ImportError, the exception it raised lost: the block's handlers note each signal, and an
-    error that leaves the block after one is raised again as that signal's exception."""
+    error that leaves the block after one is raised again as that signal's exception. A signal
+    whose exception was swallowed whole (importlib ignores one raised in its module-lock
+    callback) is raised on leaving the block."""
     arrived: list[str] = []
 
     def on_signal(signum, frame):
@@ -86,12 +88,19 @@ def sigterm_raises():
         raise_interrupted(signum, frame)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def as_raised() -> BaseException:
+        return KeyboardInterrupt() if arrived[-1] == "SIGINT" else Interrupted(arrived[-1])
+
     try:
         yield
     except BaseException as ex:
         if not arrived or interruption(ex) is not None:
             raise
-        raise (KeyboardInterrupt() if arrived[-1] == "SIGINT" else Interrupted(arrived[-1])) from ex
+        raise as_raised() from ex
+    else:
+        if arrived:
+            raise as_raised()
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
