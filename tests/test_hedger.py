@@ -36,12 +36,13 @@ def design(points: np.ndarray) -> np.ndarray:
 
 
 def hat_test(points: np.ndarray, x) -> tuple[float, float]:
-    """(x~' M x~, max_i of diag(X M X')) with M = inv(X'X), computed directly."""
+    """(x~' M x~, max_i of diag(X M X')) with M = inv(X'X), computed directly: the hat matrix's
+    diagonal row by row, x_i' M x_i, without forming its n x n off-diagonal part."""
     X = design(points)
     M = np.linalg.inv(X.T @ X)
-    hat = X @ M @ X.T
+    diagonal = np.einsum("ij,jk,ik->i", X, M, X)
     xt = np.append(np.asarray(x, dtype=float), 1.0)
-    return float(xt @ M @ xt), float(np.diag(hat).max())
+    return float(xt @ M @ xt), float(diagonal.max())
 
 
 def brute_neighbors(points: np.ndarray, x, radius: float) -> np.ndarray:
