@@ -14,7 +14,7 @@ from helpers import run_cli
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from corridor_rl.run.app import find_conf_dir
+from corridor_rl.run.app import find_conf_dir, task_config
 from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
 from corridor_rl.run.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, run_experiment
 from corridor_rl.sim.config import EnvConfig
@@ -259,7 +259,7 @@ def test_presets_compose(overrides):
     phase1, phase2, max_steps, params = PRESETS[overrides]
     with initialize_config_dir(config_dir=str(find_conf_dir()), version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
-        config = OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))
+    config = OmegaConf.to_object(task_config(cfg))  # the job's config, as the task receives it
     assert isinstance(config, TrainConfig)
     assert (config.schedule.phase1_rounds, config.schedule.phase2_rounds) == (phase1, phase2)
     assert config.env.max_steps == max_steps
