@@ -188,6 +188,9 @@ FIELDS = {  # a parameter's own fields; Optuna's distributions refuse the rest o
     for kind, rule in (("float", "number"), ("int", "int"))
 }
 FIELDS["categorical"] = {"choices": Rule("any", form="list", reason="must be a non-empty list")}
+DISTRIBUTIONS = dict(
+    float=FloatDistribution, int=IntDistribution, categorical=CategoricalDistribution
+)
 
 
 @dataclass
@@ -270,17 +273,11 @@ def parse_param(name: str, spec) -> Param:
         labels = {label_of(c): c for c in f["choices"]}
         if len(labels) < len(f["choices"]):
             raise ConfigError(f"{where}.choices", f["choices"], "has duplicates")
+        f["choices"] = list(labels)  # to Optuna, each mapping is its label
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            if kind == "categorical":
-                dist = CategoricalDistribution(list(labels or f["choices"]))
-            elif kind == "float":
-                dist = FloatDistribution(f["low"], f["high"], f["log"], f["step"])
-            else:
-                dist = IntDistribution(
-                    f["low"], f["high"], f["log"], 1 if f["step"] is None else f["step"]
-                )
+            dist = DISTRIBUTIONS[kind](**{k: f[k] for k in rules if f[k] is not None})
     except (ValueError, Warning) as ex:
         flow = yaml.safe_dump(spec, default_flow_style=True, sort_keys=False).strip()
         raise ConfigError(None, None, f"{where}={flow}: {first_line(ex)}") from None

@@ -85,7 +85,6 @@ def plot(study, out: Path) -> tuple[list[Path], list[str]]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
     from optuna.visualization import matplotlib as ov
 
     written, skipped = [], []
@@ -93,9 +92,8 @@ def plot(study, out: Path) -> tuple[list[Path], list[str]]:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                ax = getattr(ov, f"plot_{name}")(study)
-            ax = ax.flat[0] if isinstance(ax, np.ndarray) else ax
-            ax.figure.savefig(out / f"{name}.png", dpi=110, bbox_inches="tight")
+                getattr(ov, f"plot_{name}")(study)  # on a new figure, one or several axes
+            plt.gcf().savefig(out / f"{name}.png", dpi=110, bbox_inches="tight")
             written.append(out / f"{name}.png")
         except Exception as ex:
             skipped.append(f"{name}: {first_line(ex)}")
