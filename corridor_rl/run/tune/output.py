@@ -15,6 +15,7 @@ from optuna.trial import TrialState
 from corridor_rl.common.checks import first_line, override_values
 from corridor_rl.run.tune.config import EXPERIMENT_GROUPS, Search
 
+STARTED = tuple(state for state in TrialState if state != TrialState.WAITING)
 PLOTS = ("optimization_history", "intermediate_values", "param_importances", "slice")
 
 
@@ -22,9 +23,7 @@ def trials_table(search: Search, study) -> pd.DataFrame:
     """One row per trial that has started: its state and score, the score after each stage,
     what stopped it, the first trial of its series of retries, and its settings."""
     s, rows = search.settings, []
-    for t in study.get_trials(deepcopy=False):
-        if t.state == TrialState.WAITING:
-            continue
+    for t in study.get_trials(deepcopy=False, states=STARTED):
         row = {"number": t.number, "state": t.state.name, "score": t.value}
         row["seeds"] = len({r["seed"] for r in t.user_attrs.get("runs", [])})
         row["stopped_by"] = "pruner" if t.state == TrialState.PRUNED else ""

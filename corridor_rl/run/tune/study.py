@@ -127,7 +127,9 @@ def open_study(search: Search):
         why += " system (or a database URL) with tune.submit"
         raise ConfigError("tune.storage", where, why)
     path = Path(where.partition("sqlite:///")[2] if "://" in where else where)
-    queued, ours = queued_trials(search), signature(search)
+    ours = {key: getattr(search.settings, key, None) for key in SIGNATURE_NAMES}
+    ours = json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))  # as kept
+    queued = queued_trials(search)
     with taken_out(search):  # one process at a time sets a new study up
         if path != Path() and not path.parent.is_dir():
             raise ConfigError("tune.storage", where, f"no directory {path.parent}")
@@ -150,11 +152,6 @@ def open_study(search: Search):
     if not (search.out / MARKER).is_file():
         (search.out / MARKER).write_text(json.dumps(marker(search), indent=2) + "\n")
     return study
-
-
-def signature(search: Search) -> dict:
-    ours = {key: getattr(search.settings, key, None) for key in SIGNATURE_NAMES}
-    return json.loads(json.dumps({**ours, "experiment": search.tasks}, sort_keys=True))
 
 
 def marker(search: Search) -> dict:
