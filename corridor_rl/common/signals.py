@@ -1,11 +1,13 @@
-"""Hold SIGINT and SIGTERM while a kernel is called, and deliver them once it has returned;
-and what every command does on them (SIGTERM raised as `Interrupted`, workers stopped, the
-shell's exit codes); a time limit, SIGALRM raised as `Interrupted` too.
+"""Hold SIGINT, SIGTERM and SIGALRM while a kernel is called, and deliver them once it has
+returned; and what every command does on them (SIGTERM raised as `Interrupted`, workers
+stopped, the shell's exit codes); a time limit, SIGALRM raised as `Interrupted` too.
 
 numba types a named-tuple or Generator argument by running Python code inside its C dispatcher;
 a KeyboardInterrupt raised there (Ctrl-C, or SIGTERM turned into an exception by train_app) can
-crash the process instead of unwinding it. With the signals blocked for the call, a signal that
-arrives waits until the kernel has returned, and is then raised in plain Python code.
+crash the process instead of unwinding it, and so can tune's time limit, which raises on SIGALRM
+(a trial's kernel segfaulted once as its 0.05 s limit fired). With the signals blocked for the
+call, a signal that arrives waits until the kernel has returned, and is then raised in plain
+Python code: a time limit is kept to within one episode.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import signal
 
-_HELD = {signal.SIGINT, signal.SIGTERM}
+_HELD = {signal.SIGINT, signal.SIGTERM, signal.SIGALRM}
 _CAN_BLOCK = hasattr(signal, "pthread_sigmask")
 
 
