@@ -155,6 +155,35 @@ def test_a_signal_whose_exception_was_swallowed_is_raised_on_leaving_the_block()
         pass
 
 
+def test_a_signal_python_ignored_in_a_callback_is_raised_without_its_traceback(monkeypatch):
+    """Python hands an exception raised in a weakref callback to sys.unraisablehook, which
+    prints "Exception ignored in: ... Traceback ..." on stderr, and goes on (plot's SIGTERM
+    test met it in importlib's lock callback); the signal is raised as the block ends, and the
+    hook (here one that records, in place of the printing one) is not called."""
+    import weakref
+
+    from corridor_rl.common.signals import Interrupted, sigterm_raises
+
+    reported = []
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
+
+    class Thing:
+        pass
+
+    def callback(ref):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises here, inside the callback
+
+    with pytest.raises(Interrupted):
+        with sigterm_raises():
+            thing = Thing()
+            ref = weakref.ref(thing, callback)
+            del thing  # the callback runs, and Python ignores what it raised
+    assert ref() is None
+    assert reported == []
+    assert sys.unraisablehook == reported.append  # put back
+
+
 def test_python_m_exits_with_the_commands_code_after_a_handled_interrupt(tmp_path):
     """A KeyboardInterrupt that ended a string exec (a namedtuple's, while importing) and was
     handled later made `python -m corridor_rl plot` die by SIGINT (-2) instead of exiting 130.

@@ -5,30 +5,60 @@ stopped, the shell's exit codes); a time limit, SIGALRM raised as `Interrupted` 
 numba types a named-tuple or Generator argument by running Python code inside its C dispatcher;
 a KeyboardInterrupt raised there (Ctrl-C, or SIGTERM turned into an exception by train_app) can
 crash the process instead of unwinding it, and so can tune's time limit, which raises on SIGALRM
-(a trial's kernel segfaulted once as its 0.05 s limit fired). With the signals blocked for the
-call, a signal that arrives waits until the kernel has returned, and is then raised in plain
-Python code: a time limit is kept to within one episode.
+(a trial's kernel segfaulted once as its 0.05 s limit fired). A signal that arrives during the
+call is noted and waits until the kernel has returned, and is then raised in plain Python code:
+a time limit is kept to within one episode.
 """
 
 from __future__ import annotations
 
 import contextlib
 import signal
+import sys
+import threading
 
-_HELD = {signal.SIGINT, signal.SIGTERM, signal.SIGALRM}
-_CAN_BLOCK = hasattr(signal, "pthread_sigmask")
+_HELD = (signal.SIGINT, signal.SIGTERM, signal.SIGALRM)
+_arrived: list[tuple[int, object]] = []  # what arrived during the outermost held block
 
 
-@contextlib.contextmanager
-def held():
-    if not _CAN_BLOCK:
-        yield
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+def _note(signum, frame):
+    _arrived.append((signum, frame))
+
+
+class held:
+    """`with held():` the block's signals noted, not raised, and handed to their own handlers
+    as it ends; a block inside another costs nothing more.
+
+    Not by blocking them (pthread_sigmask): that holds them off this thread only, and a signal
+    another thread receives (tqdm's monitor, a heartbeat, pytest-xdist's) still runs its Python
+    handler on the main thread at the next bytecode, which may be inside numba's dispatcher.
+    Python runs handlers on the main thread only, and only it may set them: elsewhere, nothing."""
+
+    depth = 0  # of the main thread's held blocks
+
+    def __enter__(self) -> None:
+        self.main = threading.current_thread() is threading.main_thread()
+        self.previous = {}
+        if self.main:
+            held.depth += 1
+            if held.depth == 1:
+                self.previous = {s: signal.signal(s, _note) for s in _HELD}
+
+    def __exit__(self, *exc) -> None:
+        if not self.main:
+            return
+        held.depth -= 1
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+        if not self.previous:
+            return
+        arrived, _arrived[:] = _arrived[:], []
+        for signum, frame in arrived:
+            handler = self.previous[signum]
+            if callable(handler):
+                handler(signum, frame)
+            elif handler != signal.SIG_IGN:  # the default action (or a handler set in C)
+                signal.raise_signal(signum)
 
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
@@ -79,8 +109,8 @@ def sigterm_raises():
     lands inside a C extension's import (numba's, at start-up) comes out as that module's
     ImportError, the exception it raised lost: the block's handlers note each signal, and an
     error that leaves the block after one is raised again as that signal's exception. A signal
-    whose exception was swallowed whole (importlib ignores one raised in its module-lock
-    callback) is raised on leaving the block."""
+    whose exception Python ignored (raised in a callback: importlib's module-lock one, a weakref
+    finalizer) is raised on leaving the block, without the "Exception ignored" traceback."""
     arrived: list[str] = []
 
     def on_signal(signum, frame):
@@ -89,7 +119,12 @@ def sigterm_raises():
             raise KeyboardInterrupt
         raise_interrupted(signum, frame)
 
+    def unraisable(report):
+        if not isinstance(report.exc_value, KeyboardInterrupt | Interrupted):
+            previous_hook(report)
+
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
 
     def as_raised() -> BaseException:
         return KeyboardInterrupt() if arrived[-1] == "SIGINT" else Interrupted(arrived[-1])
@@ -104,6 +139,7 @@ def sigterm_raises():
         if arrived:
             raise as_raised()
     finally:
+        sys.unraisablehook = previous_hook
         for s, handler in previous.items():
             signal.signal(s, handler)
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from corridor_rl.common.schema import REASONS
+from corridor_rl.common.signals import held
 from corridor_rl.sim.actions import (
     ActionModule,
     avoid_bump,
@@ -79,6 +80,10 @@ class Agent:
         drives in phase one (its k-th round); None: the agent drives, `explore` choosing. The
         environment's action space decides, once (`ActionModule`), whether actions are indices
         or real u; the discrete path draws exactly what it always drew."""
+        with held():  # signals wait for the episode's end, as in the compiled episodes
+            return self._train_loop(env, teacher, epsilon, rng, k)
+
+    def _train_loop(self, env, teacher, epsilon, rng, k) -> Episode:
         actions = ActionModule.of(env)
         obs, info = env.reset() if teacher is None else teacher.start(env, k)
         ret, steps = 0.0, 0
@@ -101,6 +106,10 @@ class Agent:
     def eval_episode(self, env, noise: float, rng: np.random.Generator, record: bool) -> Episode:
         """Greedy control with action noise (a uniform action with probability `noise`), then
         bump avoidance; nothing is learned. `record` keeps every pose, for Figure 5."""
+        with held():
+            return self._eval_loop(env, noise, rng, record)
+
+    def _eval_loop(self, env, noise, rng, record) -> Episode:
         actions = ActionModule.of(env)
         obs, info = env.reset()
         ret, steps = 0.0, 0
