@@ -64,12 +64,12 @@ lint: setup
 bench: setup
 	$(PY) scripts/bench.py
 
-# The study (docs/study.md): the sweeps scripts/study.yaml lists, one at a time (completed runs
-# kept), then the report from scripts/study.md.j2.
+# The study (docs/study.md): the sweeps scripts/study.yaml lists, two at a time on half the cores
+# each (completed runs kept), then the report from scripts/study.md.j2.
 study: setup
 	$(PY) scripts/study.py
 
-# The study's peers section (docs/study.md §10): the peers' sweeps of scripts/study.yaml one at a
+# The study's peers section (docs/study.md §10): the peers' sweeps of scripts/study.yaml two at a
 # time, resuming (completed runs kept), with a progress bar over each sweep's runs; then the
 # section and README's headline rows. `make study-peers PEERS=peers_sac` runs only that sweep.
 PEERS ?= peers

@@ -1,10 +1,11 @@
 """`make study`: does the report's conclusion hold, and how close to the optimum can HEDGER get?
 
 Runs every sweep of the study (scripts/study.yaml lists them; their settings are
-conf/sweep/*.yaml) one at a time through Hydra's joblib launcher, draws each with `corridor-rl
-plot`, and writes docs/study.md from the template scripts/study.md.j2: one section per claim,
-its tables and numbers from the runs by corridor_rl/report/ (sections.py, peers.py, tables.py),
-its figures and the commands behind them. Runs already complete with the same config are kept
+conf/sweep/*.yaml) through Hydra's joblib launcher, two at a time on half the cores each
+(scripts/study_runs.py says why), draws each with `corridor-rl plot`, and writes docs/study.md
+from the template scripts/study.md.j2: one section per claim, its tables and numbers from the
+runs by corridor_rl/report/ (sections.py, peers.py, tables.py), its figures and the commands
+behind them. Runs already complete with the same config are kept
 (resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
 
     .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
@@ -17,8 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +25,13 @@ from pathlib import Path
 import jinja2
 import pandas as pd
 import yaml
-from tqdm import tqdm
+from study_runs import (  # scripts/, beside this file
+    Lanes,
+    composed,
+    job_count,
+    run_ladder,
+    run_sweep,
+)
 
 from corridor_rl.report import analysis as an
 from corridor_rl.report import headline as hl
@@ -38,7 +43,6 @@ from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = yaml.safe_load((ROOT / "scripts" / "study.yaml").read_text())
-CLI = [sys.executable, "-m", "corridor_rl.cli.main"]
 PEERS_START, PEERS_END = "<!-- study:peers -->", "<!-- /study:peers -->"
 HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline -->"
 TABLES_START, TABLES_END = "<!-- study:peers-tables -->", "<!-- /study:peers-tables -->"
@@ -62,80 +66,6 @@ class Places:
     @property
     def is_the_project(self) -> bool:  # only the project's own study.md updates README
         return self.report == ROOT / "docs" / "study.md"
-
-
-# -- running --------------------------------------------------------------------------------
-def composed(name: str):
-    """The config `+sweep=NAME` composes to, Hydra's part included (conf/sweep/NAME.yaml with
-    its defaults)."""
-    from hydra import compose, initialize_config_dir
-
-    from corridor_rl.run.config import register_configs
-
-    register_configs()
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        return compose("config", [f"+sweep={name}"], return_hydra_config=True)
-
-
-def job_count(name: str) -> int:
-    """How many runs the sweep has: the product of its sweeper parameters' lengths."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    params = composed(name).hydra.sweeper.params
-    overrides = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
-    count = 1
-    for override in overrides:
-        count *= len(list(override.sweep_iterator())) if override.is_sweep_override() else 1
-    return count
-
-
-def run_sweep(name: str, places: Places, extra: list[str]) -> float:
-    """Run the sweep (its completed runs kept) with a progress bar over its runs, then plot it;
-    returns the wall time in seconds."""
-    start = time.perf_counter()
-    runs = places.runs / name
-    runs.mkdir(parents=True, exist_ok=True)
-    log = places.runs / f"{name}.log"
-    train = [*CLI, "train", f"+sweep={name}", f"hydra.sweep.dir={runs}", "hydra/launcher=joblib",
-             "progress=false", "resume=true", *extra]  # fmt: skip
-    plot = [*CLI, "plot", str(runs), "--out", str(places.figures / name)]
-
-    def done() -> int:
-        return sum(1 for _ in runs.glob("*/summary.json"))
-
-    with (
-        open(log, "w") as out,
-        tqdm(total=job_count(name), initial=done(), desc=name, unit="run", leave=False) as bar,
-    ):
-        job = subprocess.Popen(train, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
-        while job.poll() is None:
-            time.sleep(5)
-            bar.update(done() - bar.n)
-        code = (
-            job.returncode
-            or subprocess.run(plot, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT).returncode
-        )
-    check(code, f"{name} failed ({code})", log)
-    return time.perf_counter() - start
-
-
-def run_ladder(name: str, places: Places) -> float:
-    """`corridor-rl ladder` over a sweep's runs (each run's ladder.csv is made once)."""
-    start = time.perf_counter()
-    log = places.runs / f"ladder-{name}.log"
-    fqi_seeds = str(STUDY["ladder_fqi_seeds"][name])
-    command = [*CLI, "ladder", str(places.runs / name), "--fqi-seeds", fqi_seeds]
-    with open(log, "w") as out:
-        done = subprocess.run(command, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
-    check(done.returncode, f"ladder of {name} failed", log)
-    return time.perf_counter() - start
-
-
-def check(code: int, what: str, log: Path) -> None:
-    """Stop the study at a failed command, with its log's last line."""
-    if code != 0:
-        tail = log.read_text().strip().splitlines()[-1:]
-        raise SystemExit(f"study: {what}: {tail[0] if tail else ''} ({log})")
 
 
 # -- the words ------------------------------------------------------------------------------
@@ -248,7 +178,10 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
     hedger, sweeps = {n: g for n, _, g in arms}, {n: s for n, s, _ in arms}
     peers = {n: by[n][0] for n in STUDY["peers"] if by.get(n)}
     against = pr.hedger_teacher(by.get("phases", []), by["report"][0])
-    timed = {n: f"{pr.duration(t)} (timed from nothing)" for n, t in walls.items()}
+    lanes = walls.get("lanes", 1)
+    beside = f", {lanes} sweeps at a time" if lanes > 1 else ""
+    names = [n for n in [*STUDY["sweeps"], *STUDY["peers"]] if n in walls]
+    timed = {n: f"{pr.duration(walls[n])} (timed from nothing{beside})" for n in names}
     s = pr.section(hedger, peers, places.figures, timed, against, sweeps)
     s["sched"] = {n: dict(composed(n).schedule) for n in STUDY["peers"]}
     s["hedger_seeds"] = [tb.seed_range(g) for g in list(hedger.values())[:2]]
@@ -271,11 +204,15 @@ def headline(by: dict) -> str:
 
 
 def timing(walls: dict, by: dict) -> str:
+    """The header's line on time: the whole study's, when it ran from nothing, then each sweep's
+    and ladder's (with two lanes, each sweep ran on half the cores, beside another)."""
+    whole = walls.get("study")
+    text = f"{whole / 60:.1f} min from nothing, " if whole else ""
+    lanes = walls.get("lanes", 1)
+    text += f"{lanes} sweeps at a time, each on its share of the cores: " if lanes > 1 else ""
     study = {n: walls[n] for n in STUDY["sweeps"] if n in walls}
-    text = ", ".join(f"{n} {s / 60:.1f} min" for n, s in study.items())
-    text += (
-        f"; {sum(study.values()) / 60:.1f} min in all, each sweep timed when it ran from nothing"
-    )
+    text += ", ".join(f"{n} {s / 60:.1f} min" for n, s in study.items())
+    text += ", each timed when it ran from nothing"
     untimed = [n for n in STUDY["sweeps"] if n not in walls and by.get(n)]
     if untimed:
         text += f" ({', '.join(untimed)}: run before it with the same commands, not timed)"
@@ -355,7 +292,12 @@ def main() -> None:
     parser.add_argument(
         "--set", nargs="*", default=[], metavar="OVERRIDE", help="added to every sweep"
     )
+    parser.add_argument(
+        "--lanes", type=int, default=2, help="sweeps run at once, on cores/LANES workers each"
+    )
     args = parser.parse_args()
+    if args.lanes < 1:
+        parser.error(f"--lanes {args.lanes}: must be at least 1")
     places = Places(args.runs.resolve(), args.docs.resolve())
     if args.fresh and places.runs.exists():
         shutil.rmtree(places.runs)
@@ -372,24 +314,40 @@ def main() -> None:
     else:
         chosen = [n for n in known if n in args.only] if args.only else list(STUDY["sweeps"])
 
-    def keep_time(key: str, name: str, made: str, run, *extra) -> None:
-        """Run; keep its wall time only if it ran from nothing (no `made` file yet)."""
+    lanes = Lanes(args.lanes)
+    timed = []  # what ran from nothing (its runs or ladder.csv files not made yet)
+
+    def step(item: tuple[str, str]) -> None:
+        """A sweep or a ladder; its wall time kept only if it ran from nothing."""
+        what, name = item
+        made = "summary.json" if what == "sweep" else "ladder.csv"
         fresh = not any((places.runs / name).glob(f"*/{made}"))
-        seconds = run(name, places, *extra)
+        if what == "sweep":
+            seconds = run_sweep(lanes, name, places.runs, places.figures, args.set)
+        else:
+            seconds = run_ladder(lanes, name, places.runs, STUDY["ladder_fqi_seeds"][name])
         if fresh:  # a resumed sweep only redraws; a rerun ladder reuses its ladder.csv files
-            walls[key] = seconds
+            key = name if what == "sweep" else f"ladder {name}"
+            walls[key], walls["lanes"] = seconds, args.lanes
+            timed.append(key)
             walls_path.write_text(json.dumps(walls, indent=2))
 
+    def ladder(name: str) -> bool:
+        return name in STUDY["ladders"] and not peers_only and (not args.only or name in args.only)
+
     start = time.perf_counter()
-    for name in tqdm([] if args.report_only else chosen, desc="study", unit="sweep"):
-        keep_time(name, name, "summary.json", run_sweep, args.set)
-    for name in STUDY["ladders"]:
-        if not args.report_only and not peers_only and (not args.only or name in args.only):
-            keep_time(f"ladder {name}", name, "ladder.csv", run_ladder)
+    chains = [[("sweep", n)] + [("ladder", n)] * ladder(n) for n in chosen]
+    lanes.each([] if args.report_only else chains, step, "study")
+    if len(timed) == sum(map(len, chains)) and chosen == list(STUDY["sweeps"]):
+        walls["study"] = time.perf_counter() - start  # the whole study, from nothing
+        walls_path.write_text(json.dumps(walls, indent=2))
     if peers_only or (args.only and set(args.only) <= set(STUDY["peers"])):
         write_peers(places, walls)
     elif not args.only or args.report_only:
         write_report(places, walls)
+    else:
+        print(f"ran {', '.join(chosen)} in {time.perf_counter() - start:.0f} s (no report)")
+        return
     print(f"wrote {places.report} in {time.perf_counter() - start:.0f} s")
 
 

@@ -1,26 +1,26 @@
-# The study (docs/study.md, `make study`): its sweeps in the order they run, what each is, and
+# The study (docs/study.md, `make study`): its sweeps in the order they start, what each is, and
 # the sections that read them. scripts/study.py reads this file; a sweep's own settings are
 # conf/sweep/NAME.yaml, and its words are scripts/study.md.j2.
 command: corridor-rl train +sweep={name} hydra.sweep.dir=outputs/study/{name}
 plot: corridor-rl plot outputs/study/{name} --out docs/study/{name}
 tune: corridor-rl tune tune=default  # the search behind conf/experiment/tuned.yaml
 
-sweeps:  # `make study`
-  report: the report's settings
-  ablation: safe approximation on and off
-  phases: phase splits
-  controllers: fixed controllers
-  tabular: tabular Q-learning
-  tuned: the tuned preset on unseen seeds
-  teachers: phase one's teachers
+sweeps:  # `make study`, the costliest first (two run at a time: scripts/study_runs.py)
+  best_scratch: the best learner without a teacher
   obstacles: the obstacle tasks
-  continuous_study: continuous actions against discrete
-  best: the best learner on unseen seeds
+  report: the report's settings
+  phases: phase splits
+  ablation: safe approximation on and off
+  tuned: the tuned preset on unseen seeds
   direction: the direction-input learner on unseen seeds
   best_obstacles: the best learner on the obstacle tasks
-  best_scripted: the best learner taught by the scripted controller
   best_continuous: the best learner with real actions on unseen seeds
-  best_scratch: the best learner without a teacher
+  continuous_study: continuous actions against discrete
+  best: the best learner on unseen seeds
+  controllers: fixed controllers
+  teachers: phase one's teachers
+  best_scripted: the best learner taught by the scripted controller
+  tabular: tabular Q-learning
 
 peers:  # `make study-peers`, run apart (hours): Stable-Baselines3's learners, docs/design.md §8
   peers_sac: Stable-Baselines3's SAC on real actions, taught

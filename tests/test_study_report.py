@@ -187,6 +187,8 @@ def test_the_lab_names_its_rows_and_finds_what_did_not_beat_the_tuned_settings(t
 
 
 def load_study():
+    if str(ROOT / "scripts") not in sys.path:  # as when run: its modules beside it
+        sys.path.insert(0, str(ROOT / "scripts"))
     spec = importlib.util.spec_from_file_location("study_script", ROOT / "scripts" / "study.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # its dataclasses look their module up
