@@ -33,6 +33,7 @@ from study_runs import (  # scripts/, beside this file
     run_sweep,
 )
 
+from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
 from corridor_rl.report import analysis as an
 from corridor_rl.report import headline as hl
 from corridor_rl.report import ladder as ld
@@ -337,7 +338,15 @@ def main() -> None:
 
     start = time.perf_counter()
     chains = [[("sweep", n)] + [("ladder", n)] * ladder(n) for n in chosen]
-    lanes.each([] if args.report_only else chains, step, "study")
+    try:
+        with sigterm_raises():
+            lanes.each([] if args.report_only else chains, step, "study")
+    except BaseException as ex:
+        name = interruption(ex)
+        if name is None:
+            raise
+        print(f"study: interrupted by {name}; completed runs are kept, a rerun resumes them")
+        raise SystemExit(EXIT_CODES[name]) from None
     if len(timed) == sum(map(len, chains)) and chosen == list(STUDY["sweeps"]):
         walls["study"] = time.perf_counter() - start  # the whole study, from nothing
         walls_path.write_text(json.dumps(walls, indent=2))

@@ -123,6 +123,8 @@ class Lanes:
                     future.result()
             except BaseException:
                 self.stop()
+                for future in futures:
+                    future.cancel()  # the chains no lane has started
                 raise
 
 

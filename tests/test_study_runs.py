@@ -67,3 +67,29 @@ def test_a_lane_count_below_one_is_refused():
     )
     assert done.returncode == 2
     assert "--lanes 0: must be at least 1" in done.stderr
+
+
+def test_a_terminated_study_stops_its_lanes_commands(tmp_path):
+    """SIGTERM mid-sweep: the study exits 143 and none of its commands outlives it."""
+    import os
+    import subprocess
+
+    runs = tmp_path / "runs"
+    study = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "study.py"), "--only", "tabular", "best",
+         "--runs", str(runs), "--docs", str(tmp_path / "docs")],  # fmt: skip
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        start_new_session=True,  # its own process group: what is left of it can be found
+    )
+    deadline = time.monotonic() + 120
+    while not list(runs.glob("*/0")) and time.monotonic() < deadline:  # a run has started
+        time.sleep(0.2)
+    study.send_signal(signal.SIGTERM)
+    out, _ = study.communicate(timeout=60)
+    assert study.returncode == 143
+    assert "interrupted by SIGTERM; completed runs are kept" in out
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(study.pid, 0)  # no process of its group is left
