@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli
 
-from corridor_rl import kernels
+from corridor_rl import kernels, kernels_fqi
 from corridor_rl.learn.config import HedgerConfig
 from corridor_rl.learn.hedger import Hedger
 from corridor_rl.report import ladder as ld
@@ -107,6 +107,43 @@ def test_the_compiled_backup_is_r_plus_gamma_max_q():
     by_hand = [r if t else r + GAMMA * h.q_values(s).max() for s, r, t in
                zip(states, rewards, terminal, strict=True)]  # fmt: skip
     assert np.array_equal(got, by_hand)
+
+
+@pytest.mark.parametrize("off_grid", [False, True])
+def test_planned_sweeps_give_the_compiled_backups_bit_for_bit(off_grid):
+    """Sweeps of fitted Q iteration through one plan (kernels_fqi) against `kernels.backups`
+    on the same values, sweep after sweep as the values change, every fallback among them."""
+    h = Hedger(HedgerConfig(bandwidth=0.15), 12)
+    rng = np.random.default_rng(4)
+    for _ in range(600):  # dense in the middle, sparse towards the edges
+        x = np.clip(rng.normal(0.5, 0.15, 3), 0, 1)
+        h.add([*x, (rng.integers(12) + 1) / 12], float(rng.uniform(0, 5)))
+    if off_grid:  # a real action among them: the states near it are predicted as before
+        h.add([0.5, 0.5, 0.5, 0.5 / 12], 1.0)
+    h.values[rng.random(h.n) < 0.02] = 2000.0  # fits beyond q_max = G / (1 - γ): out of bounds
+    h.r_max = G
+    states = np.concatenate([rng.uniform(0, 1, (150, 3)), np.full((1, 3), 0.5)])
+    rewards = rng.choice([0.0, G], states.shape[0], p=[0.9, 0.1])
+    terminal = rewards > 0
+    model = h.model
+    total = kernels_fqi.candidate_count(model, states, terminal)
+    plan = kernels_fqi.plan(model, states, terminal, total)
+    solved = plan.status[~terminal] == kernels_fqi.SOLVE
+    assert solved.any() and not solved.all()
+    for reason in (kernels.TOO_FEW, kernels.OUTSIDE_HULL):
+        assert (plan.status == reason).any(), reason
+    assert (plan.status[~terminal, 0] == kernels_fqi.UNPLANNED).any() == off_grid
+    xs, out_of_bounds = model.params.action_inputs, 0
+    for _ in range(4):
+        expected = kernels.backups(model, states, rewards, terminal, GAMMA)
+        got = kernels_fqi.sweep(model, plan, states, rewards, terminal, GAMMA)
+        assert np.array_equal(got, expected)
+        for s in states[~terminal]:
+            reasons = kernels.predict_actions(model, tuple(s), xs).reasons
+            out_of_bounds += int((reasons == kernels.OUT_OF_BOUNDS).sum())
+        # New values at the points, as a sweep of Rung 2 sets them (the bounds stay).
+        h.values[:] = rng.uniform(-5.0, 1500.0, h.n)
+    assert out_of_bounds > 0
 
 
 @pytest.fixture(scope="module")

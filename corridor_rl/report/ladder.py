@@ -144,8 +144,9 @@ def fitted_iteration(agent, kind, data, task, gamma: float):
     terminal; over afterstates max_a [r + γ·V̂(p')]) over the stored transitions `data`
     (`kind.transitions`), until no value moves by more than FQI_TOL or FQI_SWEEPS sweeps;
     returns (sweeps, converged)."""
+    backups = kind.sweeps(agent, data, gamma, task)
     for sweep in range(1, FQI_SWEEPS + 1):
-        targets = kind.backups(agent, data, gamma, task)
+        targets = backups()
         change = float(np.max(np.abs(targets - agent.values), initial=0.0))
         with_values(agent, targets)
         if change < FQI_TOL:
