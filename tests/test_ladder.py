@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from helpers import run_cli
 
-from corridor_rl import kernels, kernels_fqi
+from corridor_rl import kernels
 from corridor_rl.learn.config import HedgerConfig
 from corridor_rl.learn.hedger import Hedger
 from corridor_rl.report import ladder as ld
@@ -111,7 +111,7 @@ def test_the_compiled_backup_is_r_plus_gamma_max_q():
 
 @pytest.mark.parametrize("off_grid", [False, True])
 def test_planned_sweeps_give_the_compiled_backups_bit_for_bit(off_grid):
-    """Sweeps of fitted Q iteration through one plan (kernels_fqi) against `kernels.backups`
+    """Sweeps of fitted Q iteration through one plan (kernels.fqi_plan) against `kernels.backups`
     on the same values, sweep after sweep as the values change, every fallback among them."""
     h = Hedger(HedgerConfig(bandwidth=0.15), 12)
     rng = np.random.default_rng(4)
@@ -126,17 +126,17 @@ def test_planned_sweeps_give_the_compiled_backups_bit_for_bit(off_grid):
     rewards = rng.choice([0.0, G], states.shape[0], p=[0.9, 0.1])
     terminal = rewards > 0
     model = h.model
-    total = kernels_fqi.candidate_count(model, states, terminal)
-    plan = kernels_fqi.plan(model, states, terminal, total)
-    solved = plan.status[~terminal] == kernels_fqi.SOLVE
+    total = kernels.fqi_candidate_count(model, states, terminal)
+    plan = kernels.fqi_plan(model, states, terminal, total)
+    solved = plan.status[~terminal] == kernels.FQI_SOLVE
     assert solved.any() and not solved.all()
     for reason in (kernels.TOO_FEW, kernels.OUTSIDE_HULL):
         assert (plan.status == reason).any(), reason
-    assert (plan.status[~terminal, 0] == kernels_fqi.UNPLANNED).any() == off_grid
+    assert (plan.status[~terminal, 0] == kernels.FQI_UNPLANNED).any() == off_grid
     xs, out_of_bounds = model.params.action_inputs, 0
     for _ in range(4):
         expected = kernels.backups(model, states, rewards, terminal, GAMMA)
-        got = kernels_fqi.sweep(model, plan, states, rewards, terminal, GAMMA)
+        got = kernels.fqi_sweep(model, plan, states, rewards, terminal, GAMMA)
         assert np.array_equal(got, expected)
         for s in states[~terminal]:
             reasons = kernels.predict_actions(model, tuple(s), xs).reasons

@@ -76,8 +76,17 @@ def test_a_terminated_study_stops_its_lanes_commands(tmp_path):
 
     runs = tmp_path / "runs"
     study = subprocess.Popen(
-        [sys.executable, str(ROOT / "scripts" / "study.py"), "--only", "tabular", "best",
-         "--runs", str(runs), "--docs", str(tmp_path / "docs")],  # fmt: skip
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "study.py"),
+            "--only",
+            "tabular",
+            "best",
+            "--runs",
+            str(runs),
+            "--docs",
+            str(tmp_path / "docs"),
+        ],  # fmt: skip
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,

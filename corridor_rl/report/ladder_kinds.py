@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from corridor_rl import kernels, kernels_fqi
+from corridor_rl import kernels
 from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Agent
 from corridor_rl.learn.registry import hedger_model
@@ -82,19 +82,21 @@ class Kind:
 
     def sweeps(self, agent, data, gamma: float, task):
         """Rung 2's sweep as a function of nothing: its targets from the agent's current
-        values. Over (s, a) the sweeps share a plan (kernels_fqi: the same targets, bit for
-        bit), unless the set is too large to keep one; other kinds call `backups` each time."""
-        states, rewards, terminal = data
-        model, gamma = agent.model, float(gamma)
+        values. Over (s, a) the sweeps share a plan (kernels.fqi_plan: the same targets, bit
+        for bit), unless the set is too large to keep one; other kinds call `backups` each
+        time."""
+        gamma = float(gamma)
         if type(self).backups is Kind.backups:
+            states, rewards, terminal = data
+            model = agent.model
             with held():
-                total = kernels_fqi.candidate_count(model, states, terminal)
-                if total <= kernels_fqi.MAX_CANDIDATES:
-                    plan = kernels_fqi.plan(model, states, terminal, total)
+                total = kernels.fqi_candidate_count(model, states, terminal)
+                if total <= kernels.FQI_MAX_CANDIDATES:
+                    plan = kernels.fqi_plan(model, states, terminal, total)
 
                     def planned():
                         with held():
-                            return kernels_fqi.sweep(model, plan, states, rewards, terminal, gamma)
+                            return kernels.fqi_sweep(model, plan, states, rewards, terminal, gamma)
 
                     return planned
         return lambda: self.backups(agent, data, gamma, task)
