@@ -5,8 +5,8 @@ conf/sweep/*.yaml) through Hydra's joblib launcher, two at a time on half the co
 (scripts/study_runs.py says why), draws each with `corridor-rl plot`, and writes docs/study.md
 from the template scripts/study.md.j2: one section per claim, its tables and numbers from the
 runs by corridor_rl/report/ (sections.py, peers.py, tables.py), its figures and the commands
-behind them. Runs already complete with the same config are kept
-(resume=true), so a second `make study` only redraws; `--fresh` starts from nothing.
+behind them. Runs already complete with the same config are kept (resume=true), so a second
+`make study` only redraws; `--fresh` starts from nothing.
 
     .venv/bin/python scripts/study.py [--fresh] [--only NAME ...]
     .venv/bin/python scripts/study.py --only peers  # `make study-peers`: the peers' section
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,10 +180,8 @@ def peer_section(by: dict, places: Places, c: dict, walls: dict) -> str:
     hedger, sweeps = {n: g for n, _, g in arms}, {n: s for n, s, _ in arms}
     peers = {n: by[n][0] for n in STUDY["peers"] if by.get(n)}
     against = pr.hedger_teacher(by.get("phases", []), by["report"][0])
-    lanes = walls.get("lanes", 1)
-    beside = f", {lanes} sweeps at a time" if lanes > 1 else ""
     names = [n for n in [*STUDY["sweeps"], *STUDY["peers"]] if n in walls]
-    timed = {n: f"{pr.duration(walls[n])} (timed from nothing{beside})" for n in names}
+    timed = {n: f"{pr.duration(walls[n])} (timed from nothing{beside(walls, n)})" for n in names}
     s = pr.section(hedger, peers, places.figures, timed, against, sweeps)
     s["sched"] = {n: dict(composed(n).schedule) for n in STUDY["peers"]}
     s["hedger_seeds"] = [tb.seed_range(g) for g in list(hedger.values())[:2]]
@@ -204,22 +203,32 @@ def headline(by: dict) -> str:
     return WORDS.headline(rows, seeds).rstrip("\n")
 
 
+def beside(walls: dict, key: str) -> str:
+    """How a timed sweep or ladder ran: alone on every core, or beside others (lanes)."""
+    lanes = walls.get("lanes", {}).get(key, 1)
+    return f", {lanes} sweeps at a time" if lanes > 1 else ""
+
+
 def timing(walls: dict, by: dict) -> str:
     """The header's line on time: the whole study's, when it ran from nothing, then each sweep's
-    and ladder's (with two lanes, each sweep ran on half the cores, beside another)."""
-    whole = walls.get("study")
-    text = f"{whole / 60:.1f} min from nothing, " if whole else ""
-    lanes = walls.get("lanes", 1)
-    text += f"{lanes} sweeps at a time, each on its share of the cores: " if lanes > 1 else ""
+    and ladder's, and how many ran at once (with two lanes, each on half the cores)."""
     study = {n: walls[n] for n in STUDY["sweeps"] if n in walls}
-    text += ", ".join(f"{n} {s / 60:.1f} min" for n, s in study.items())
+    ladders = {n[7:]: walls[n] for n in walls if n.startswith("ladder ")}
+    keys = [*study, *(f"ladder {n}" for n in ladders)]
+    lanes = {walls.get("lanes", {}).get(k, 1) for k in keys}
+    alike = len(lanes) == 1  # then said once, not after each
+    mark = (lambda key: "") if alike else (lambda key: beside(walls, key))
+    text = f"{walls['study'] / 60:.1f} min from nothing; " if "study" in walls else ""
+    if alike and lanes != {1}:
+        text += f"{lanes.pop()} sweeps at a time, each on its share of the cores: "
+    text += ", ".join(f"{n} {s / 60:.1f} min{mark(n)}" for n, s in study.items())
     text += ", each timed when it ran from nothing"
     untimed = [n for n in STUDY["sweeps"] if n not in walls and by.get(n)]
     if untimed:
         text += f" ({', '.join(untimed)}: run before it with the same commands, not timed)"
-    ladders = [f"{n[7:]} {walls[n]:.0f} s" for n in walls if n.startswith("ladder ")]
     if ladders:
-        text += f"; the ladders {', '.join(ladders)}, each timed when it ran from nothing"
+        named = [f"{n} {s:.0f} s{mark(f'ladder {n}')}" for n, s in ladders.items()]
+        text += f"; the ladders {', '.join(named)}, each timed when it ran from nothing"
     return text
 
 
@@ -317,6 +326,7 @@ def main() -> None:
 
     lanes = Lanes(args.lanes)
     timed = []  # what ran from nothing (its runs or ladder.csv files not made yet)
+    walls_lock = threading.Lock()
 
     def step(item: tuple[str, str]) -> None:
         """A sweep or a ladder; its wall time kept only if it ran from nothing."""
@@ -329,9 +339,11 @@ def main() -> None:
             seconds = run_ladder(lanes, name, places.runs, STUDY["ladder_fqi_seeds"][name])
         if fresh:  # a resumed sweep only redraws; a rerun ladder reuses its ladder.csv files
             key = name if what == "sweep" else f"ladder {name}"
-            walls[key], walls["lanes"] = seconds, args.lanes
-            timed.append(key)
-            walls_path.write_text(json.dumps(walls, indent=2))
+            with walls_lock:  # the lanes' threads finish steps at any time
+                walls[key] = seconds
+                walls.setdefault("lanes", {})[key] = args.lanes  # how many ran beside it
+                timed.append(key)
+                walls_path.write_text(json.dumps(walls, indent=2))
 
     def ladder(name: str) -> bool:
         return name in STUDY["ladders"] and not peers_only and (not args.only or name in args.only)
