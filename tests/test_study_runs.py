@@ -59,14 +59,14 @@ def test_a_failed_command_stops_the_other_lanes_command_and_starts_no_more(tmp_p
     assert lanes.running == set()
 
 
-def test_a_lane_count_below_one_is_refused():
-    done = __import__("subprocess").run(
-        [sys.executable, str(ROOT / "scripts" / "study.py"), "--lanes", "0"],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 2
-    assert "--lanes 0: must be at least 1" in done.stderr
+def test_a_lane_count_below_one_is_refused(monkeypatch, capsys):
+    from test_study_report import load_study
+
+    monkeypatch.setattr(sys, "argv", ["study.py", "--lanes", "0"])
+    with pytest.raises(SystemExit) as stop:
+        load_study().main()
+    assert stop.value.code == 2
+    assert "--lanes 0: must be at least 1" in capsys.readouterr().err
 
 
 def test_a_terminated_study_stops_its_lanes_commands(tmp_path):
@@ -80,8 +80,8 @@ def test_a_terminated_study_stops_its_lanes_commands(tmp_path):
             sys.executable,
             str(ROOT / "scripts" / "study.py"),
             "--only",
+            "best_scratch",
             "tabular",
-            "best",
             "--runs",
             str(runs),
             "--docs",
@@ -92,8 +92,9 @@ def test_a_terminated_study_stops_its_lanes_commands(tmp_path):
         text=True,
         start_new_session=True,  # its own process group: what is left of it can be found
     )
+    # best_scratch's first run (minutes long) has started; tabular's lane composes its 60 jobs.
     deadline = time.monotonic() + 120
-    while not list(runs.glob("*/0")) and time.monotonic() < deadline:  # a run has started
+    while not (runs / "best_scratch" / "0").is_dir() and time.monotonic() < deadline:
         time.sleep(0.2)
     study.send_signal(signal.SIGTERM)
     out, _ = study.communicate(timeout=60)
