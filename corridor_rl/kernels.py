@@ -360,24 +360,39 @@ def predict_actions(model, state, xs):
 def _lwr(cands, bins, state, a, xa, params, bounds, work):
     """Algorithm 1, steps 1-5, for one query (state, xa) over (s, a) or (s, u) on its
     candidates: (q, reason). Steps 1 and 3 are its own (the sums binned by action, the hull
-    walked bin by bin); steps 2, 4 and 5 are every value model's (`_factor`, `_fit`)."""
+    walked bin by bin); steps 2, 4 and 5 are every value model's (`_factor`, then `_fit`'s
+    Cholesky and `_solved`)."""
+    reason = _lwr_factored(cands, bins, state, a, xa, params, work)
+    if reason != OK:
+        return params.q_default, reason
+    mats, rows = work
+    z = (state[0], state[1], state[2], xa)
+    return _solved(mats[2], rows[0][30:35], z, N_INPUTS, mats[4, 0], params, bounds)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _lwr_factored(cands, bins, state, a, xa, params, work):
+    """`_lwr` up to step 4's factorisation: OK with X'WX's Cholesky factor in work's third
+    matrix and X'Wq in the sums' last five (work's first row), or the fallback's reason. No
+    value enters but X'Wq, so fitted Q iteration keeps the factor (`fqi_plan`)."""
     mats, rows = work
     total = _query_sums(cands, bins, a, xa, params, rows[0], rows[1])
     # Step 1: fewer than k neighbours strictly closer than D.
     if int(total[14]) < params.min_points:
-        return params.q_default, TOO_FEW
+        return TOO_FEW
     xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
     _fill_symmetric(xtx, total, 0)
     _fill_symmetric(xtwx, total, 15)
     # Step 2: M = (X'X)⁻¹; singular when badly conditioned.
     if not _factor(xtx, low, inv, params):
-        return params.q_default, SINGULAR
+        return SINGULAR
     # Step 3: the independent variable hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
     if params.use_ivh and not _inside_hull(cands, bins, state, a, xa, params, inv):
-        return params.q_default, OUTSIDE_HULL
-    # Steps 4 and 5: the weighted fit and the Q bounds.
-    z = (state[0], state[1], state[2], xa)
-    return _fit(xtwx, total[30:35], z, N_INPUTS, low, mats[4, 0], params, bounds)
+        return OUTSIDE_HULL
+    # Step 4's factorisation: X'WX = LL'.
+    if not _cholesky(xtwx, low):
+        return SINGULAR
+    return OK
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -395,9 +410,15 @@ def _factor(xtx, low, inv, params):
 def _fit(xtwx, rhs, z, n, low, beta, params, bounds):
     """Algorithm 1, steps 4 and 5, for every value model: β by Cholesky of X'WX, the prediction
     x̃'β at the first n coordinates of z, then the Q bounds: (q, reason)."""
-    # Step 4: weighted least squares of q on X; prediction x̃'β.
     if not _cholesky(xtwx, low):
         return params.q_default, SINGULAR
+    return _solved(low, rhs, z, n, beta, params, bounds)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _solved(low, rhs, z, n, beta, params, bounds):
+    """Steps 4 and 5 once X'WX = low·low': β, the prediction x̃'β, the finite check and the Q
+    bounds: (q, reason)."""
     beta = _solve_cholesky(low, rhs, beta)
     q = beta[n]
     for r in range(n):
@@ -2173,11 +2194,12 @@ def backups_v_u(model, poses, task):
 # A sweep of `backups` predicts Q̂(s'_i, a') for every stored transition i and action a', and a
 # ladder runs up to a hundred sweeps over the same points. Only the values change between sweeps:
 # each query's neighbours, weights, X'X, hull test and the Cholesky factor of X'WX are the same
-# every time. So `fqi_plan` does those once, and `fqi_sweep` redoes only what the values enter,
-# the right-hand side X'Wq, with the same terms added in the same order as `_binned` and
-# `_query_sums`, and solves with the kept factor as `_fit` does: every target is bit for bit
-# `backups`'s (tests/test_ladder.py). A state whose candidates include a point off the action
-# grid, or a set too large to keep (`FQI_MAX_CANDIDATES`), is predicted as before.
+# every time. So `fqi_plan` does those once (`_lwr_factored`), and `fqi_sweep` redoes only what
+# the values enter, the right-hand side X'Wq, with the same terms added in the same order as
+# `_binned` and `_query_sums`, and solves with the kept factor as `_lwr` does (`_solved`): every
+# target is bit for bit `backups`'s (tests/test_ladder.py). A state whose candidates include a
+# point off the action grid, or a set too large to keep (`FQI_MAX_CANDIDATES`), is predicted as
+# before.
 
 FQI_MAX_CANDIDATES = 40_000_000  # about 0.6 GB kept; a larger set is swept as before
 FQI_SOLVE = -1  # a query whose fit is solved each sweep (else its fallback reason)
@@ -2232,8 +2254,7 @@ def fqi_plan(model, states, terminal, total):
     for a in range(n_act):
         for g in range(n_act):
             factors[a, g] = action_factor(xs[g] - xs[a], params.h2, params.scales)
-    mats, rows = _scratch()
-    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    work = _scratch()
     k = 0
     for i in range(n):
         starts[i] = k
@@ -2262,21 +2283,10 @@ def fqi_plan(model, states, terminal, total):
         k += c
         starts[i + 1] = k
         for j in range(n_act):
-            total_ = _query_sums(cands, bins, j, xs[j], params, rows[0], rows[1])
-            if int(total_[14]) < params.min_points:
-                status[i, j] = TOO_FEW
-                continue
-            _fill_symmetric(xtx, total_, 0)
-            _fill_symmetric(xtwx, total_, 15)
-            if not _factor(xtx, low, inv, params):
-                status[i, j] = SINGULAR
-            elif params.use_ivh and not _inside_hull(cands, bins, s, j, xs[j], params, inv):
-                status[i, j] = OUTSIDE_HULL
-            elif not _cholesky(xtwx, low):
-                status[i, j] = SINGULAR
-            else:
-                status[i, j] = FQI_SOLVE
-                lows[i, j, :, :] = low
+            reason = _lwr_factored(cands, bins, s, j, xs[j], params, work)
+            status[i, j] = FQI_SOLVE if reason == OK else reason
+            if reason == OK:
+                lows[i, j, :, :] = work[0][2]
     return FqiPlan(starts, cand_ids, cand_e, cand_bin, filled, status, lows, factors)
 
 
@@ -2286,7 +2296,7 @@ def fqi_sweep(model, plan, states, rewards, terminal, gamma):
     store, _, params = model
     xs, reach = params.action_inputs, params.reach
     n_act = xs.shape[0]
-    q_min, q_max = q_bounds(store, params)
+    bounds = q_bounds(store, params)
     acc = np.zeros((plan.filled.shape[1], 5))
     rhs = np.empty(P)
     beta = np.empty(P)
@@ -2324,22 +2334,8 @@ def fqi_sweep(model, plan, states, rewards, terminal, gamma):
                             if plan.filled[i, b]:
                                 for r in range(5):
                                     rhs[r] += f * acc[b, r]
-                q = _fqi_solved(plan.lows[i, a], rhs, beta, s, xs[a], params, q_min, q_max)
+                z = (s[0], s[1], s[2], xs[a])
+                q = _solved(plan.lows[i, a], rhs, z, N_INPUTS, beta, params, bounds)[0]
             best = max(best, q)
         out[i] += gamma * best
     return out
-
-
-@njit(cache=True, error_model="numpy")
-def _fqi_solved(low, rhs, beta, s, xa, params, q_min, q_max):
-    """`_fit` after its factorisation: x̃'β, then the finite check and the Q bounds."""
-    beta = _solve_cholesky(low, rhs, beta)
-    z = (s[0], s[1], s[2], xa)
-    q = beta[N_INPUTS]
-    for r in range(N_INPUTS):
-        q += beta[r] * z[r]
-    if not np.isfinite(q):
-        return params.q_default
-    if params.use_bounds and (q < q_min or q > q_max):
-        return params.q_default
-    return q
