@@ -217,13 +217,16 @@ def test_python_m_exits_with_the_commands_code_after_a_handled_interrupt(tmp_pat
 def test_a_time_limit_waits_until_the_kernel_call_returns():
     """tune's time limit raises on SIGALRM; raised inside numba's dispatcher it can crash the
     process, so held() keeps it, like Ctrl-C, until the call has returned."""
+    from corridor_rl.common import signals
     from corridor_rl.common.signals import Interrupted, held, time_limit
 
     done = []
     with pytest.raises(Interrupted, match="SIGALRM"):
-        with time_limit(0.01):
+        with time_limit(0.5):  # long enough to be inside the block, however loaded the machine
             with held():
-                time.sleep(0.2)  # the alarm fires here, and waits
+                deadline = time.monotonic() + 30
+                while not signals._arrived and time.monotonic() < deadline:
+                    time.sleep(0.01)  # the alarm fires here, and waits
                 done.append("the call returned")
             done.append("never: the alarm is raised as the block ends")
     assert done == ["the call returned"]
