@@ -230,3 +230,25 @@ def test_a_time_limit_waits_until_the_kernel_call_returns():
                 done.append("the call returned")
             done.append("never: the alarm is raised as the block ends")
     assert done == ["the call returned"]
+
+
+def test_a_sigterm_before_the_runs_handler_ends_the_sweep(tmp_path, monkeypatch):
+    """SIGTERM landing in a job after Hydra has started it and before train() has taken the
+    signal over (while it builds the config or checks the directory) was raised as an
+    Exception, which Hydra's run_job records as that job's failure and goes on to the next:
+    the study's kill test waited minutes on best_scratch's next run. It ends the sweep."""
+    from corridor_rl.run import app
+
+    real = app.guard_completed_run
+
+    def signalled_first(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # handled at the next bytecode, in here
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(app, "guard_completed_run", signalled_first)
+    out = tmp_path / "sweep"
+    done = run_cli("train", "-m", "+experiment=smoke", "seed=0,1,2", f"hydra.sweep.dir={out}",
+                   "hydra/launcher=joblib", "hydra.launcher.n_jobs=1", check=False)  # fmt: skip
+    assert done.returncode == 143, done.stderr
+    assert "interrupted by SIGTERM" in done.stderr
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["0"]  # no job after it

@@ -64,8 +64,11 @@ class held:
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
 
 
-class Interrupted(Exception):
-    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the same cleanup runs."""
+class Interrupted(BaseException):
+    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the same cleanup runs. Not an
+    Exception, as KeyboardInterrupt is not: Hydra's run_job records an Exception as the job's
+    failure and starts the next job, so a SIGTERM that lands in a job before train() has taken
+    the signal over would end that job only, and the sweep would go on."""
 
 
 def raise_interrupted(signum, frame):
