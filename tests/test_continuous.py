@@ -229,11 +229,15 @@ def test_maximiser_against_a_dense_lattice_of_1001_actions(trained):
         if best.reason != kernels.OK:  # no ok lattice point: a random action, no value
             assert not (best.lattice_reasons == kernels.OK).any()
             continue
-        preds = [predict_u(trained, obs, u) for u in dense]
-        ok = [p.q for p in preds if p.reason == "ok"]
+        # Every dense action in one call (as predict does one, bit for bit: checked below).
+        inputs = np.array([kernels.action_input(float(u)) for u in dense])
+        preds = kernels.predict_actions(trained.model, tuple(map(float, obs)), inputs)
+        ok = preds.q[preds.reasons == kernels.OK]
         lattice_ok = best.lattice_q[best.lattice_reasons == kernels.OK]
         assert best.q >= lattice_ok.max()
         assert predict_u(trained, obs, best.u).q == best.q  # the value of the action it returns
+        j = int(rng.integers(len(dense)))
+        assert predict_u(trained, obs, dense[j]).q == preds.q[j]
         gaps.append(best.q - max(ok))
     gaps = np.array(gaps)
     assert len(gaps) > 50
