@@ -23,7 +23,7 @@ from corridor_rl.common.checks import ConfigError
 from corridor_rl.run.app import find_conf_dir
 from corridor_rl.run.tune.config import compose_search, parse_space
 
-QUIET = ("tune.progress=false",)
+QUIET = ("tune.progress=false", "tune.plots=false")  # the plots: test_tiny_search_end_to_end
 # A space whose two settings score apart whatever the learner does: the smoke experiment
 # never reaches the goal, so its steps are the step limit.
 CUTOFF_SPACE = "++tune.space={env.max_steps:{type:categorical,choices:[150,300]}}"
@@ -121,7 +121,7 @@ def test_a_malformed_space_is_one_config_error(spec, message):
 # -- searches -----------------------------------------------------------------------------------
 def test_tiny_search_end_to_end(tmp_path):
     out = tmp_path / "tune"
-    proc = tune(out)
+    proc = tune(out, "tune.plots=true")
     trials = pd.read_csv(out / "trials.csv")
     assert len(trials) == 3
     assert set(trials["state"]) <= {"COMPLETE", "PRUNED"}
@@ -170,6 +170,7 @@ def test_rerun_finishes_the_study_without_rerunning_a_trial(tmp_path):
     proc = tune(out, "tune.trials=3")  # finished: nothing to do
     assert "this command ran 0 trials" in proc.stdout
     assert summaries(out) == after
+    assert not list(out.glob("*.png"))  # tune.plots=false
 
 
 def test_killed_search_resumes_where_it_stopped(tmp_path):

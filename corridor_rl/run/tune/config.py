@@ -87,6 +87,7 @@ class TuneConfig:
     tasks: dict[str, list[str]] = field(default_factory=dict)  # several experiments: mean score
     space: dict[str, Any] = field(default_factory=dict)
     progress: bool = True  # a bar over trials
+    plots: bool = True  # Optuna's plots in tune.out after every command (false: tables only)
     submit: SubmitConfig = field(default_factory=SubmitConfig)
 
     def __post_init__(self):

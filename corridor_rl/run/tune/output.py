@@ -122,6 +122,6 @@ def write_outputs(search: Search, study, command: str) -> dict:
     for name, text in files.items():
         (search.out / f"{name}.tmp").write_text(text)
         (search.out / f"{name}.tmp").replace(search.out / name)
-    plots, skipped = plot(study, search.out)
+    plots, skipped = plot(study, search.out) if search.settings.plots else ([], [])
     written = [search.out / name for name in files] + plots
     return {"counts": counts, "best": best, "written": written, "skipped": skipped}
