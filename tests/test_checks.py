@@ -136,7 +136,7 @@ def test_every_key_of_a_config_has_its_rule(schema, rules):
 
 def test_the_search_settings_have_their_rules():
     unchecked = {"storage", "study_name", "out", "seed", "baseline", "enqueue", "overrides"}
-    unchecked |= {"tasks", "progress", "submit"}  # types by OmegaConf; enqueue and tasks later
+    unchecked |= {"tasks", "progress", "plots", "submit"}  # OmegaConf types; enqueue, tasks later
     assert {f.name for f in dataclasses.fields(TuneConfig)} - set(TUNE_RULES) == unchecked
     with pytest.raises(ConfigError, match=r"^tune.stages=\[3, 2\]: must be a rising list"):
         TuneConfig(stages=[3, 2], space={"agent.alpha": {}})
