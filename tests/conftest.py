@@ -1,6 +1,5 @@
 """The shared fixtures, and numba's cache kept sound when pytest-xdist runs two workers. The
-helpers live in tests/helpers.py; they are re-exported here for tests that still import them
-from conftest."""
+tests' helpers live in tests/helpers.py."""
 
 from __future__ import annotations
 
@@ -11,10 +10,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from helpers import CLI, assert_refused, run_cli, train_refusals
-
-__all__ = ["CLI", "assert_refused", "run_cli", "train_refusals", "smoke_run"]
-
+from helpers import run_cli
 
 # The learners' kinds, in two halves of about equal compilation time (together about 130 CPU s
 # from an empty cache): each pytest-xdist worker compiles its half first, so that the two cores
