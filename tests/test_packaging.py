@@ -1,5 +1,6 @@
 """The wheel a user installs: every config file and the licence in it, built without a warning
-of the project's own (setuptools names an unlisted config group in a BuildBackendWarning)."""
+of the project's own (setuptools names an unlisted config group in a BuildBackendWarning), and
+the editable install of `make setup` without one either."""
 
 from __future__ import annotations
 
@@ -82,3 +83,31 @@ def test_the_version_is_written_once():
     from importlib.metadata import version
 
     assert version("corridor-rl") == corridor_rl.__version__
+
+
+EDITABLE_BUILD = """
+import sys, warnings
+from setuptools import build_meta
+from setuptools.warnings import SetuptoolsWarning
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    build_meta.build_editable(sys.argv[1])
+for w in caught:
+    if issubclass(w.category, SetuptoolsWarning):
+        print(f"warned {w.category.__name__}: {str(w.message).splitlines()[0]}")
+"""
+
+
+def test_the_editable_install_of_make_setup_warns_of_nothing(tmp_path):
+    """`make setup` installs this checkout in editable mode: setuptools warns ("Editable
+    installation ... folders with the same name as your package") unless the layout is flat."""
+    proc = subprocess.run(
+        [sys.executable, "-c", EDITABLE_BUILD, str(tmp_path)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert [line for line in proc.stdout.splitlines() if line.startswith("warned ")] == []
+    (wheel,) = tmp_path.glob("*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    pth = [n for n in names if n.endswith(".pth")]
+    assert [zipfile.ZipFile(wheel).read(n).decode().strip() for n in pth] == [str(ROOT)]

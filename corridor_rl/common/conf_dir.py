@@ -7,11 +7,12 @@ from pathlib import Path
 
 
 def find_conf_dir() -> Path:
-    """`conf/` ships inside the installed package; in a source checkout it sits beside it."""
+    """`conf/` ships inside the installed package; in a source checkout it sits beside it, and
+    corridor_rl/conf links to it (a checkout without links finds it beside)."""
     here = Path(__file__).resolve().parent.parent  # the package, corridor_rl/
     for candidate in (here / "conf", here.parent / "conf"):
         if (candidate / "config.yaml").is_file():
-            return candidate
+            return candidate.resolve()
     raise FileNotFoundError(f"no conf/config.yaml beside {here}: the installation is broken")
 
 
