@@ -160,3 +160,34 @@ def assert_refused(proc, where: Path, starts: str, parts) -> None:
     for part in parts:
         assert part in lines[0], f"{part!r} not in {lines[0]!r}"
     assert not (where / "run").exists() and not (where / "sweep").exists()
+
+
+@contextlib.contextmanager
+def signals_reaching_the_test_fail_it():
+    """SIGINT and SIGTERM, should the command under test not take them over, raise an error in
+    the test instead of stopping pytest (a KeyboardInterrupt) or killing its worker (SIGTERM)."""
+
+    def reached(signum, frame):
+        raise AssertionError(f"{signal.Signals(signum).name} reached the test: nothing caught it")
+
+    saved = {s: signal.signal(s, reached) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+
+
+def signal_on_call(owner, name: str, calls: int, signum: int, monkeypatch) -> None:
+    """Make `owner.name` send this process `signum` right after its `calls`-th call returns,
+    as a person's Ctrl-C (or a scheduler's SIGTERM) would arrive mid-command."""
+    real, count = getattr(owner, name), []
+
+    def wrapped(*args, **kwargs):
+        result = real(*args, **kwargs)
+        count.append(1)
+        if len(count) == calls:
+            os.kill(os.getpid(), signum)
+        return result
+
+    monkeypatch.setattr(owner, name, wrapped)

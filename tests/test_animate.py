@@ -3,9 +3,11 @@ demonstration; mistakes end in one line and exit code 2. A short corridor keeps 
 
 from __future__ import annotations
 
+import signal
+
 import pandas as pd
 import pytest
-from helpers import run_cli
+from helpers import run_cli, signal_on_call, signals_reaching_the_test_fail_it
 from PIL import Image
 
 from corridor_rl.cli.animate import animate_command
@@ -96,3 +98,25 @@ def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, ar
     assert len(lines) == 1 and expected in lines[0], lines
     assert existing.read_bytes() == b"keep"
     assert not list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_animation_leaves_out_as_it_was(
+    demo_file, tmp_path, monkeypatch, signum, code
+):
+    """Ctrl-C or SIGTERM after the third frame: one line, the shell's code, and the file that
+    --force would have replaced still whole (the writer had begun a file of its own)."""
+    from matplotlib import animation
+
+    out = tmp_path / "d.gif"
+    out.write_bytes(b"keep")
+    signal_on_call(animation.PillowWriter, "grab_frame", 3, signum, monkeypatch)
+    with signals_reaching_the_test_fail_it():
+        proc = run_cli("animate", str(demo_file), "--out", str(out), "--force", check=False)
+    assert proc.returncode == code, proc.stderr
+    name = signal.Signals(signum).name
+    assert proc.stderr.strip().splitlines() == [
+        f"corridor-rl: animate: interrupted by {name}; nothing written; --out is as it was"
+    ]
+    assert out.read_bytes() == b"keep"
+    assert [p.name for p in tmp_path.iterdir()] == ["d.gif"]  # no partial file left beside it

@@ -111,3 +111,22 @@ def test_mistakes_are_one_line_exit_2(tmp_path, capsys, args, expected):
     assert len(lines) == 1 and expected in lines[0], lines
     assert existing.read_bytes() == b"keep me"
     assert not (tmp_path / "new.npz").exists()
+
+
+def test_a_save_cut_short_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):
+    """Ctrl-C while the file is being compressed: the earlier file stays whole and the
+    temporary one beside it is gone."""
+    out = tmp_path / "d.npz"
+    demos = dm.DemoSet([], dm.env_record(EnvConfig()), "test")
+    dm.save(out, demos)
+    before = out.read_bytes()
+
+    def cut_short(f, **arrays):
+        f.write(b"half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dm.np, "savez_compressed", cut_short)
+    with pytest.raises(KeyboardInterrupt):
+        dm.save(out, demos)
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["d.npz"]

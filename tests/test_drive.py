@@ -3,8 +3,12 @@ would press them; the file it writes replays to the same poses."""
 
 from __future__ import annotations
 
+import os
+import signal
+
 import numpy as np
 import pytest
+from helpers import signals_reaching_the_test_fail_it
 
 from corridor_rl.cli import drive as dr
 from corridor_rl.learn import demos as dm
@@ -72,6 +76,19 @@ def test_drive_records_what_was_pressed_and_replays(tmp_path):
     dm.verify(loaded, EnvConfig())
 
 
+def test_a_quick_tap_counts_for_one_step(tmp_path):
+    """A key pressed and released between two frames, as most taps are at 8 steps a second:
+    play alone would never see it held. A tap of left turns once; a tap of Enter ends the run."""
+    tap = lambda key: [(DOWN, key), (UP, key)]  # noqa: E731
+    script = {2: tap(K.K_LEFT), 6: tap(K.K_RETURN), 9: [(DOWN, K.K_ESCAPE)]}
+    episodes = dr.drive(
+        EnvConfig(), tmp_path / "me.npz", fps=1000, seed=3, on_step=scripted_keys(script),
+        say=lambda s: None,
+    )  # fmt: skip
+    assert len(episodes) == 1 and episodes[0].steps == 6
+    assert episodes[0].actions.tolist() == [11, 11, 0, 11, 11, 11]  # straight but the one turn
+
+
 def test_quitting_before_a_run_finishes_writes_nothing(tmp_path):
     out = tmp_path / "me.npz"
     script = {3: [(DOWN, K.K_a)], 30: [(UP, K.K_a)], 60: [(DOWN, K.K_q)]}  # circle, then q quits
@@ -119,3 +136,32 @@ def test_drive_without_a_display_is_one_line(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "drive needs a window" in err[0]
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_keeps_the_finished_runs_and_ends_in_one_line(
+    tmp_path, monkeypatch, capsys, signum, code
+):
+    """A person presses Ctrl-C in the terminal (or the session ends, SIGTERM) mid-run: the run
+    finished before it is in the file, and the command ends in one line with the shell's code."""
+    from corridor_rl.cli.main import main
+
+    real = dr.drive
+    keys = scripted_keys({5: [(DOWN, K.K_RETURN)], 6: [(UP, K.K_RETURN)]})
+
+    def on_step(frame):
+        keys(frame)
+        if frame == 12:  # six steps into the second run
+            os.kill(os.getpid(), signum)
+
+    monkeypatch.setattr(dr, "drive", lambda *a, **kw: real(*a, **kw, on_step=on_step))
+    out = tmp_path / "me.npz"
+    with signals_reaching_the_test_fail_it():
+        assert main(["drive", "--out", str(out), "--fps", "1000", "--seed", "0"]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    name = signal.Signals(signum).name
+    assert err == [
+        f"corridor-rl: drive: interrupted by {name}; each run was written to --out as it "
+        "finished; the unfinished one is dropped"
+    ]
+    assert [d.steps for d in dm.load(out).episodes] == [5]

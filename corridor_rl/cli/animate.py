@@ -10,6 +10,7 @@ exit code 2; nothing is written but `--out`.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,7 +104,9 @@ def demo_clip(path: Path, round_: int | None, episode: int | None) -> Clip:
 
 
 def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
-    """Write the animation; returns the number of frames (one per pose)."""
+    """Write the animation; returns the number of frames (one per pose). The frames go to a
+    file beside `out`, renamed to it once whole: an error or Ctrl-C leaves `out` as it was (a
+    writer's `saving` finishes the file it began on the way out)."""
     from matplotlib import animation
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
@@ -146,15 +149,21 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     fig.canvas.draw()
     fig.set_layout_engine("none")
     show = progress and sys.stderr.isatty()
-    # Each frame drawn once, by the writer's grab (Animation.save would draw it twice more).
-    with (
-        writer.saving(fig, out, dpi=80),
-        tqdm(total=n, desc="animate", unit="frame", disable=not show) as bar,
-    ):
-        for i in range(n):
-            draw(i)
-            writer.grab_frame()
-            bar.update()
+    partial = out.with_name(f".{out.stem}.partial{out.suffix}")  # the writer goes by the suffix
+    try:
+        # Each frame drawn once, by the writer's grab (Animation.save would draw it twice more).
+        with (
+            writer.saving(fig, partial, dpi=80),
+            tqdm(total=n, desc="animate", unit="frame", disable=not show) as bar,
+        ):
+            for i in range(n):
+                draw(i)
+                writer.grab_frame()
+                bar.update()
+        os.replace(partial, out)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return n
 
 

@@ -55,6 +55,31 @@ def keys_to_action(n_actions: int) -> dict[tuple[int, ...], int]:
     return keys
 
 
+class TapLatch:
+    """A key pressed and released between two frames, a quick tap (most are, at 8 steps a
+    second), reaches play's loop as a press and a release at once and never counts: play takes
+    the keys held at each step. Called once a frame before play reads the events, it holds such
+    a release back to the next frame, so that the tap counts for one step."""
+
+    def __init__(self):
+        self.held_back: list = []
+
+    def __call__(self) -> None:
+        if not pygame.display.get_init():  # play's first frame comes before its window
+            return
+        events = pygame.event.get((pygame.KEYDOWN, pygame.KEYUP))
+        for event in self.held_back:  # last frame's, before this frame's own
+            pygame.event.post(event)
+        pressed, self.held_back = set(), []
+        for event in events:
+            if event.type == pygame.KEYDOWN:
+                pressed.add(event.key)
+            elif event.key in pressed:  # pressed this frame too: released after the next step
+                self.held_back.append(event)
+                continue
+            pygame.event.post(event)
+
+
 class DriveEnv(gym.Wrapper):
     """The corridor with two extra actions (end the episode, quit) and bump avoidance; `info`
     holds the action actually taken."""
@@ -69,6 +94,7 @@ class DriveEnv(gym.Wrapper):
         self.finished = 0  # runs recorded so far, for the caption
         self._obs = None
         self._font = None
+        self.taps = TapLatch()
 
     def reset(self, **kwargs):
         self._obs, info = self.env.reset(**kwargs)
@@ -88,7 +114,9 @@ class DriveEnv(gym.Wrapper):
         return self._obs, reward, terminated, truncated, {**info, "action": taken}
 
     def render(self):
-        """The corridor under a strip with the run, the step and the keys."""
+        """The corridor under a strip with the run, the step and the keys. play calls it once a
+        frame, just before it reads the keyboard: quick taps are latched here (`TapLatch`)."""
+        self.taps()
         frame = self.env.render()
         if not pygame.font.get_init():
             pygame.font.init()

@@ -40,14 +40,40 @@ def main(argv: list[str] | None = None) -> int:
     args = parse(parser, argv)
     if isinstance(args, int):
         return args
-    module, _, function = RUNNERS[args.command].partition(":")
+    return run_command(args, RUNNERS[args.command])
+
+
+# What an interrupted command leaves, for the one line it ends with (plot and ladder say it
+# themselves, and stop their workers first).
+AFTER_INTERRUPTION = {
+    "drive": "each run was written to --out as it finished; the unfinished one is dropped",
+    "demos": "nothing written",
+    "animate": "nothing written; --out is as it was",
+}
+
+
+def run_command(args, runner_path: str) -> int:
+    """The subcommand's runner, imported and run; Ctrl-C or SIGTERM, from the import on, ends
+    it in one line with the shell's code (130, 143), as `train` ends."""
+    from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
+
+    module, _, function = runner_path.partition(":")
     try:
-        runner = getattr(importlib.import_module(module), function)
-    except ImportError as ex:  # an extra not installed (pygame for drive): say which
-        if "pip install" not in str(ex):
+        with sigterm_raises():
+            try:
+                runner = getattr(importlib.import_module(module), function)
+            except ImportError as ex:  # an extra not installed (pygame for drive): say which
+                if "pip install" not in str(ex):
+                    raise
+                return fail(f"{args.command}: {ex}")
+            return runner(args)
+    except BaseException as ex:
+        name = interruption(ex)
+        if name is None:
             raise
-        return fail(f"{args.command}: {ex}")
-    return runner(args)
+        kept = AFTER_INTERRUPTION.get(args.command)
+        fail(f"{args.command}: interrupted by {name}" + (f"; {kept}" if kept else ""))
+        return EXIT_CODES[name]
 
 
 def expand_sweep_shorthand(overrides: list[str]) -> list[str]:

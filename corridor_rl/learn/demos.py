@@ -101,7 +101,8 @@ def demo_from(actions, poses, success: bool) -> Demo:
 
 # -- files ------------------------------------------------------------------------------------
 def save(path: Path, demos: DemoSet) -> Path:
-    """Write atomically (a temporary file renamed), so a crash never leaves half a file."""
+    """Write atomically (a temporary file renamed), so a crash or Ctrl-C never leaves half a
+    file, nor the temporary one."""
     path = Path(path)
     episodes = demos.episodes
     arrays = {
@@ -114,9 +115,13 @@ def save(path: Path, demos: DemoSet) -> Path:
         "poses": np.concatenate([d.poses for d in episodes] or [np.zeros((0, 3))]),
     }
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
