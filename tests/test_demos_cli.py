@@ -3,9 +3,12 @@ in one line and exit code 2, and nothing earlier is overwritten."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import CLI, run_cli
 
 from corridor_rl.cli.demos import demos_command
 from corridor_rl.learn import demos as dm
@@ -130,3 +133,17 @@ def test_a_save_cut_short_leaves_the_old_file_and_no_temporary_one(tmp_path, mon
         dm.save(out, demos)
     assert out.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["d.npz"]
+
+
+def test_show_into_a_pipe_whose_reader_left_is_no_error(tmp_path):
+    """`corridor-rl demos show FILE | head`: the reader closes the pipe before the table is
+    written; the command ends quietly with 0, as `plot` does, instead of a BrokenPipeError."""
+    out = tmp_path / "s.npz"
+    run_cli("demos", "record", "--teacher", "scripted", "--episodes", "3", "--out", str(out))
+    proc = subprocess.Popen(
+        [*CLI, "demos", "show", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    proc.stdout.close()  # gone before the command writes a line
+    assert proc.wait(timeout=120) == 0
+    assert proc.stderr.read() == b""

@@ -6,13 +6,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import run_cli
+from helpers import CLI, run_cli
 
 from corridor_rl.cli.plot import plot_command
 from corridor_rl.report import analysis as an
@@ -413,3 +415,16 @@ def test_several_sweeps_one_panel_each_and_env_steps(grid, tmp_path, capsys):
     assert from_train.tolist() == [
         int(line.rsplit(",", 1)[1]) for line in new_text.splitlines()[1:]
     ]
+
+
+def test_plot_into_a_pipe_whose_reader_left_is_no_error(grid, tmp_path):
+    """`corridor-rl plot DIR | head`: the reader is gone before the table; exit 0, nothing on
+    stderr (cli/main.py, for every subcommand)."""
+    proc = subprocess.Popen(
+        [*CLI, "plot", str(grid), "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    proc.stdout.close()
+    assert proc.wait(timeout=300) == 0
+    assert proc.stderr.read() == b""
+    assert (tmp_path / "out" / "steps_to_goal.png").is_file()

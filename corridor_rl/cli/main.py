@@ -66,7 +66,14 @@ def run_command(args, runner_path: str) -> int:
                 if "pip install" not in str(ex):
                     raise
                 return fail(f"{args.command}: {ex}")
-            return runner(args)
+            code = runner(args)
+            sys.stdout.flush()  # here, not at exit: a reader gone (`| head`) is seen below
+            return code
+    except BrokenPipeError:
+        if not stdout_reader_left():
+            raise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
+        return 0
     except BaseException as ex:
         name = interruption(ex)
         if name is None:
@@ -142,6 +149,19 @@ def train_command(overrides: list[str]) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def stdout_reader_left() -> bool:
+    """Whether stdout is a pipe whose reader has closed it (`corridor-rl demos show F | head`):
+    then a BrokenPipeError is the reader's choice, not an error of the command's."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll here, or stdout is no file
+        return False
 
 
 def interrupted(name: str, where) -> int:

@@ -7,7 +7,6 @@ skipped with a one-line warning. Nothing is written outside --out.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -38,12 +37,8 @@ def run(args: argparse.Namespace) -> int:
             raise
         fail(f"plot: interrupted by {name}; figures already written in --out are complete")
         return EXIT_CODES[name]
-    try:
-        print(table)
-        print(f"\nwrote {', '.join(str(p) for p in written)}")
-        sys.stdout.flush()
-    except BrokenPipeError:  # `corridor-rl plot DIR | head`: the reader left, not an error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    print(table)  # `corridor-rl plot DIR | head`: cli/main.py ends it quietly
+    print(f"\nwrote {', '.join(str(p) for p in written)}")
     return 0
 
 
