@@ -165,7 +165,7 @@ def add_demos(sub) -> None:
         description="Demonstration files from a controller, and what is in one.",
     )
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION", parser_class=Parser)
-    rec = actions.add_parser("record", help="demonstrations by a controller")
+    rec = actions.add_parser("record", label="demos record", help="demonstrations by a controller")
     rec.add_argument("--teacher", choices=CONTROLLERS, required=True)
     rec.add_argument(
         "--episodes", **int_at_least(1), required=True, help="how many runs down the corridor"
@@ -180,7 +180,9 @@ def add_demos(sub) -> None:
     rec.add_argument("--seed", **int_at_least(0), default=0, help="start headings and noise")
     rec.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     rec.add_argument("env", nargs="*", metavar="env.KEY=VALUE", help="corridor settings")
-    show = actions.add_parser("show", help="the episodes of a demonstration file")
+    show = actions.add_parser(
+        "show", label="demos show", help="the episodes of a demonstration file"
+    )
     show.add_argument("file", type=Path, metavar="FILE")
 
 
