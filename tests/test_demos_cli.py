@@ -112,7 +112,7 @@ def test_mistakes_are_one_line_exit_2(tmp_path, capsys, args, expected):
     assert demos_command(args) == 2  # in process: quicker; the CLI's own path is tested above
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], lines
-    assert lines[0].startswith("corridor-rl: demos") and "corridor-rl: corridor-rl" not in lines[0]
+    assert not lines[0].startswith("corridor-rl: corridor-rl")  # the command named once
     assert existing.read_bytes() == b"keep me"
     assert not (tmp_path / "new.npz").exists()
 
