@@ -4,12 +4,13 @@ that cannot be made refused before anything runs, and the run files' CSV writer.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import CLI, run_cli
 
 import corridor_rl
 from corridor_rl.cli.completion import complete_overrides
@@ -133,3 +134,17 @@ def test_csv_rows_are_the_reprs_of_their_values(tmp_path):
     assert path.read_text() == (
         'a,b,c,d\n1,0.1,1.5,7\n2,1e-10,"x,y",True\n3,0.25,"say ""hi""",None\n'
     )
+
+
+@pytest.mark.parametrize("command", [["train", "--help"], ["tune", "--help"], ["plot", "--help"]])
+def test_a_reader_that_leaves_the_pipe_is_no_error(command):
+    """`corridor-rl ... | head`, the reader gone before the first line: exit 0 and nothing on
+    stderr, for Hydra's commands (train, tune) as for the others (demos show and plot on real
+    output: their own tests)."""
+    proc = subprocess.Popen(
+        [*CLI, *command],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    proc.stdout.close()
+    assert proc.wait(timeout=120) == 0
+    assert proc.stderr.read() == b""

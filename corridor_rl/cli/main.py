@@ -18,6 +18,20 @@ JOB_FAILED = 1  # a job of a sweep ended without its result
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command's exit code. A reader that leaves the pipe (`corridor-rl tune ... | head`)
+    is its choice, not the command's error: it ends quietly with 0."""
+    try:
+        code = dispatch(argv)
+        sys.stdout.flush()  # here, not at exit: a reader gone is seen below
+        return code
+    except BrokenPipeError:
+        if not stdout_reader_left():
+            raise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
+        return 0
+
+
+def dispatch(argv: list[str] | None) -> int:
     from corridor_rl.cli.args import parse
     from corridor_rl.cli.parser import PASSTHROUGH, RUNNERS, build_parser
 
@@ -66,14 +80,7 @@ def run_command(args, runner_path: str) -> int:
                 if "pip install" not in str(ex):
                     raise
                 return fail(f"{args.command}: {ex}")
-            code = runner(args)
-            sys.stdout.flush()  # here, not at exit: a reader gone (`| head`) is seen below
-            return code
-    except BrokenPipeError:
-        if not stdout_reader_left():
-            raise
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
-        return 0
+            return runner(args)
     except BaseException as ex:
         name = interruption(ex)
         if name is None:

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
             raise
         fail(f"plot: interrupted by {name}; figures already written in --out are complete")
         return EXIT_CODES[name]
-    print(table)  # `corridor-rl plot DIR | head`: cli/main.py ends it quietly
+    print(table)  # `corridor-rl plot DIR | head`: cli/main.main ends it quietly
     print(f"\nwrote {', '.join(str(p) for p in written)}")
     return 0
 
