@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import math
 import re
+import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -133,8 +134,14 @@ def load_runs(root: Path) -> tuple[list[Run], list[str]]:
         raise PlotError(
             f"{root}: no completed runs (directories with summary.json) under it{found}"
         )
+    from tqdm import tqdm
+
     runs, errors = [], []
-    for path in completed:
+    # A bar on a terminal once reading takes a second (the study's folder: hundreds of runs).
+    bar = tqdm(
+        completed, desc="reading runs", unit="run", delay=1.0, disable=not sys.stderr.isatty()
+    )
+    for path in bar:
         try:
             runs.append(load_run(path))
         except RunError as ex:
