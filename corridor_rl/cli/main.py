@@ -19,7 +19,9 @@ JOB_FAILED = 1  # a job of a sweep ended without its result
 
 def main(argv: list[str] | None = None) -> int:
     """The command's exit code. A reader that leaves the pipe (`corridor-rl tune ... | head`)
-    is its choice, not the command's error: it ends quietly with 0."""
+    is its choice, not the command's error: the command ends quietly, with its own code if it
+    had one, else 0."""
+    code = 0
     try:
         code = dispatch(argv)
         sys.stdout.flush()  # here, not at exit: a reader gone is seen below
@@ -28,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         if not stdout_reader_left():
             raise
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
-        return 0
+        return code
 
 
 def dispatch(argv: list[str] | None) -> int:
