@@ -52,7 +52,7 @@ CASES = {
     "unknown launcher": (["hydra/launcher=nope"], ["hydra/launcher='nope'", "basic"]),
     "bad syntax": (["seed=[1"], ["seed=[1", "override syntax"]),
     "no equals sign": (["seed"], ["'seed'", "key=value"]),
-    "sweep value without -m": (["seed=0,1"], ["seed=0,1", "--multirun"]),
+    "sweep value without -m": (["seed=0,1"], ["seed=0,1", "--multirun", "seed=[0,1]"]),
     "sweep with one bad value": (["-m", "seed=0,1,-1"], ["seed=-1", ">= 0"]),
     "sweep with one bad type": (["-m", "agent.alpha=0.1,abc"], ["agent.alpha='abc'", "number"]),
     "sweep with one unknown key": (["-m", "agent.foo=1,2"], ["agent.foo=1", "unknown key"]),

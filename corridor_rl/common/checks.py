@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from types import SimpleNamespace
 from typing import Any
@@ -214,6 +215,11 @@ def config_error_from(ex: BaseException, overrides: Sequence[str] = (), config=N
             ex.override,
             f"not valid override syntax{why}; write key=value, see {OVERRIDE_GRAMMAR}",
         )
+    ambiguous = re.match(r"Ambiguous value for argument '([^=']+)=(.*)'", str(ex))
+    if ambiguous:  # Hydra's three numbered lines, as one
+        key, value = ambiguous.groups()
+        why = f"a comma list: add -m (--multirun) to sweep over it; a list is {key}=[{value}]"
+        return ConfigError(None, None, f"{key}={value}: {why}, a text {key}='{value}'")
     cause = ex if isinstance(ex, OmegaConfBaseException) else ex.__cause__
     if isinstance(cause, OmegaConfBaseException) and getattr(cause, "full_key", None):
         key = cause.full_key
