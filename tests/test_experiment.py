@@ -2,21 +2,31 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
+import numba
 import pandas as pd
 import pytest
 from helpers import run_cli
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from tqdm import tqdm
 
 from corridor_rl.run.app import find_conf_dir, task_config
 from corridor_rl.run.config import EvalConfig, ScheduleConfig, TrainConfig
-from corridor_rl.run.experiment import EVAL_COLUMNS, PATH_COLUMNS, TRAIN_COLUMNS, run_experiment
+from corridor_rl.run.experiment import (
+    COMPILING,
+    EVAL_COLUMNS,
+    PATH_COLUMNS,
+    TRAIN_COLUMNS,
+    compile_notice,
+    run_experiment,
+)
 from corridor_rl.sim.config import EnvConfig
 
 REPO = Path(__file__).resolve().parents[1]
@@ -323,3 +333,20 @@ def test_installed_package_finds_its_configs(tmp_path: Path):
     assert where.stdout.strip().startswith(str(site))
     run_cli("train", "+experiment=smoke", "hydra.run.dir=out", cwd=elsewhere, env=env)
     assert (elsewhere / "out" / "summary.json").exists()
+
+
+def test_the_bar_says_so_while_numba_compiles():
+    """The first run of a learner on a machine compiles its kernels for half a minute; the bar
+    says so then, and only then (a real compile of a new function, inside and outside)."""
+    bar = tqdm(total=3, file=io.StringIO())
+    with compile_notice(bar):
+        numba.njit(lambda x: x + 1)(1)
+    assert bar.postfix == COMPILING
+    bar.set_postfix_str("phase=1")
+    numba.njit(lambda x: x + 2)(1)  # after the block: the listener is gone
+    assert bar.postfix == "phase=1"
+    with compile_notice(bar):
+        bar.update()  # no compile: nothing said
+    assert bar.postfix == "phase=1"
+    with compile_notice(None):  # no bar (a sweep's job, a pipe): nothing to tell
+        numba.njit(lambda x: x + 3)(1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from dataclasses import dataclass
@@ -53,6 +54,30 @@ def round_bar(total: int, show: bool):
     return tqdm(total=total, desc="train", unit="round")
 
 
+COMPILING = "compiling the kernels (first run only)"
+
+
+@contextlib.contextmanager
+def compile_notice(bar):
+    """While numba compiles a kernel, the bar says so: the first run of a learner on a machine
+    would otherwise sit at round 0 for half a minute. numba's event API says when."""
+    if bar is None:
+        yield
+        return
+    from numba.core import event
+
+    class Notice(event.Listener):
+        def on_start(self, _):
+            if bar.postfix != COMPILING:  # nested compiles: once
+                bar.set_postfix_str(COMPILING)
+
+        def on_end(self, _):
+            pass
+
+    with event.install_listener("numba:compile", Notice()):
+        yield
+
+
 def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None) -> dict:
     """Run both phases with evaluations, writing eval.csv, train.csv, paths.csv, then what the
     agent learned (`Agent.save`); returns the summary, which the caller writes last."""
@@ -71,6 +96,7 @@ def run_experiment(cfg: TrainConfig, out_dir: Path, progress: bool | None = None
     bar = round_bar(schedule.total, cfg.progress if progress is None else progress)
     eval_rows = []  # (round, steps) of every evaluation episode, for the final steps
     with (
+        compile_notice(bar),
         CsvLog(out_dir / "eval.csv", EVAL_COLUMNS) as eval_log,
         CsvLog(out_dir / "train.csv", TRAIN_COLUMNS) as train_log,
         CsvLog(out_dir / "paths.csv", PATH_COLUMNS) as path_log,
