@@ -18,12 +18,51 @@ everything, and nothing compiled depends on code outside it.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
 from numba.extending import overload
+
+
+def lock_cache_saves() -> None:
+    """numba's on-disk cache kept sound when several processes fill it at once.
+
+    numba saves a newly compiled signature of a function by reading the function's index file,
+    taking the first free data-file name, then writing the index and the data, with no lock
+    (numba issue #4807, open). Two processes that save two signatures of one kernel at the same
+    time can both take the same name: a sweep's workers that each compile their own learner on
+    a machine where nothing is cached yet, or the study's two sweeps at a time. The index can
+    then point one signature at the other's code, which crashes or computes garbage whenever it
+    is loaded. Each save here holds an exclusive file lock beside the index (`flock`, honoured
+    by the processes of one machine), so the second save reads the first one's index and takes
+    the next name. Installed once per process, as this module is imported."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: numba's own behaviour
+        return
+    from numba.core import caching
+
+    save = caching.IndexDataCacheFile.save
+    if getattr(save, "locked_by_corridor_rl", False):
+        return
+
+    @functools.wraps(save)
+    def locked_save(self, key, data):
+        with open(f"{self._index_path}.lock", "a") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            except OSError:  # a file system without locks (some NFS): numba's own behaviour
+                pass
+            return save(self, key, data)
+
+    locked_save.locked_by_corridor_rl = True
+    caching.IndexDataCacheFile.save = locked_save
+
+
+lock_cache_saves()
 
 TWO_PI = 2.0 * math.pi
 FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading

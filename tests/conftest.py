@@ -65,10 +65,9 @@ def kernels_cached() -> bool:
 
 def lock_kernel_compilation() -> None:
     """One worker at a time compiles a given kernel, through a lock file per kernel beside
-    numba's cache. Two processes that save new entries of one kernel's cache at once can give
-    them the same data file (numba reads, extends and rewrites the index without a lock), so
-    that one signature would load the other's code; and a worker that waits for the other's
-    compilation then loads it from the cache instead of compiling it a second time. Different
+    numba's cache, so that a worker that waits for the other's compilation then loads it from
+    the cache instead of compiling it a second time (the package's own lock,
+    kernels.lock_cache_saves, keeps concurrent saves sound; this one saves the work). Different
     kernels still compile side by side."""
     from numba.core.dispatcher import Dispatcher
 
