@@ -76,5 +76,8 @@ PEERS ?= peers
 study-peers: peers
 	$(PY) scripts/study.py --only $(PEERS)
 
+# Also numba's in-tree cache: it never removes the files of a kernel whose line has moved, so
+# a checkout that edits kernels.py gathers stale ones (the next run compiles afresh).
 clean:
-	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache
+	rm -rf .venv build *.egg-info .pytest_cache .ruff_cache corridor_rl/__pycache__/compile-locks
+	find corridor_rl -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' -o -name '*.nbi.lock' \) -delete
