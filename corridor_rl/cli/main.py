@@ -59,9 +59,10 @@ def dispatch(argv: list[str] | None) -> int:
     return run_command(args, RUNNERS[args.command])
 
 
-# What an interrupted command leaves, for the one line it ends with (plot and ladder say it
-# themselves, and stop their workers first).
+# What an interrupted command leaves, for the one line it ends with (ladder says it itself,
+# after stopping its workers).
 AFTER_INTERRUPTION = {
+    "plot": "figures already written in --out are complete",
     "drive": "each run was written to --out as it finished; the unfinished one is dropped",
     "demos": "nothing written",
     "animate": "nothing written; --out is as it was",

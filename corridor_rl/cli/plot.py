@@ -13,7 +13,6 @@ from pathlib import Path
 from corridor_rl.cli.args import fail, parse
 from corridor_rl.cli.parser import command_parser
 from corridor_rl.common.checks import one_line
-from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
 
 
 def plot_command(argv: list[str]) -> int:
@@ -22,21 +21,14 @@ def plot_command(argv: list[str]) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        with sigterm_raises():  # from the first import on: a signal during start-up counts too
-            from corridor_rl.report.analysis import PlotError
+    """Ctrl-C or SIGTERM end it in one line through cli/main.run_command (plot computes in this
+    one process: no worker to stop)."""
+    from corridor_rl.report.analysis import PlotError
 
-            try:
-                written, table = make_plots(args.dir, args.out, args.format, x=args.x)
-            except PlotError as ex:
-                return fail(str(ex))
-    except BaseException as ex:  # Ctrl-C or SIGTERM: one line and the shell's code (plot
-        # computes in this one process: no worker to stop)
-        name = interruption(ex)
-        if name is None:
-            raise
-        fail(f"plot: interrupted by {name}; figures already written in --out are complete")
-        return EXIT_CODES[name]
+    try:
+        written, table = make_plots(args.dir, args.out, args.format, x=args.x)
+    except PlotError as ex:
+        return fail(str(ex))
     print(table)  # `corridor-rl plot DIR | head`: cli/main.main ends it quietly
     print(f"\nwrote {', '.join(str(p) for p in written)}")
     return 0
