@@ -471,6 +471,36 @@ def _solved(low, rhs, z, n, beta, params, bounds):
     return q, OK
 
 
+# While a prediction's neighbours all hold +0.0 (a sparse reward not yet propagated to them, as
+# for most of a run from scratch), X'Wq = 0 and its fit x̃'β is exactly +0.0 whatever the
+# weights: they can change only whether X'WX's Cholesky fails. It cannot when X'X is far from
+# singular: every weight lies in (κ, 1], so cond₂(X'WX) ≤ cond₂(X'X)/κ ≤ 1/(κ·rc), rc the
+# 1-norm reciprocal condition of X'X (cond₂ ≤ cond₁ for a symmetric matrix), and Cholesky in
+# floating point completes when 20·p^{5/2}·cond₂·u < 1 (Demmel's bound with van der Sluis'
+# scaling, u = 2⁻⁵³). With κ·rc ≥ 1e-9 (the sums' rounding, N·p·u, far below it), cond₂ ≤ 1e9
+# and the bound is 1e-4: the prediction is (+0.0, OK) without one exp (docs/hedger.md).
+ZERO_FIT_MARGIN = 1e-9
+
+
+@njit(cache=True, error_model="numpy")
+def all_zero(values):
+    """Whether every value is +0.0 (a −0.0 counts as not: a pull would turn it into +0.0)."""
+    for v in values:
+        if v != 0.0 or math.copysign(1.0, v) < 0.0:
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def zero_fit_holds(xtx, low, inv, params, count):
+    """Whether X'WX's Cholesky is sure to succeed for any weights in (κ, 1], once X'X passed
+    step 2 (low, inv its factor and that factor's inverse): then a fit to +0.0 values is
+    (+0.0, OK) without the weights."""
+    kappa = math.exp(-params.radius2 / params.h2) * (1.0 - 1e-9)  # the smallest weight
+    rc = reciprocal_condition(xtx, low, inv)
+    return kappa * rc >= ZERO_FIT_MARGIN + 1e-14 * count
+
+
 @njit(cache=True, error_model="numpy")
 def learn(model, transition, batch):
     """Algorithm 2 on one transition (s, action, r, s', terminal); returns (q_t, reason,
@@ -972,7 +1002,8 @@ def _predict_low_on(model, cands, z, n_in, work):
         return params.q_default, TOO_FEW, cands
     xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
     rhs, row = rows[0, :p], rows[1, :p]
-    _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row)
+    zero = all_zero(cands.q)
+    _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row, not zero)
     # Step 2: M = (X'X)⁻¹; singular when badly conditioned.
     if not _factor(xtx, low, inv, params):
         return params.q_default, SINGULAR, cands
@@ -980,29 +1011,38 @@ def _predict_low_on(model, cands, z, n_in, work):
     if params.use_ivh and not _inside_hull_low(cands, z, n_in, inv, row):
         return params.q_default, OUTSIDE_HULL, cands
     # Steps 4 and 5: the weighted fit and the Q bounds.
+    if zero:
+        if zero_fit_holds(xtx, low, inv, params, cands.ids.shape[0]):
+            return 0.0, OK, cands
+        _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row, True)
     q, reason = _fit(xtwx, rhs, z, n_in, low, mats[4, 0], params, q_bounds(store, params))
     return q, reason, cands
 
 
 @njit(cache=True, error_model="numpy")
-def _direct_sums(cands, n, h2, xtx, xtwx, rhs, row):
-    """X'X, X'WX and X'Wq over every candidate, in index order, with rows (x_1..x_n, 1). Only
-    the lower triangles are summed (Cholesky reads no more), then mirrored: X'X's upper
-    triangle holds the same products (x_r·x_c = x_c·x_r exactly)."""
+def _direct_sums(cands, n, h2, xtx, xtwx, rhs, row, weighted):
+    """X'X, and unless not `weighted` X'WX and X'Wq, over every candidate, in index order, with
+    rows (x_1..x_n, 1). Only the lower triangles are summed (Cholesky reads no more), then
+    mirrored: X'X's upper triangle holds the same products (x_r·x_c = x_c·x_r exactly)."""
     p = n + 1
     rhs[:] = 0.0
     xtx[:] = 0.0
     xtwx[:] = 0.0
     row[:] = 1.0
     for j in range(cands.ids.shape[0]):
-        wj = state_factor(cands.part[j], h2)
         for r in range(n):
             row[r] = cands.x[j, r]
-        for r in range(p):
-            rhs[r] += wj * row[r] * cands.q[j]
-            for c in range(r + 1):
-                xtx[r, c] += row[r] * row[c]
-                xtwx[r, c] += wj * row[r] * row[c]
+        if weighted:
+            wj = state_factor(cands.part[j], h2)
+            for r in range(p):
+                rhs[r] += wj * row[r] * cands.q[j]
+                for c in range(r + 1):
+                    xtx[r, c] += row[r] * row[c]
+                    xtwx[r, c] += wj * row[r] * row[c]
+        else:
+            for r in range(p):
+                for c in range(r + 1):
+                    xtx[r, c] += row[r] * row[c]
     for r in range(p):
         for c in range(r):
             xtx[c, r] = xtx[r, c]
@@ -1034,6 +1074,16 @@ def _low_neighbours(cands, reason, h2):
     for j in range(wts.shape[0]):
         wts[j] = state_factor(cands.part[j], h2)
     return cands.ids, wts
+
+
+@njit(cache=True, error_model="numpy")
+def _pulls(cands, reason, params, target, q_t):
+    """Step 5's neighbours and weights for an update whose q_t came from `predict_low`: none
+    when q_t fell back, or when every neighbour holds +0.0 and q_new is 0 (each pull would
+    leave +0.0 as it is, so no weight is needed)."""
+    if reason == OK and all_zero(cands.q) and q_t + params.alpha * (target - q_t) == 0.0:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    return _low_neighbours(cands, reason, params.h2)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -1096,46 +1146,8 @@ def _predict_within(model, sup, z, work):
     mats, rows = work
     xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
     rhs, row = rows[0, :3], rows[1, :3]
-    # `_direct_sums` with rows (x0, x1, 1), written out: a product with the row's 1 is exact,
-    # so x0 stands for 1·x0 and wj for (wj·1)·1, and each sum adds the same terms in the same
-    # order. Only the lower triangles are summed: Cholesky reads no more of either, and X'X's
-    # upper triangle holds the same products (x0·x1 = x1·x0 exactly).
-    a00 = a10 = a11 = a20 = a21 = a22 = 0.0
-    b00 = b10 = b11 = b20 = b21 = b22 = 0.0
-    r0 = r1 = r2 = 0.0
-    count = 0
-    for j in range(sup.ids.shape[0]):
-        part = _partial_d2(sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales)
-        if not part < params.radius2:
-            continue
-        count += 1
-        wj = state_factor(part, params.h2)
-        x0, x1, qj = sup.x[j, 0], sup.x[j, 1], sup.q[j]
-        t0, t1 = wj * x0, wj * x1
-        r0 += t0 * qj
-        r1 += t1 * qj
-        r2 += wj * qj
-        a00 += x0 * x0
-        a10 += x1 * x0
-        a11 += x1 * x1
-        a20 += x0
-        a21 += x1
-        a22 += 1.0
-        b00 += t0 * x0
-        b10 += t1 * x0
-        b11 += t1 * x1
-        b20 += t0
-        b21 += t1
-        b22 += wj
-    xtx[0, 0], xtx[1, 1], xtx[2, 2] = a00, a11, a22
-    xtx[1, 0] = xtx[0, 1] = a10
-    xtx[2, 0] = xtx[0, 2] = a20
-    xtx[2, 1] = xtx[1, 2] = a21
-    xtwx[0, 0], xtwx[1, 1], xtwx[2, 2] = b00, b11, b22
-    xtwx[1, 0] = xtwx[0, 1] = b10
-    xtwx[2, 0] = xtwx[0, 2] = b20
-    xtwx[2, 1] = xtwx[1, 2] = b21
-    rhs[0], rhs[1], rhs[2] = r0, r1, r2
+    zero = all_zero(sup.q)
+    count = _within_sums(sup, z, params, not zero, xtx, xtwx, rhs)
     # Step 1: fewer than k neighbours.
     if count < params.min_points:
         return params.q_default, TOO_FEW
@@ -1161,7 +1173,59 @@ def _predict_within(model, sup, z, work):
         if not inside:
             return params.q_default, OUTSIDE_HULL
     # Steps 4 and 5: the weighted fit and the Q bounds.
+    if zero:
+        if zero_fit_holds(xtx, low, inv, params, count):
+            return 0.0, OK
+        _within_sums(sup, z, params, True, xtx, xtwx, rhs)
     return _fit(xtwx, rhs, z, 2, low, mats[4, 0], params, q_bounds(store, params))
+
+
+@njit(cache=True, error_model="numpy")
+def _within_sums(sup, z, params, weighted, xtx, xtwx, rhs):
+    """`_predict_within`'s sums over the points of `sup` closer than D to z: X'X, and unless
+    not `weighted` X'WX and X'Wq; returns how many points there are."""
+    # `_direct_sums` with rows (x0, x1, 1), written out: a product with the row's 1 is exact,
+    # so x0 stands for 1·x0 and wj for (wj·1)·1, and each sum adds the same terms in the same
+    # order. Only the lower triangles are summed: Cholesky reads no more of either, and X'X's
+    # upper triangle holds the same products (x0·x1 = x1·x0 exactly).
+    a00 = a10 = a11 = a20 = a21 = a22 = 0.0
+    b00 = b10 = b11 = b20 = b21 = b22 = 0.0
+    r0 = r1 = r2 = 0.0
+    count = 0
+    for j in range(sup.ids.shape[0]):
+        part = _partial_d2(sup.x[j, 0], sup.x[j, 1], sup.x[j, 2], z[0], z[1], z[2], params.scales)
+        if not part < params.radius2:
+            continue
+        count += 1
+        x0, x1, qj = sup.x[j, 0], sup.x[j, 1], sup.q[j]
+        a00 += x0 * x0
+        a10 += x1 * x0
+        a11 += x1 * x1
+        a20 += x0
+        a21 += x1
+        a22 += 1.0
+        if weighted:
+            wj = state_factor(part, params.h2)
+            t0, t1 = wj * x0, wj * x1
+            r0 += t0 * qj
+            r1 += t1 * qj
+            r2 += wj * qj
+            b00 += t0 * x0
+            b10 += t1 * x0
+            b11 += t1 * x1
+            b20 += t0
+            b21 += t1
+            b22 += wj
+    xtx[0, 0], xtx[1, 1], xtx[2, 2] = a00, a11, a22
+    xtx[1, 0] = xtx[0, 1] = a10
+    xtx[2, 0] = xtx[0, 2] = a20
+    xtx[2, 1] = xtx[1, 2] = a21
+    xtwx[0, 0], xtwx[1, 1], xtwx[2, 2] = b00, b11, b22
+    xtwx[1, 0] = xtwx[0, 1] = b10
+    xtwx[2, 0] = xtwx[0, 2] = b20
+    xtwx[2, 1] = xtwx[1, 2] = b21
+    rhs[0], rhs[1], rhs[2] = r0, r1, r2
+    return count
 
 
 @njit(cache=True, error_model="numpy")
@@ -1174,7 +1238,7 @@ def _learn_v_at(model, pose, target, reasons, geometry):
     d, w, _ = observe3(pose[0], pose[1], 0.0, geometry)
     q_t, reason, cands = predict_low(model, (d, w, 0.0), 2, _scratch_low(3))
     store.reason_counts[reason] += 1
-    ids, wts = _low_neighbours(cands, reason, params.h2)
+    ids, wts = _pulls(cands, reason, params, target, q_t)
     _update(model, (d, w, 0.0, 0.0), target, q_t, ids, wts)
     return q_t, reason
 
@@ -1240,8 +1304,9 @@ def learn_direction(model, transition, n_actions):
     z = (state[0], state[1], direction(state, action, n_actions))
     q_t, reason, cands = predict_low(model, z, 3, _scratch_low(4))  # step 3
     store.reason_counts[reason] += 1
-    ids, wts = _low_neighbours(cands, reason, params.h2)
-    _update(model, (z[0], z[1], z[2], 0.0), reward + params.gamma * q_next, q_t, ids, wts)
+    target = reward + params.gamma * q_next
+    ids, wts = _pulls(cands, reason, params, target, q_t)
+    _update(model, (z[0], z[1], z[2], 0.0), target, q_t, ids, wts)
     return q_t, reason
 
 

@@ -295,3 +295,93 @@ def test_one_real_afterstate_learning_step_by_hand():
     h.learn(None, 0.0, 0.0, None, False, pose=(150.0, 745.0, UP))
     assert h.n == 1 and h.values[0] == pytest.approx(0.2 * 10.0)
     assert np.allclose(h.points[0], [(800 - 745.0) / 800, 150.0 / 300, 0, 0])
+
+
+# -- a set of +0.0 values (a sparse reward not yet reached): the fit without the weights --------
+def weighted_fit(h, z, n_in):
+    """predict_low's steps with every weight computed (the path every other set takes)."""
+    store, index, params = h.model
+    cands = kernels.state_candidates(store, index, z, params.radius2, params.scales)
+    if cands.ids.shape[0] < params.min_points:
+        return params.q_default, kernels.TOO_FEW
+    mats, rows = kernels._scratch_low(n_in + 1)
+    xtx, xtwx, low, inv = mats[0], mats[1], mats[2], mats[3]
+    rhs, row = rows[0, : n_in + 1], rows[1, : n_in + 1]
+    kernels._direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row, True)
+    if not kernels._factor(xtx, low, inv, params):
+        return params.q_default, kernels.SINGULAR
+    if params.use_ivh and not kernels._inside_hull_low(cands, z, n_in, inv, row):
+        return params.q_default, kernels.OUTSIDE_HULL
+    return kernels._fit(
+        xtwx, rhs, z, n_in, low, mats[4, 0], params, kernels.q_bounds(store, params)
+    )
+
+
+def test_values_all_zero_predict_as_the_weighted_fit_does_bit_for_bit():
+    """Where every neighbour holds +0.0, predict_low and the lookahead skip the weights unless
+    X'X is nearly singular (kernels.zero_fit_holds); each (v, reason) must equal the weighted
+    fit's, +0.0 and not −0.0. The last 30 points lie on one line to 1e-4: their X'X passes
+    step 2 (rcond 1e-10) but not the shortcut's margin, so those fits take the weighted path."""
+    env = CorridorEnv()
+    rng = np.random.default_rng(9)
+    line = np.c_[rng.uniform(0.7, 0.8, 30), 0.7 + 1e-4 * rng.standard_normal(30)]
+    pts = np.r_[rng.uniform(0.2, 0.5, (400, 2)), rng.uniform(0.6, 0.62, (6, 2)), line]
+    h = fill(v_learner(bandwidth=0.06), pts, np.zeros(len(pts)))
+    seen, guarded = set(), 0
+    for d, w in np.r_[rng.uniform(0.15, 0.65, (300, 2)), line[:10] + [0.001, 0.0]]:
+        v, reason = predict(h, d, w)
+        assert (v, reason) == weighted_fit(h, (d, w, 0.0), 2)
+        assert math.copysign(1.0, v) == 1.0
+        seen.add(reason)
+        if reason == kernels.OK:
+            store, index, params = h.model
+            mats, _ = kernels._scratch_low(3)
+            cands = kernels.state_candidates(
+                store, index, (d, w, 0.0), params.radius2, params.scales
+            )
+            kernels._direct_sums(
+                cands, 2, params.h2, mats[0], mats[1], mats[4, 0], mats[4, 1], False
+            )
+            kernels._factor(mats[0], mats[2], mats[3], params)
+            guarded += not kernels.zero_fit_holds(mats[0], mats[2], mats[3], params, len(cands.ids))
+    assert {kernels.OK, kernels.TOO_FEW, kernels.OUTSIDE_HULL} <= seen
+    assert 0 < guarded < 300  # some fits, near singular, took the weighted path
+    for x, y, heading in np.c_[rng.uniform(20, 280, 50), rng.uniform(100, 700, 50), np.zeros(50)]:
+        q, reasons = h.action_values((x, y, heading), env.task)
+        for a in range(12):
+            nx, ny, _, bumped = kernels.move(x, y, heading, a, env.geometry)
+            if not bumped and ny >= env.geometry.length - env.geometry.reward_depth:
+                continue
+            d, w, _ = kernels.observe3(nx, ny, 0.0, env.geometry)
+            assert (q[a], reasons[a]) == (
+                GAMMA * weighted_fit(h, (d, w, 0.0), 2)[0],
+                weighted_fit(h, (d, w, 0.0), 2)[1],
+            )
+
+
+def test_a_pull_towards_zero_leaves_zero_values_as_they_are():
+    """q_new = 0 on neighbours that all hold +0.0: each pull v + αw(q_new − v) is +0.0 again,
+    so the update skips the weights; any other value or target pulls as before."""
+    rng = np.random.default_rng(10)
+    pts = np.c_[rng.uniform(0.30, 0.34, 40), rng.uniform(0.48, 0.52, 40)]
+    pose = (150.0, 800 * (1 - 0.32), UP)
+    h = fill(v_learner(bandwidth=0.1), pts, np.zeros(40))
+    h.learn(None, 11, 0.0, None, False, pose=pose)
+    assert h.values.tobytes() == np.zeros(41).tobytes()
+    h = fill(v_learner(bandwidth=0.1), pts, np.r_[np.zeros(39), 1.0])  # one value not zero
+    h.learn(None, 11, 0.0, None, False, pose=pose)
+    assert np.count_nonzero(h.values[:39]) == 39
+
+
+def test_direction_values_all_zero_predict_as_the_weighted_fit_does_bit_for_bit():
+    rng = np.random.default_rng(11)
+    h = dir_learner(bandwidth=0.1)
+    for p in rng.uniform(0.3, 0.6, (500, 3)):
+        h.add([*p, 0.0], 0.0)
+    seen = set()
+    for z in rng.uniform(0.25, 0.65, (200, 3)):
+        z = tuple(z)
+        v, reason, _ = kernels.predict_low(h.model, z, 3, kernels._scratch_low(4))
+        assert (v, reason) == weighted_fit(h, z, 3) and math.copysign(1.0, v) == 1.0
+        seen.add(reason)
+    assert {kernels.OK, kernels.OUTSIDE_HULL} <= seen
