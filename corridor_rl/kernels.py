@@ -67,6 +67,7 @@ lock_cache_saves()
 TWO_PI = 2.0 * math.pi
 FORWARD_TOL = 1e-12  # far above sin's rounding error near 0 and π, far below any real heading
 OK, TOO_FEW, SINGULAR, OUTSIDE_HULL, OUT_OF_BOUNDS = range(5)  # names: schema.REASONS
+ZERO_FIT, NEEDS_WEIGHTS = -1, -2  # `_lwr_factored`'s answers on bins without weights, never seen
 N_INPUTS = 4  # Q over (s, a) or (s, u): x = (d, w, θ, a)
 P = N_INPUTS + 1  # regression parameters: 4 inputs + intercept
 NS = 35  # sums per bin: X'X's upper triangle (14) and count, X'EX's (14) and Σe, X'Eq (5)
@@ -209,6 +210,7 @@ class Bins(NamedTuple):
     nxt: np.ndarray
     off: np.ndarray
     reach: int
+    weighted: bool  # False: every candidate holds +0.0 and no weight was computed (`_lwr`)
 
 
 class Scope(NamedTuple):
@@ -401,7 +403,13 @@ def _lwr(cands, bins, state, a, xa, params, bounds, work):
     candidates: (q, reason). Steps 1 and 3 are its own (the sums binned by action, the hull
     walked bin by bin); steps 2, 4 and 5 are every value model's (`_factor`, then `_fit`'s
     Cholesky and `_solved`)."""
-    reason = _lwr_factored(cands, bins, state, a, xa, params, work)
+    for _ in range(2):
+        reason = _lwr_factored(cands, bins, state, a, xa, params, work)
+        if reason != NEEDS_WEIGHTS:
+            break
+        bins = _binned_as(cands, params, True)  # X'X too near singular to skip the weights
+    if reason == ZERO_FIT:  # every candidate holds +0.0: X'Wq = 0, so the fit is +0.0
+        return 0.0, OK
     if reason != OK:
         return params.q_default, reason
     mats, rows = work
@@ -428,6 +436,10 @@ def _lwr_factored(cands, bins, state, a, xa, params, work):
     # Step 3: the independent variable hull, x̃'Mx̃ <= max_i of the hat matrix's diagonal.
     if params.use_ivh and not _inside_hull(cands, bins, state, a, xa, params, inv):
         return OUTSIDE_HULL
+    if not bins.weighted:  # every candidate holds +0.0 (see `zero_fit_holds`)
+        if zero_fit_holds(xtx, low, inv, params, int(total[14])):
+            return ZERO_FIT
+        return NEEDS_WEIGHTS
     # Step 4's factorisation: X'WX = LL'.
     if not _cholesky(xtwx, low):
         return SINGULAR
@@ -796,7 +808,7 @@ def no_scope():
     """A scope that never holds: `learn_u` then predicts q_t itself."""
     b = no_batch()
     bins = Bins(np.empty((0, NS)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
-                np.empty(0, dtype=np.int64), 0)  # fmt: skip
+                np.empty(0, dtype=np.int64), 0, True)  # fmt: skip
     return Scope(b.cands, bins, NEVER)
 
 
@@ -2005,6 +2017,26 @@ def _add_point(s, p0, p1, p2, p3, q, e):
     s[34] += e * q
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_plain(s, p0, p1, p2, p3):
+    """`_add_point`'s first 15 sums (X'X and the count), the same operations in the same order."""
+    s[0] += p0 * p0
+    s[1] += p0 * p1
+    s[2] += p0 * p2
+    s[3] += p0 * p3
+    s[4] += p0
+    s[5] += p1 * p1
+    s[6] += p1 * p2
+    s[7] += p1 * p3
+    s[8] += p1
+    s[9] += p2 * p2
+    s[10] += p2 * p3
+    s[11] += p2
+    s[12] += p3 * p3
+    s[13] += p3
+    s[14] += 1.0
+
+
 @njit(cache=True, error_model="numpy")
 def action_reach(action_inputs, radius2):
     """(1 / spacing, reach): the actions' even spacing inverted, and how many actions apart a
@@ -2046,8 +2078,14 @@ def _bin_of(p, g, action_inputs, radius2, scales, reach):
 
 @njit(cache=True, error_model="numpy")
 def _binned(cands, params):
+    """`_binned_as`, without the weights where every candidate holds +0.0 (see `_lwr`)."""
+    return _binned_as(cands, params, not all_zero(cands.q))
+
+
+@njit(cache=True, error_model="numpy")
+def _binned_as(cands, params, weighted):
     """Sort the candidates into bins (sums, first member, next member) and list the off-grid
-    ones; all in index order."""
+    ones; all in index order. Not `weighted`: the weighted sums are left at 0."""
     action_inputs, radius2 = params.action_inputs, params.radius2
     n_act = action_inputs.shape[0]
     reach = params.reach
@@ -2069,15 +2107,18 @@ def _binned(cands, params):
         b = _bin_of(cp[j], g, action_inputs, radius2, params.scales, reach)
         if first[b] == -1:
             sums[b, :] = 0.0
-        _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
-                   state_factor(cp[j], params.h2))  # fmt: skip
+        if weighted:
+            _add_point(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
+                       state_factor(cp[j], params.h2))  # fmt: skip
+        else:
+            _add_plain(sums[b], cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3])
         nxt[j] = -1
         if first[b] == -1:
             first[b] = j
         else:
             nxt[last[b]] = j
         last[b] = j
-    return Bins(sums, first, nxt, off[:n_off], reach)
+    return Bins(sums, first, nxt, off[:n_off], reach, weighted)
 
 
 @njit(cache=True, error_model="numpy")
@@ -2111,8 +2152,8 @@ def _query_sums(cands, bins, a, xa, params, total, extra):
         for j in singles:
             da = cx[j, 3] - xa
             if is_neighbour(cp[j], da, radius2, params.scales):
-                _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j],
-                           weight(cp[j], da, h2, params.scales))  # fmt: skip
+                e = weight(cp[j], da, h2, params.scales) if bins.weighted else 0.0
+                _add_point(extra, cx[j, 0], cx[j, 1], cx[j, 2], cx[j, 3], cands.q[j], e)
         for k in range(NS):
             total[k] += extra[k]
     return total
@@ -2367,7 +2408,7 @@ def fqi_plan(model, states, terminal, total):
             continue
         s = (states[i, 0], states[i, 1], states[i, 2])
         cands = state_candidates(store, index, s, params.radius2, params.scales)
-        bins = _binned(cands, params)
+        bins = _binned_as(cands, params, True)  # the factors are kept for values to come
         on_grid = bins.off.shape[0] == 0
         for j in range(n_act):
             on_grid = on_grid and _group(xs[j], params) == j

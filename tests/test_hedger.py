@@ -671,3 +671,36 @@ def test_a_stale_batch_is_not_used():
     pb = b.update(s, 5, 0.0, s, True)
     assert pa.q == pb.q and pa.q != stale.q[5]
     assert np.array_equal(a.values, b.values)
+
+
+@pytest.mark.parametrize("spread", [0.3, 3e-3])
+def test_values_all_zero_predict_as_the_weighted_bins_do_bit_for_bit(spread):
+    """A state whose candidates all hold +0.0 bins them without weights (kernels._binned): every
+    query, on the action lattice or between its points (real actions), must give the weighted
+    bins' (q, reason), +0.0 and not −0.0. Spread 3e-3 puts the points nearly on a plane in w,
+    where X'X passes step 2 but not the shortcut's margin (kernels.zero_fit_holds)."""
+    from corridor_rl import kernels
+
+    rng = np.random.default_rng(12)
+    pts = np.c_[rng.uniform(0.3, 0.6, (2000, 3)), rng.integers(0, 12, 2000) / 11.0]
+    pts[:, 1] = 0.45 + spread * (pts[:, 1] - 0.45)
+    h = make(pts, np.zeros(len(pts)), bandwidth=0.1)
+    store, index, params = h.model
+    bounds, seen = kernels.q_bounds(store, params), set()
+    for s in rng.uniform(0.25, 0.65, (60, 3)):
+        s = (s[0], 0.45 + spread * (s[1] - 0.45), s[2])
+        cands = kernels.state_candidates(store, index, s, params.radius2, params.scales)
+        plain, weighted = kernels._binned(cands, params), kernels._binned_as(cands, params, True)
+        assert not plain.weighted
+        for xa in [*h.action_inputs, *rng.uniform(0, 1, 4)]:
+            a = kernels._group(xa, params)
+            q, reason = kernels._lwr(cands, plain, s, a, xa, params, bounds, kernels._scratch())
+            assert (q, reason) == kernels._lwr(cands, weighted, s, a, xa, params, bounds,
+                                               kernels._scratch())  # fmt: skip
+            assert math.copysign(1.0, q) == 1.0
+            seen.add(int(reason))
+            work = kernels._scratch()
+            seen.add(int(kernels._lwr_factored(cands, plain, s, a, xa, params, work)))
+    assert kernels.OK in seen  # some fits
+    # the shortcut taken, or (near the plane) the weights summed after all
+    assert (kernels.ZERO_FIT if spread > 0.1 else kernels.NEEDS_WEIGHTS) in seen
