@@ -263,15 +263,36 @@ def write_report(places: Places, walls: dict) -> None:
     direction = by["direction"][0].config.agent.bandwidth if by["direction"] else None
     c["lab"] = sc.lab(ROOT / STUDY["lab"]["results"], STUDY["lab"]["options"], direction)
     sections = [write_section(e, by, places, c) for e in STUDY["sections"]]
+    table = headline(by)
     if any((places.runs / n).is_dir() for n in STUDY["peers"]):  # `make study-peers` ran
         sections.append(peer_section(by, places, c, walls))
+    else:
+        rows, section = kept_peers(places, table)
+        table, sections = "\n".join([table, *rows]), sections + ([section] if section else [])
     runs = sum(len(g.runs) for n in STUDY["sweeps"] for g in by[n])
     env = CorridorEnv()  # the default corridor's optimum
     optimum = optimal_steps(env.geometry, env.config.start_y)
     header = WORDS.header({"runs": runs, "timing": timing(walls, by), "optimum": optimum})
-    table = headline(by)
     places.report.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
     update_readme(table, places)
+
+
+def kept_peers(places: Places, table: str) -> tuple[list[str], str]:
+    """Without the peers' runs (`make study-peers` makes them, in hours): the page's peers rows
+    of the headline and its peers section, kept where the rows before them are unchanged."""
+    text = places.report.read_text() if places.report.is_file() else ""
+    if PEERS_START not in text:
+        return [], ""
+    old, new = (
+        text.split("## Headline\n\n", 1)[1].split("\n\n", 1)[0].splitlines(),
+        table.splitlines(),
+    )
+    if old[: len(new)] != new:
+        print("study: HEDGER's headline moved; `make study-peers` writes the peers' part anew")
+        return [], ""
+    return old[len(new) :], PEERS_START + text.split(PEERS_START, 1)[1].split(PEERS_END)[
+        0
+    ] + PEERS_END + "\n"
 
 
 def write_peers(places: Places, walls: dict) -> None:

@@ -387,3 +387,18 @@ def test_the_teacher_question_compares_each_seed_where_its_budget_ended(tmp_path
     c = pr.compare_at_end(*facts, "taught", "no teacher")
     assert c.p == 1.0
     assert c.line.startswith("P(taught needs fewer final steps when its budget ended than no")
+
+
+def test_a_study_without_the_peers_runs_keeps_their_rows_and_section(study, tmp_path):
+    """`make study` does not run the peers (`make study-peers`, hours): regenerating the page
+    keeps its peers rows and section where the rows before them are unchanged, and drops them
+    (for `make study-peers` to write) where they moved."""
+    places = study.Places(tmp_path / "runs", tmp_path / "docs")
+    places.docs.mkdir()
+    table = "| arm | x |\n|---|---|\n| HEDGER | 1.5 |"
+    section = f"{study.PEERS_START}\n## 10. Peers\n\nwords\n{study.PEERS_END}\n"
+    places.report.write_text(
+        f"# t\n\n## Headline\n\n{table}\n| SAC | 1.3 |\n\n## 1. x\n\n{section}"
+    )
+    assert study.kept_peers(places, table) == (["| SAC | 1.3 |"], section)
+    assert study.kept_peers(places, table.replace("1.5", "1.6")) == ([], "")
