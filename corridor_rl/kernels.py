@@ -1976,21 +1976,7 @@ def gather_candidates(store, index, state, radius2, scales):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _add_point(s, p0, p1, p2, p3, q, e):
-    s[0] += p0 * p0
-    s[1] += p0 * p1
-    s[2] += p0 * p2
-    s[3] += p0 * p3
-    s[4] += p0
-    s[5] += p1 * p1
-    s[6] += p1 * p2
-    s[7] += p1 * p3
-    s[8] += p1
-    s[9] += p2 * p2
-    s[10] += p2 * p3
-    s[11] += p2
-    s[12] += p3 * p3
-    s[13] += p3
-    s[14] += 1.0
+    _add_plain(s, p0, p1, p2, p3)
     e0 = e * p0
     e1 = e * p1
     e2 = e * p2
