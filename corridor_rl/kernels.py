@@ -407,7 +407,9 @@ def _lwr(cands, bins, state, a, xa, params, bounds, work):
         reason = _lwr_factored(cands, bins, state, a, xa, params, work)
         if reason != NEEDS_WEIGHTS:
             break
-        bins = _binned_as(cands, params, True)  # X'X too near singular to skip the weights
+        # X'X too near singular to skip the weights: bin them (`not bins.weighted` is True here,
+        # passed as a bool so that numba compiles one signature, not a second for Literal[True])
+        bins = _binned_as(cands, params, not bins.weighted)
     if reason == ZERO_FIT:  # every candidate holds +0.0: X'Wq = 0, so the fit is +0.0
         return 0.0, OK
     if reason != OK:
@@ -1026,7 +1028,7 @@ def _predict_low_on(model, cands, z, n_in, work):
     if zero:
         if zero_fit_holds(xtx, low, inv, params, cands.ids.shape[0]):
             return 0.0, OK, cands
-        _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row, True)
+        _direct_sums(cands, n_in, params.h2, xtx, xtwx, rhs, row, zero)  # weighted: zero is True
     q, reason = _fit(xtwx, rhs, z, n_in, low, mats[4, 0], params, q_bounds(store, params))
     return q, reason, cands
 
@@ -1188,7 +1190,7 @@ def _predict_within(model, sup, z, work):
     if zero:
         if zero_fit_holds(xtx, low, inv, params, count):
             return 0.0, OK
-        _within_sums(sup, z, params, True, xtx, xtwx, rhs)
+        _within_sums(sup, z, params, zero, xtx, xtwx, rhs)  # weighted: zero is True here
     return _fit(xtwx, rhs, z, 2, low, mats[4, 0], params, q_bounds(store, params))
 
 
@@ -2394,7 +2396,8 @@ def fqi_plan(model, states, terminal, total):
             continue
         s = (states[i, 0], states[i, 1], states[i, 2])
         cands = state_candidates(store, index, s, params.radius2, params.scales)
-        bins = _binned_as(cands, params, True)  # the factors are kept for values to come
+        # weighted (use_grid is True here, a bool like `_binned`'s): the factors are kept
+        bins = _binned_as(cands, params, index.use_grid)
         on_grid = bins.off.shape[0] == 0
         for j in range(n_act):
             on_grid = on_grid and _group(xs[j], params) == j
