@@ -492,7 +492,7 @@ def _solved(low, rhs, z, n, beta, params, bounds):
 # 1-norm reciprocal condition of X'X (cond₂ ≤ cond₁ for a symmetric matrix), and Cholesky in
 # floating point completes when 20·p^{5/2}·cond₂·u < 1 (Demmel's bound with van der Sluis'
 # scaling, u = 2⁻⁵³). With κ·rc ≥ 1e-9 (the sums' rounding, N·p·u, far below it), cond₂ ≤ 1e9
-# and the bound is 1e-4: the prediction is (+0.0, OK) without one exp (docs/hedger.md).
+# and the bound is 1e-4: the prediction is (+0.0, OK) without one exp (docs/design.md §3).
 ZERO_FIT_MARGIN = 1e-9
 
 
