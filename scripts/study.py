@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 STUDY = yaml.safe_load((ROOT / "scripts" / "study.yaml").read_text())
 PEERS_START, PEERS_END = "<!-- study:peers -->", "<!-- /study:peers -->"
 HEADLINE_START, HEADLINE_END = "<!-- study:headline -->", "<!-- /study:headline -->"
+HEADLINE = "## Headline\n\n"  # the page's headline table follows this
 TABLES_START, TABLES_END = "<!-- study:peers-tables -->", "<!-- /study:peers-tables -->"
 
 
@@ -273,7 +274,7 @@ def write_report(places: Places, walls: dict) -> None:
     env = CorridorEnv()  # the default corridor's optimum
     optimum = optimal_steps(env.geometry, env.config.start_y)
     header = WORDS.header({"runs": runs, "timing": timing(walls, by), "optimum": optimum})
-    places.report.write_text(header + "\n## Headline\n\n" + table + "\n\n" + "\n".join(sections))
+    places.report.write_text(header + "\n" + HEADLINE + table + "\n\n" + "\n".join(sections))
     update_readme(table, places)
 
 
@@ -283,16 +284,13 @@ def kept_peers(places: Places, table: str) -> tuple[list[str], str]:
     text = places.report.read_text() if places.report.is_file() else ""
     if PEERS_START not in text:
         return [], ""
-    old, new = (
-        text.split("## Headline\n\n", 1)[1].split("\n\n", 1)[0].splitlines(),
-        table.splitlines(),
-    )
+    old = text.split(HEADLINE, 1)[1].split("\n\n", 1)[0].splitlines()
+    new = table.splitlines()
     if old[: len(new)] != new:
         print("study: HEDGER's headline moved; `make study-peers` writes the peers' part anew")
         return [], ""
-    return old[len(new) :], PEERS_START + text.split(PEERS_START, 1)[1].split(PEERS_END)[
-        0
-    ] + PEERS_END + "\n"
+    inside = text.split(PEERS_START, 1)[1].split(PEERS_END, 1)[0]
+    return old[len(new) :], f"{PEERS_START}{inside}{PEERS_END}\n"
 
 
 def write_peers(places: Places, walls: dict) -> None:
