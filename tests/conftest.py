@@ -4,6 +4,7 @@ tests' helpers live in tests/helpers.py."""
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import os
 import tempfile
 import threading
@@ -64,11 +65,14 @@ def kernels_cached() -> bool:
 
 
 def lock_kernel_compilation() -> None:
-    """One worker at a time compiles a given kernel, through a lock file per kernel beside
-    numba's cache, so that a worker that waits for the other's compilation then loads it from
-    the cache instead of compiling it a second time (the package's own lock,
-    kernels.lock_cache_saves, keeps concurrent saves sound; this one saves the work). Different
-    kernels still compile side by side."""
+    """One worker at a time compiles a given signature of a kernel, through a lock file per
+    kernel and signature beside numba's cache, so that a worker that waits for the other's
+    compilation then loads it from the cache instead of compiling it a second time (the
+    package's own lock, kernels.lock_cache_saves, keeps concurrent saves sound; this one saves
+    the work). Different kernels, and different kinds' signatures of one kernel (each kind's
+    train_episode), still compile side by side: a lock per kernel alone kept one worker idle
+    for a third of its warm-up. No two workers can wait on each other: a compilation takes the
+    locks of its callees only, down a call graph without cycles."""
     from numba.core.dispatcher import Dispatcher
 
     import corridor_rl.kernels
@@ -76,20 +80,21 @@ def lock_kernel_compilation() -> None:
     locks = Path(corridor_rl.kernels.__file__).parent / "__pycache__" / "compile-locks"
     locks.mkdir(parents=True, exist_ok=True)
     compile_unlocked = Dispatcher.compile
-    held = threading.local()  # the kernels this thread's compilation holds (it compiles callees)
+    held = threading.local()  # the locks this thread's compilation holds (it compiles callees)
 
     def compile_locked(self, sig):
         name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
-        mine = held.__dict__.setdefault("names", set())
-        if name in mine:
+        key = f"{name}-{hashlib.sha1(str(sig).encode()).hexdigest()[:12]}"
+        mine = held.__dict__.setdefault("keys", set())
+        if key in mine:
             return compile_unlocked(self, sig)
-        with open(locks / f"{name}.lock", "a") as lock:
+        with open(locks / f"{key}.lock", "a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-            mine.add(name)
+            mine.add(key)
             try:
                 return compile_unlocked(self, sig)
             finally:
-                mine.discard(name)
+                mine.discard(key)
 
     Dispatcher.compile = compile_locked
 
