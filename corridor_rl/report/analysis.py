@@ -35,6 +35,7 @@ from corridor_rl.common.schema import (
     final_steps,
     reached_goal_late,
 )
+from corridor_rl.common.signals import held
 from corridor_rl.run import files
 from corridor_rl.run.config import PRESENTATION_KEYS, TrainConfig, structured
 from corridor_rl.run.files import load_agent
@@ -783,12 +784,13 @@ def q_map(run: Run, nx: int = 60, ny: int = 160, heading: float = math.pi / 2) -
     unreachable = np.zeros((ny, nx), dtype=bool)
     q_default = run.config.agent.q_default
     for i, y in enumerate(ys):
-        for j, x in enumerate(xs):
-            if hits_obstacle(x, y, r, geometry.obstacles):
-                unreachable[i, j] = True
-                value[i, j] = np.nan
-                continue
-            # the greedy value as the run's value model has it (max over u for real actions,
-            # r + γ·V̂ after each move for afterstates), and whether it fell back throughout
-            value[i, j], fell_back[i, j] = agent.state_value((x, y, heading), task)
+        with held():  # a row's kernel calls in one held block, not two blocks each: half the CPU
+            for j, x in enumerate(xs):
+                if hits_obstacle(x, y, r, geometry.obstacles):
+                    unreachable[i, j] = True
+                    value[i, j] = np.nan
+                    continue
+                # the greedy value as the run's value model has it (max over u for real actions,
+                # r + γ·V̂ after each move for afterstates), and whether it fell back throughout
+                value[i, j], fell_back[i, j] = agent.state_value((x, y, heading), task)
     return QMap(x_edges, y_edges, value, fell_back, heading, q_default, unreachable)
