@@ -12,6 +12,7 @@ a time limit is kept to within one episode.
 
 from __future__ import annotations
 
+import _signal  # signal's own C functions (see held)
 import contextlib
 import signal
 import sys
@@ -32,7 +33,11 @@ class held:
     Not by blocking them (pthread_sigmask): that holds them off this thread only, and a signal
     another thread receives (tqdm's monitor, a heartbeat, pytest-xdist's) still runs its Python
     handler on the main thread at the next bytecode, which may be inside numba's dispatcher.
-    Python runs handlers on the main thread only, and only it may set them: elsewhere, nothing."""
+    Python runs handlers on the main thread only, and only it may set them: elsewhere, nothing.
+
+    The handlers are swapped with `_signal.signal`, the C function that `signal.signal` wraps:
+    the wrapper's enum conversions made a block cost 31 µs, more than most kernel calls it
+    guards (an env step holds two); the C function takes the same ints and handlers."""
 
     depth = 0  # of the main thread's held blocks
 
@@ -42,14 +47,14 @@ class held:
         if self.main:
             held.depth += 1
             if held.depth == 1:
-                self.previous = {s: signal.signal(s, _note) for s in _HELD}
+                self.previous = {s: _signal.signal(s, _note) for s in _HELD}
 
     def __exit__(self, *exc) -> None:
         if not self.main:
             return
         held.depth -= 1
         for s, handler in self.previous.items():
-            signal.signal(s, handler)
+            _signal.signal(s, handler)
         if not self.previous:
             return
         arrived, _arrived[:] = _arrived[:], []
