@@ -21,6 +21,15 @@ hydra:
     # A task that fails inside a cluster job names the job and its log on its error.
     job_report:
       _target_: corridor_rl.run.job_failure.JobReport
+  # Hydra's console logging, quiet once a reader has left stdout (`train +sweep | head`).
+  hydra_logging:
+    handlers:
+      console:
+        class: corridor_rl.cli.main.ConsoleHandler
+  job_logging:
+    handlers:
+      console:
+        class: corridor_rl.cli.main.ConsoleHandler
   job:
     name: train
     chdir: false

@@ -148,3 +148,17 @@ def test_a_reader_that_leaves_the_pipe_is_no_error(command):
     proc.stdout.close()
     assert proc.wait(timeout=120) == 0
     assert proc.stderr.read() == b""
+
+
+def test_a_sweep_whose_reader_left_the_pipe_finishes_quietly(tmp_path):
+    """`corridor-rl train -m ... | head`: Hydra logs each job's launch to stdout, as the jobs do
+    theirs. With the reader gone, the sweep still finishes every job and exits 0, and stderr
+    holds no "--- Logging error ---" block per log line."""
+    proc = subprocess.Popen(
+        [*CLI, "train", "-m", "seed=0,1", "+experiment=smoke", f"hydra.sweep.dir={tmp_path}"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    proc.stdout.close()
+    assert proc.wait(timeout=300) == 0
+    assert proc.stderr.read().decode() == ""
+    assert all((tmp_path / job / "summary.json").is_file() for job in ("0", "1"))

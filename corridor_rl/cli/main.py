@@ -8,6 +8,7 @@ theirs.
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 import signal
 import sys
@@ -172,6 +173,19 @@ def stdout_reader_left() -> bool:
         return any(events & select.POLLERR for _, events in poll.poll(0))
     except (AttributeError, OSError, ValueError):  # no poll here, or stdout is no file
         return False
+
+
+class ConsoleHandler(logging.StreamHandler):
+    """Hydra's console handler (conf/config.yaml's hydra.hydra_logging and hydra.job_logging),
+    quiet once stdout's reader has left: `corridor-rl train +sweep | head` then finishes its
+    sweep, its later log lines going to /dev/null instead of each printing a "--- Logging
+    error ---" traceback on stderr. Any other failure to write is reported as logging does."""
+
+    def handleError(self, record) -> None:
+        if sys.exc_info()[0] is BrokenPipeError and stdout_reader_left():
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return
+        super().handleError(record)
 
 
 def interrupted(name: str, where) -> int:
