@@ -252,3 +252,32 @@ def test_a_sigterm_before_the_runs_handler_ends_the_sweep(tmp_path, monkeypatch)
     assert done.returncode == 143, done.stderr
     assert "interrupted by SIGTERM" in done.stderr
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["0"]  # no job after it
+
+
+def test_held_puts_every_handler_back_and_delivers_what_arrived():
+    """held() swaps the handlers with `_signal.signal`, which answers plain ints for SIG_DFL and
+    SIG_IGN: after the block each signal has its own handler again, as `signal.getsignal`
+    reports it, a signal that arrived inside reaches its Python handler once, after the block,
+    and an ignored one stays ignored."""
+    from corridor_rl.common.signals import held
+
+    got = []
+
+    def handler(signum, frame):
+        got.append(signum)
+
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGALRM)}
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    try:
+        with held():
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGALRM)
+            time.sleep(0.05)  # both handled here, by held's own handler
+            assert got == []
+        assert got == [signal.SIGINT]
+        assert signal.getsignal(signal.SIGINT) is handler
+        assert signal.getsignal(signal.SIGALRM) is signal.SIG_IGN
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
