@@ -100,6 +100,28 @@ def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, ar
     assert not list(tmp_path.glob("*.png"))
 
 
+@pytest.mark.parametrize("force", [[], ["--force"]])
+def test_a_folder_as_out_is_refused_before_drawing(demo_file, tmp_path, monkeypatch, capsys, force):
+    """A folder named like the file, with or without --force: refused before any frame is drawn
+    (the file could never replace it), and without suggesting --force."""
+    from corridor_rl.cli import animate as an
+
+    folder = tmp_path / "d.gif"
+    folder.mkdir()
+    (folder / "inside").write_bytes(b"keep")
+
+    def not_yet(*args, **kwargs):
+        raise AssertionError("drew before refusing --out")
+
+    monkeypatch.setattr(an, "animate", not_yet)
+    assert animate_command([str(demo_file), "--out", str(folder), *force]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"corridor-rl: --out {folder}: is a folder; give a file path (.gif or .mp4)"]
+    assert [p.name for p in tmp_path.iterdir()] == ["d.gif"]
+    assert [p.name for p in folder.iterdir()] == ["inside"]
+    assert (folder / "inside").read_bytes() == b"keep"
+
+
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_an_interrupted_animation_leaves_out_as_it_was(
     demo_file, tmp_path, monkeypatch, signum, code

@@ -117,6 +117,27 @@ def test_mistakes_are_one_line_exit_2(tmp_path, capsys, args, expected):
     assert not (tmp_path / "new.npz").exists()
 
 
+@pytest.mark.parametrize("force", [[], ["--force"]])
+def test_a_folder_as_out_is_refused_before_recording(tmp_path, monkeypatch, capsys, force):
+    """A folder named like the file, with or without --force: refused before any episode is
+    recorded (the file could never replace it), and without suggesting --force."""
+    folder = tmp_path / "s.npz"
+    folder.mkdir()
+    (folder / "inside").write_bytes(b"keep")
+
+    def not_yet(*args, **kwargs):
+        raise AssertionError("recorded before refusing --out")
+
+    monkeypatch.setattr(dm, "record_episode", not_yet)
+    args = ["record", "--teacher", "scripted", "--episodes", "1", "--out", str(folder), *force]
+    assert demos_command(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"corridor-rl: --out {folder}: is a folder; give a file path (.npz)"]
+    assert [p.name for p in tmp_path.iterdir()] == ["s.npz"]
+    assert [p.name for p in folder.iterdir()] == ["inside"]
+    assert (folder / "inside").read_bytes() == b"keep"
+
+
 def test_a_save_cut_short_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):
     """Ctrl-C while the file is being compressed: the earlier file stays whole and the
     temporary one beside it is gone."""

@@ -190,13 +190,12 @@ def run(args) -> int:
 def check_out(out: Path, force: bool, fps: int) -> None:
     from matplotlib import animation
 
+    from corridor_rl.cli.demos import out_refusal
+
     if fps < 1:
         raise AnimateError(f"--fps={fps}: must be an integer >= 1")
-    if out.suffix not in FORMATS:
-        raise AnimateError(f"--out {out}: must end in .gif or .mp4")
     if out.suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
         raise AnimateError(f"--out {out}: MP4 needs ffmpeg, which is not installed; use .gif")
-    if out.exists() and not force:
-        raise AnimateError(f"{out}: exists; choose another --out, or pass --force")
-    if not out.parent.is_dir():
-        raise AnimateError(f"--out {out}: no such folder {out.parent}")
+    problem = out_refusal(out, force, FORMATS)  # the check drive and demos record use
+    if problem:
+        raise AnimateError(problem)

@@ -36,15 +36,28 @@ def env_config(overrides: list[str]):
         raise ConfigError(None, None, f"env.{err}") from None
 
 
+def out_refusal(path: Path, force: bool, suffixes=(".npz",)) -> str | None:
+    """Why --out cannot be written (None if it can), for drive, demos record and animate to say
+    before any work. A folder is refused even with --force: the final rename onto it would fail
+    only after the episodes were driven or the frames drawn, so --force cannot help there."""
+    kinds = " or ".join(suffixes)
+    if path.is_dir():
+        return f"--out {path}: is a folder; give a file path ({kinds})"
+    if path.suffix not in suffixes:
+        return f"--out {path}: must end in {kinds}"
+    if path.exists() and not force:
+        return f"{path}: exists; choose another --out, or pass --force"
+    if not path.parent.is_dir():
+        return f"--out {path}: no such folder {path.parent}"
+    return None
+
+
 def refuse_existing(path: Path, force: bool) -> None:
     from corridor_rl.common.checks import ConfigError
 
-    if path.exists() and not force:
-        raise ConfigError(None, None, f"{path}: exists; choose another --out, or pass --force")
-    if path.suffix != ".npz":
-        raise ConfigError(None, None, f"--out {path}: must end in .npz")
-    if not path.parent.is_dir():
-        raise ConfigError(None, None, f"--out {path}: no such folder {path.parent}")
+    problem = out_refusal(path, force)
+    if problem:
+        raise ConfigError(None, None, problem)
 
 
 def demos_command(argv: list[str]) -> int:
