@@ -186,3 +186,60 @@ def test_a_completed_run_of_an_agent_that_needs_other_actions_is_the_same_run():
     assert same_config(sac, sac)
     assert same_config(sac, {**sac, "agent": {**sac["agent"], "batch_size": 256}})
     assert not same_config(sac, {**sac, "agent": {**sac["agent"], "batch_size": 64}})
+
+
+def test_a_folder_another_run_is_writing_into_is_refused(tmp_path):
+    """Two runs started in the same second get the same default folder (outputs/runs/DATE/
+    HH-MM-SS): the later one overwrote the earlier's files and both ended well. A run now holds
+    its folder while it writes; a second `corridor-rl train` into it is refused in one line
+    (exit 2), and the first run completes with its own config."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    first = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "corridor_rl", "train", "+experiment=smoke", "seed=1",
+         "schedule.phase2_rounds=400", f"hydra.run.dir={first}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not (first / "train.csv").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)  # the first run is writing
+        second = run_cli("train", "+experiment=smoke", "seed=2", f"hydra.run.dir={first}",
+                         check=False)  # fmt: skip
+        assert second.returncode == 2, second.stderr
+        assert second.stderr.strip().splitlines() == [
+            f"corridor-rl: hydra.run.dir={first}: another corridor-rl process is writing there; "
+            "wait for it to end, or choose another hydra.run.dir"
+        ]
+        assert proc.poll() is None  # still running, its files untouched by the second
+        assert OmegaConf.load(first / ".hydra" / "overrides.yaml")[1] == "seed=1"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143, proc.stderr.read()
+
+
+def test_a_sweep_folder_another_process_holds_is_refused(tmp_path):
+    """The same for a sweep: its folder is held by the process that launches its jobs."""
+    import fcntl
+    import os
+
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    held = os.open(folder, os.O_RDONLY)  # as another corridor-rl process holds it
+    try:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        proc = run_cli("train", "-m", "+experiment=smoke", "seed=0,1",
+                       f"hydra.sweep.dir={folder}", check=False)  # fmt: skip
+    finally:
+        os.close(held)
+    assert proc.returncode == 2, proc.stderr
+    assert "another corridor-rl process is writing there" in proc.stderr
+    assert list(folder.iterdir()) == []  # nothing written
+    again = run_cli("train", "-m", "+experiment=smoke", "seed=0", f"hydra.sweep.dir={folder}")
+    assert again.returncode == 0 and (folder / "0" / "summary.json").is_file()

@@ -122,6 +122,7 @@ def train_command(overrides: list[str]) -> int:
     from omegaconf.errors import OmegaConfBaseException
 
     from corridor_rl.common.checks import ConfigError, config_error_from
+    from corridor_rl.common.processes import release_folders
     from corridor_rl.run import app as train_app
     from corridor_rl.run.app import Refusal, RunDirError, hydra_main
     from corridor_rl.run.job_failure import failed_job
@@ -159,6 +160,7 @@ def train_command(overrides: list[str]) -> int:
         raise  # a bug: show its traceback
     finally:
         signal.signal(signal.SIGTERM, previous)
+        release_folders()  # the run's or sweep's folder, however it ended (run/app.claim)
     return 0
 
 

@@ -1,6 +1,7 @@
 """What processes that share one piece of work need, whatever the work: an exclusive lock on a
-file, this process's name (host, pid, SLURM job) and whether a process so named is gone, and a
-call repeated in a background thread while a block runs (a heartbeat, a progress bar)."""
+file, a folder held for as long as this process writes into it, this process's name (host, pid,
+SLURM job) and whether a process so named is gone, and a call repeated in a background thread
+while a block runs (a heartbeat, a progress bar)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,40 @@ def locked(path: Path):
     with open(path, "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)  # released as the file closes
         yield
+
+
+class FolderInUse(RuntimeError):
+    """Another process holds the folder (`claim_folder`)."""
+
+
+_claimed: dict[str, int] = {}  # folder (real path) -> its open descriptor, under flock
+
+
+def claim_folder(folder: Path) -> None:
+    """Hold `folder` (made if absent) for this process: an exclusive lock on the folder itself,
+    so that no file is added to it, kept until `release_folders()` or the process ends, however
+    it ends. FolderInUse when another process holds it. A file system without locks (some NFS)
+    holds nothing, as before."""
+    key = os.path.realpath(folder)
+    if key in _claimed:
+        return
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder, os.O_RDONLY)  # not inherited by child processes (PEP 446)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise FolderInUse(str(folder)) from None
+    except OSError:
+        os.close(fd)
+        return
+    _claimed[key] = fd
+
+
+def release_folders() -> None:
+    """Let go of every folder this process holds."""
+    while _claimed:
+        os.close(_claimed.popitem()[1])
 
 
 def this_process() -> dict:

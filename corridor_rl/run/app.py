@@ -26,6 +26,7 @@ from omegaconf import DictConfig, open_dict, read_write
 
 from corridor_rl.common.checks import ConfigError, config_error_from, one_line
 from corridor_rl.common.conf_dir import find_conf_dir
+from corridor_rl.common.processes import FolderInUse, claim_folder, release_folders
 from corridor_rl.common.signals import (  # Interrupted: re-exported for its old importers
     EXIT_CODES,
     Interrupted,  # noqa: F401
@@ -177,9 +178,24 @@ def check_can_make(folder: Path, key: str) -> None:
         ) from None
 
 
+def claim(folder: Path, key: str) -> None:
+    """Hold the run's or sweep's folder while this process writes into it; refuse one that
+    another corridor-rl process is writing into. Two runs started in the same second get the
+    same default folder (outputs/runs/DATE/HH-MM-SS), and the later one overwrote the earlier's
+    files, both ending well."""
+    try:
+        claim_folder(folder)
+    except FolderInUse:
+        raise RunDirError(
+            f"{key}={folder}: another corridor-rl process is writing there; wait for it to end, "
+            f"or choose another {key}"
+        ) from None
+
+
 class Preflight(Callback):
-    """Refuse a bad config or a completed run directory before Hydra writes anything, for a
-    single run and for every job of a sweep, whichever launcher runs them."""
+    """Refuse a bad config, a completed run directory or one another process is writing into
+    before Hydra writes anything, for a single run and for every job of a sweep, whichever
+    launcher runs them; then hold the run's or sweep's folder until it ends."""
 
     def on_run_start(self, config: DictConfig, **kwargs) -> None:
         global output_location
@@ -187,18 +203,25 @@ class Preflight(Callback):
         with refused_on_error(), hydra_config_set(config):
             check_job(config, output_location)
             check_can_make(output_location, "hydra.run.dir")
+            claim(output_location, "hydra.run.dir")
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         global output_location
         output_location = Path(str(config.hydra.sweep.dir))
         with refused_on_error():
             check_can_make(output_location, "hydra.sweep.dir")
-        if config.hydra.sweeper.get("_target_") != BASIC_SWEEPER:
-            return  # other sweepers choose their jobs as they go: each is checked in `train`
-        with refused_on_error():
-            for job, run_dir, _ in sweep_jobs(config):
-                with hydra_config_set(job):
-                    check_job(job, run_dir)
+            if config.hydra.sweeper.get("_target_") == BASIC_SWEEPER:
+                for job, run_dir, _ in sweep_jobs(config):
+                    with hydra_config_set(job):
+                        check_job(job, run_dir)
+            # other sweepers choose their jobs as they go: each is checked in `train`
+            claim(output_location, "hydra.sweep.dir")
+
+    def on_run_end(self, config: DictConfig, **kwargs) -> None:
+        release_folders()
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        release_folders()
 
 
 @contextlib.contextmanager
