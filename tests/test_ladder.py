@@ -4,6 +4,8 @@ compiled backup against a second formula, and `corridor-rl ladder` end to end.""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 
 import numpy as np
@@ -168,6 +170,42 @@ def test_ladder_command_writes_each_runs_rungs(sweep):
     before = (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns
     run_cli("ladder", str(sweep), "--episodes", "3", "--jobs", "1", new_process=True)
     assert (sweep / "0" / ld.LADDER_FILE).stat().st_mtime_ns == before  # made once, reused
+
+
+def test_a_rerun_reuses_only_rungs_made_with_its_options(sweep):
+    """The same options: every file as it was, byte for byte; another --episodes, or a
+    ladder.csv without its record (an older corridor-rl): made again, and the line says why."""
+    args, runs = [str(sweep), "--jobs", "1"], [sweep / str(seed) for seed in (0, 1)]
+    run_cli("ladder", *args, "--episodes", "3")
+    made = {p: p.read_bytes() for r in runs for p in (r / ld.LADDER_FILE, r / ld.LADDER_OPTIONS)}
+    proc = run_cli("ladder", *args, "--episodes", "3")
+    assert {p: p.read_bytes() for p in made} == made
+    assert "corridor-rl: ladder: reused 2 runs' rungs (same options)\n" in proc.stderr
+    proc = run_cli("ladder", *args, "--episodes", "2")
+    assert "ladder: recomputed 2 runs' rungs (made with --episodes 3)\n" in proc.stderr
+    for r in runs:
+        record = json.loads((r / ld.LADDER_OPTIONS).read_text())
+        csv = (r / ld.LADDER_FILE).read_bytes()
+        assert record == {"episodes": 2, "fqi": True, "sha256": hashlib.sha256(csv).hexdigest()}
+    (runs[1] / ld.LADDER_OPTIONS).unlink()
+    proc = run_cli("ladder", *args, "--episodes", "2")
+    assert (
+        "ladder: reused 1 run's rungs (same options); recomputed 1 (options not recorded: an "
+        "older ladder.csv)\n" in proc.stderr
+    )
+    # Rung 2 on seed 0 only: seed 1's ladder.csv, made with it, serves without its Rung 2 row.
+    proc = run_cli("ladder", *args, "--episodes", "2", "--fqi-seeds", "1")
+    assert "ladder: reused 2 runs' rungs (same options)\n" in proc.stderr
+    assert list(pd.read_csv(sweep / "ladder.csv")["seeds"]) == [2, 2, 1, 2]
+
+
+def test_the_reuse_line():
+    assert ld.reuse_line([ld.NEW, ld.NEW]) is None and ld.reuse_line(["fresh"]) is None
+    made = "made with --episodes 2"
+    assert ld.reuse_line([None, made, ld.UNKNOWN, made, ld.NEW]) == (
+        "ladder: reused 1 run's rungs (same options); recomputed 3 (2 made with --episodes 2, "
+        "1 options not recorded: an older ladder.csv); made 1 new"
+    )
 
 
 def test_ladder_refusals(tmp_path, sweep):

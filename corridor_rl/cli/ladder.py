@@ -3,8 +3,9 @@
 Each completed HEDGER run, of every kind that declares a ladder (Q over (s, a), real actions,
 afterstates, directions; with or without obstacles), gets its `ladder.csv` (Rungs 0-3: the
 planner on Q*_ideal, the stored points with exact values, fitted Q or V iteration, the learned
-values), made once and reused; a kind it cannot climb is named in one line. The table over seeds
-goes to stdout and to DIR/ladder.csv. Runs go through joblib, on every core.
+values), made once and reused by a rerun with the same options (recorded beside it, in
+ladder.json); a kind it cannot climb is named in one line. The table over seeds goes to stdout
+and to DIR/ladder.csv. Runs go through joblib, on every core.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     for message in refused:  # a mixed directory: the runs of the kinds it can climb
         print(f"corridor-rl: warning: {message}: its runs are left out", file=sys.stderr)
     bar = tqdm(total=len(climbing), desc="ladder", unit="run", disable=not sys.stderr.isatty())
-    frames = {}
+    frames, whys = {}, []
     # loky's resource tracker, a process of its own, warns as it exits about the semaphores of
     # workers stopped mid-task: after an interruption, lines after the command's one line.
     # It takes its warning filters from this process's -W options when it starts.
@@ -79,8 +80,9 @@ def run(args: argparse.Namespace) -> int:
                 delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
                 for r in climbing
             )
-            for run_, frame in zip(climbing, work, strict=True):
+            for run_, (frame, why) in zip(climbing, work, strict=True):
                 frames[run_.path] = frame
+                whys.append(why)
                 bar.update()
     except ld.LadderError as ex:  # a training set the ladder cannot read, in one line
         bar.close()
@@ -93,10 +95,12 @@ def run(args: argparse.Namespace) -> int:
         stop_joblib_workers()
         fail(
             f"ladder: interrupted by {name} after {len(frames)} of {len(climbing)} runs; each "
-            "finished run keeps its ladder.csv, which a rerun reuses"
+            "finished run keeps its ladder.csv, which a rerun with the same options reuses"
         )
         return EXIT_CODES[name]
     bar.close()
+    if (line := ld.reuse_line(whys)) is not None:
+        print(f"corridor-rl: {line}", file=sys.stderr)
     summary = ld.summarize_ladder(groups, frames)
     out = Path(args.dir) / "ladder.csv" if Path(args.dir).is_dir() else None
     try:

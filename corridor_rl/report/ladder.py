@@ -21,7 +21,11 @@ mean turn between the two choices.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +45,8 @@ from corridor_rl.sim.env import CorridorEnv
 
 RUNGS = ("planner", "exact values", "fitted Q iteration", "learned")
 LADDER_FILE = "ladder.csv"
+LADDER_OPTIONS = "ladder.json"  # beside ladder.csv: the options it was made with, its sha256
+NEW, UNKNOWN = "new", "options not recorded: an older ladder.csv"  # why a ladder.csv is made
 LADDER_COLUMNS = (
     "rung",
     "name",
@@ -211,18 +217,72 @@ def table(rungs: list[Rung], optimal_steps: float) -> pd.DataFrame:
 
 # -- every run of a sweep ---------------------------------------------------------------------
 def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool = False):
-    """ladder.csv of one completed run: read if it is there (and not `fresh`), else made."""
+    """ladder.csv of one completed run, reused only if made with these options (and not
+    `fresh`), else made: (its table, None when reused, else why it was made)."""
     path = Path(run.path) / LADDER_FILE
-    if path.is_file() and not fresh:
-        kept = pd.read_csv(path)
-        current = list(kept.columns) == list(LADDER_COLUMNS)  # else made by an older ladder
-        if current and (not fqi or 2 in set(kept["rung"])):  # asked for Rung 2: it must be there
-            return kept
+    frame, why = (None, "fresh") if fresh else kept_ladder(path, episodes, fqi)
+    if frame is not None:
+        return frame, None
     frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
-    tmp = path.with_suffix(".csv.tmp")
-    frame.to_csv(tmp, index=False)
-    tmp.replace(path)  # whole or not at all
-    return frame
+    write_ladder(path, frame, episodes, fqi)
+    return frame, why
+
+
+def kept_ladder(path: Path, episodes: int, fqi: bool):
+    """(path's table, None) if its record (LADDER_OPTIONS) says it was made with these options,
+    else (None, why not). Its record must name this very file (its sha256): a ladder.csv
+    without one, from an older corridor-rl, is made again rather than trusted. One made with
+    Rung 2 serves a run asked without it, its Rung 2 row left out: each rung is evaluated from
+    the run's own streams, so Rungs 0, 1 and 3 are the same either way."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None, NEW
+    try:
+        made = json.loads((path.parent / LADDER_OPTIONS).read_text())
+    except (OSError, ValueError):
+        made = None
+    if not isinstance(made, dict) or made.get("sha256") != hashlib.sha256(data).hexdigest():
+        return None, UNKNOWN
+    changed = [f"with --episodes {made.get('episodes')}"] * (made.get("episodes") != episodes)
+    changed += ["without Rung 2"] * (fqi and not made.get("fqi"))
+    if changed:
+        return None, "made " + " and ".join(changed)
+    frame = pd.read_csv(io.BytesIO(data))
+    if list(frame.columns) != list(LADDER_COLUMNS):
+        return None, UNKNOWN
+    return frame if fqi else frame[frame["rung"] != 2].reset_index(drop=True), None
+
+
+def write_ladder(path: Path, frame: pd.DataFrame, episodes: int, fqi: bool) -> None:
+    """ladder.csv, then its record, each whole or not at all: stopped between the two (or an
+    older corridor-rl rewriting ladder.csv), the record names another file, so options unknown."""
+    data = frame.to_csv(index=False).encode()
+    record = {"episodes": episodes, "fqi": fqi, "sha256": hashlib.sha256(data).hexdigest()}
+    options = json.dumps(record).encode()
+    for target, content in ((path, data), (path.parent / LADDER_OPTIONS, options)):
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_bytes(content)
+        tmp.replace(target)
+
+
+def reuse_line(whys: list) -> str | None:
+    """How many runs' rungs were reused and how many made again, and why, in one line; None
+    where that says nothing (every run new, or --fresh). `whys`: ladder_of_run's, per run."""
+    reused, new = whys.count(None), whys.count(NEW)
+    again = Counter(w for w in whys if w not in (None, NEW, "fresh"))
+    if not reused and not again:
+        return None
+    parts = [f"reused {runs(reused)} rungs (same options)"] if reused else []
+    if again:
+        n = sum(again.values())
+        reasons = ", ".join(f"{k} {why}" if len(again) > 1 else why for why, k in again.items())
+        parts.append(f"recomputed {n if parts else runs(n) + ' rungs'} ({reasons})")
+    return "ladder: " + "; ".join(parts + [f"made {new} new"] * bool(new))
+
+
+def runs(n: int) -> str:
+    return f"{n} run's" if n == 1 else f"{n} runs'"
 
 
 def can_climb(run) -> bool:
