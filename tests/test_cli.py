@@ -37,6 +37,12 @@ def test_python_m_and_version():
         assert command in proc.stdout
 
 
+def test_train_version_is_corridor_rls():
+    """`corridor-rl train --version` printed Hydra's version alone ("Hydra 1.3.8")."""
+    proc = run_cli("train", "--version")
+    assert proc.stdout.startswith(f"corridor-rl {corridor_rl.__version__} (Hydra 1.3.")
+
+
 def test_every_help_shows_its_defaults():
     parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices
@@ -162,3 +168,16 @@ def test_a_sweep_whose_reader_left_the_pipe_finishes_quietly(tmp_path):
     assert proc.wait(timeout=300) == 0
     assert proc.stderr.read().decode() == ""
     assert all((tmp_path / job / "summary.json").is_file() for job in ("0", "1"))
+
+
+def test_a_run_whose_reader_left_the_pipe_ends_quietly(tmp_path):
+    """`corridor-rl train ... | true`: the closing line finds the reader gone. Hydra turned the
+    BrokenPipeError into a UserWarning on stderr; now the run ends quietly, exit 0."""
+    proc = subprocess.Popen(
+        [*CLI, "train", "+experiment=smoke", "progress=true", f"hydra.run.dir={tmp_path}"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONHASHSEED": "0"},
+    )  # fmt: skip
+    proc.stdout.close()
+    assert proc.wait(timeout=300) == 0
+    assert "Warning" not in proc.stderr.read().decode()
+    assert (tmp_path / "summary.json").is_file()

@@ -48,7 +48,13 @@ class ClosingReport(Callback):
         except BaseException:  # the run failed: its own error is what the user sees
             return
         if isinstance(summary, dict) and "final_steps" in summary:
-            print(run_line(summary, Path(str(config.hydra.run.dir))), flush=True)
+            try:
+                print(run_line(summary, Path(str(config.hydra.run.dir))), flush=True)
+            except BrokenPipeError:  # `train ... | true`: Hydra would warn of it
+                from corridor_rl.cli.main import silenced_if_reader_left
+
+                if not silenced_if_reader_left():
+                    raise
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         if _quiet(config):

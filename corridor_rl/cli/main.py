@@ -7,6 +7,7 @@ theirs.
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import logging
 import os
@@ -28,9 +29,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # here, not at exit: a reader gone is seen below
         return code
     except BrokenPipeError:
-        if not stdout_reader_left():
+        if not silenced_if_reader_left():  # then also the exit's flush goes to /dev/null
             raise
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
         return code
 
 
@@ -115,6 +115,11 @@ def train_command(overrides: list[str]) -> int:
     if wants_help(overrides):
         print(train_help(), end="")
         return 0
+    if "--version" in overrides:  # corridor-rl's, not Hydra's (Hydra's own: train --info)
+        from corridor_rl import __version__
+
+        print(f"corridor-rl {__version__} (Hydra {importlib.metadata.version('hydra-core')})")
+        return 0
     refused = refuse_hydra_completion(overrides)
     if refused:
         return fail(refused)
@@ -177,6 +182,15 @@ def stdout_reader_left() -> bool:
         return False
 
 
+def silenced_if_reader_left() -> bool:
+    """Where stdout's reader has left, point stdout at /dev/null, so that the rest of what the
+    command writes there goes nowhere quietly, as the reader chose; whether it had left."""
+    if not stdout_reader_left():
+        return False
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return True
+
+
 class ConsoleHandler(logging.StreamHandler):
     """Hydra's console handler (conf/config.yaml's hydra.hydra_logging and hydra.job_logging),
     quiet once stdout's reader has left: `corridor-rl train +sweep | head` then finishes its
@@ -184,8 +198,7 @@ class ConsoleHandler(logging.StreamHandler):
     error ---" traceback on stderr. Any other failure to write is reported as logging does."""
 
     def handleError(self, record) -> None:
-        if sys.exc_info()[0] is BrokenPipeError and stdout_reader_left():
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        if sys.exc_info()[0] is BrokenPipeError and silenced_if_reader_left():
             return
         super().handleError(record)
 
