@@ -128,3 +128,20 @@ def test_a_seed_run_is_done_by_the_check_train_resumes_with(tmp_path):
 
     run_seed(plain, {"agent.alpha": 0.6}, 0, run_dir, "default")  # another config: run again
     assert json.loads(summary_path.read_text())["config"]["agent"]["alpha"] == 0.6
+
+
+def test_the_trials_bar_shows_on_a_terminal_only(tmp_path, capsys, monkeypatch):
+    """In a log (stderr not a terminal) tqdm's redraws were one long line joined by \\r."""
+    from corridor_rl.run.tune.study import progress_bar
+
+    out = tmp_path / "out"
+    out.mkdir()
+    search = compose_search("smoke", [f"tune.out={out}"], [], find_conf_dir())
+    open_study(search)
+    with progress_bar(search):
+        pass
+    assert "tune" not in capsys.readouterr().err  # pytest's capture is no terminal
+    monkeypatch.setattr("sys.stderr.isatty", lambda: True)
+    with progress_bar(search):
+        pass
+    assert "trial" in capsys.readouterr().err

@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -75,12 +76,14 @@ def run_search(search: Search, command: str) -> dict:
 
 @contextlib.contextmanager
 def progress_bar(search: Search):
-    """A bar over the study's finished trials (every worker's, read from the storage)."""
+    """A bar over the study's finished trials (every worker's, read from the storage), on a
+    terminal only, as train's and ladder's: in a log its redraws are one long line."""
     from tqdm import tqdm
 
     study, total = load(search), search.settings.trials
     done = lambda: min(len(study.get_trials(deepcopy=False, states=FINISHED)), total)  # noqa: E731
-    with tqdm(total=total, initial=done(), desc="tune", unit="trial") as bar:
+    terminal = sys.stderr.isatty()
+    with tqdm(total=total, initial=done(), desc="tune", unit="trial", disable=not terminal) as bar:
         with repeating(lambda: bar.update(done() - bar.n), 2.0):
             yield
         bar.update(done() - bar.n)
