@@ -181,3 +181,20 @@ def test_a_run_whose_reader_left_the_pipe_ends_quietly(tmp_path):
     assert proc.wait(timeout=300) == 0
     assert "Warning" not in proc.stderr.read().decode()
     assert (tmp_path / "summary.json").is_file()
+
+
+@pytest.mark.parametrize(
+    ("env", "max_steps", "optimum"), [("default", 40, 71), ("pillar", 300, None)]
+)
+def test_episodes_too_short_to_reach_the_goal_are_warned_of(tmp_path, env, max_steps, optimum):
+    """env.max_steps below the optimum: every episode is cut off, steps to goal are capped below
+    the optimum, and the run scored 0.56× it, as if better than optimal. It runs (short
+    episodes serve quick checks) with one warning line."""
+    proc = run_cli("train", "+experiment=smoke", f"env={env}", f"env.max_steps={max_steps}",
+                   f"hydra.run.dir={tmp_path}")  # fmt: skip
+    warning = (
+        f"corridor-rl: warning: env.max_steps={max_steps} is below this corridor's optimum "
+        f"({optimum} steps): no episode can reach the goal, and steps to goal are capped at "
+        f"{max_steps}"
+    )
+    assert proc.stderr.strip().splitlines() == ([warning] if optimum else [])

@@ -46,6 +46,7 @@ from corridor_rl.run.resume import (  # noqa: F401 (same_config: part of this mo
     record_completed,
     same_config,
 )
+from corridor_rl.sim.env import CorridorEnv, optimal_steps
 
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 
@@ -103,7 +104,7 @@ def task_config(cfg: DictConfig) -> DictConfig:
     return task
 
 
-def check_job(cfg: DictConfig, run_dir: Path) -> None:
+def check_job(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     """Everything that can be refused before a job starts: its config, then its directory."""
     task = task_config(cfg)
     config = build(task)
@@ -112,6 +113,27 @@ def check_job(cfg: DictConfig, run_dir: Path) -> None:
     summary = completed_run(run_dir)
     if summary is not None:
         check_completed_run(run_dir, summary, task, config.resume)
+    return config
+
+
+def short_episodes(config: TrainConfig) -> str | None:
+    """A warning where no episode can reach the goal: env.max_steps below the corridor's
+    optimum. Steps to goal are then capped below the optimum, and their ratio to it says
+    nothing of the learner (40-step episodes scored 0.56× the optimum of 71)."""
+    env = config.env
+    optimum = optimal_steps(CorridorEnv.from_config(env).geometry, env.start_y, env.start_x)
+    if env.max_steps >= optimum:
+        return None
+    return (
+        f"corridor-rl: warning: env.max_steps={env.max_steps} is below this corridor's optimum "
+        f"({optimum} steps): no episode can reach the goal, and steps to goal are capped at "
+        f"{env.max_steps}"
+    )
+
+
+def warn_once(warnings: list[str | None]) -> None:
+    for line in dict.fromkeys(w for w in warnings if w):
+        print(line, file=sys.stderr)
 
 
 def job_overrides(params: list[str]) -> list[list[str]]:
@@ -201,21 +223,24 @@ class Preflight(Callback):
         global output_location
         output_location = Path(str(config.hydra.run.dir))
         with refused_on_error(), hydra_config_set(config):
-            check_job(config, output_location)
+            job = check_job(config, output_location)
             check_can_make(output_location, "hydra.run.dir")
             claim(output_location, "hydra.run.dir")
+        warn_once([short_episodes(job)])
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         global output_location
         output_location = Path(str(config.hydra.sweep.dir))
+        checked = []
         with refused_on_error():
             check_can_make(output_location, "hydra.sweep.dir")
             if config.hydra.sweeper.get("_target_") == BASIC_SWEEPER:
                 for job, run_dir, _ in sweep_jobs(config):
                     with hydra_config_set(job):
-                        check_job(job, run_dir)
+                        checked.append(check_job(job, run_dir))
             # other sweepers choose their jobs as they go: each is checked in `train`
             claim(output_location, "hydra.sweep.dir")
+        warn_once([short_episodes(job) for job in checked])
 
     def on_run_end(self, config: DictConfig, **kwargs) -> None:
         release_folders()
