@@ -83,6 +83,29 @@ def test_record_in_another_corridor(tmp_path):
         dm.verify(demos, EnvConfig())
 
 
+def test_show_names_each_corridor_of_a_folder(tmp_path):
+    """A folder whose files were recorded in two corridors (as a run's check sees them): show
+    lists both with their files, and says a run takes one; env.max_steps, which the check
+    ignores, is shown apart as "recorded with", not as the corridor."""
+    for name, env in (("a", []), ("w", ["env.width=400", "env.start_x=200"])):
+        out = str(tmp_path / f"{name}.npz")
+        run_cli(
+            "demos", "record", "--teacher", "scripted", "--episodes", "1", "--out", out,
+            "env.max_steps=20", *env,
+        )  # fmt: skip
+    with pytest.raises(dm.DemoError, match="w.npz: recorded in another corridor"):
+        dm.verify(dm.load_path(tmp_path), EnvConfig())  # the run refuses the folder
+    lines = run_cli("demos", "show", str(tmp_path)).stdout.splitlines()
+    assert "corridor 1: the default corridor: a.npz (episode 0)" in lines
+    assert "corridor 2: env.start_x=200.0, env.width=400.0: w.npz (episode 1)" in lines
+    assert any(line.startswith("2 corridors: a run can use only one") for line in lines)
+    one = run_cli("demos", "show", str(tmp_path / "a.npz")).stdout.splitlines()
+    assert one[1:3] == [
+        "corridor: the default corridor",
+        "recorded with: env.max_steps=20 (not part of the corridor: a run uses its own)",
+    ]
+
+
 @pytest.mark.parametrize(
     "args, expected",
     [

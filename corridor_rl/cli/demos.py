@@ -124,28 +124,90 @@ def episode_summary(episodes, env_cfg) -> str:
 
 
 def show(path: Path) -> int:
-    from corridor_rl.learn.demos import load_path
-    from corridor_rl.sim.config import EnvConfig
+    """The episodes of a file or folder, and the corridor(s) they were recorded in as a run's
+    check sees them: a folder mixing corridors lists each, since a run refuses such a folder."""
+    from corridor_rl.learn.demos import corridors, load_path
 
     demos = load_path(path)
+    groups = corridors(demos)
+    envs = dict(demos.files)
     print(f"{path}: {len(demos.episodes)} episodes; source: {demos.source}")
-    changed = {
-        k: v
-        for k, v in demos.env.items()
-        if k in EnvConfig.__dataclass_fields__ and v != getattr(EnvConfig(), k)
-    }
-    corridor = ", ".join(f"env.{k}={v}" for k, v in changed.items()) or "the default corridor"
-    print(f"corridor: {corridor}")
+    if len(groups) == 1:
+        print(f"corridor: {corridor_text(groups[0][0])}")
+    for n, (env, files) in enumerate(groups, 1):
+        if len(groups) > 1:
+            print(f"corridor {n}: {corridor_text(env)}: {files_text(files, demos.episodes)}")
+        extra = recorded_with([envs.get(f, env) for f in files])
+        if extra:
+            print(f"{'  ' if len(groups) > 1 else ''}recorded with: {extra}")
+    if len(groups) > 1:
+        print(
+            f"{len(groups)} corridors: a run can use only one corridor's files (it refuses this "
+            "folder); give teacher.path a folder of one corridor's files and train with its "
+            "env.KEY=VALUE above"
+        )
     print("| episode | steps | goal | start heading (deg) |")
     print("| ---: | ---: | :---: | ---: |")
     for k, d in enumerate(demos.episodes):
         heading = math.degrees(d.start[2])
         print(f"| {k} | {d.steps} | {'yes' if d.success else 'no'} | {heading:.1f} |")
-    try:
-        env_cfg = EnvConfig(
-            **{k: v for k, v in demos.env.items() if k in EnvConfig.__dataclass_fields__}
-        )
-        print(episode_summary(demos.episodes, env_cfg))
-    except (TypeError, ValueError):
-        pass  # a corridor this version cannot build: the table says enough
+    for n, (env, files) in enumerate(groups, 1):
+        episodes = [d for d in demos.episodes if len(groups) == 1 or d.origin in files]
+        summary = corridor_summary(episodes, env)
+        if summary:
+            print(f"corridor {n}: {summary}" if len(groups) > 1 else summary)
     return 0
+
+
+def corridor_text(env: dict) -> str:
+    """The env.KEY=VALUE that select a recorded corridor: its keys a run compares (with
+    corridor_differences, as the run's check does) that differ from the defaults."""
+    from corridor_rl.learn.demos import corridor_differences, env_record
+    from corridor_rl.sim.config import EnvConfig
+
+    diffs = corridor_differences(env, env_record(EnvConfig()))
+    return ", ".join(f"env.{k}={v}" for k, v, _ in diffs) or "the default corridor"
+
+
+def recorded_with(envs: list[dict]) -> str | None:
+    """The keys a run does not compare (its own values apply), where the files differ from the
+    defaults: shown apart, so that nobody takes them for the corridor."""
+    from corridor_rl.learn.demos import POSE_NEUTRAL_KEYS, env_record
+    from corridor_rl.sim.config import EnvConfig
+
+    default = env_record(EnvConfig())
+    parts = []
+    for key in POSE_NEUTRAL_KEYS:
+        values = []
+        for v in (env[key] for env in envs if key in env):
+            if v not in values:
+                values.append(v)
+        if any(v != default[key] for v in values):
+            parts.append(f"env.{key}=" + " or ".join(str(v) for v in values))
+    if not parts:
+        return None
+    return f"{', '.join(parts)} (not part of the corridor: a run uses its own)"
+
+
+def files_text(files: list[str], episodes) -> str:
+    """Each file by name with the table's numbers of its episodes."""
+    rows = {}
+    for k, d in enumerate(episodes):
+        rows.setdefault(d.origin, []).append(k)
+    spans = []
+    for f in files:
+        ks = rows.get(f, [])
+        span = f"episode {ks[0]}" if len(ks) == 1 else f"episodes {ks[0]}-{ks[-1]}"
+        spans.append(f"{Path(f).name} ({span})")
+    return ", ".join(spans)
+
+
+def corridor_summary(episodes, env: dict) -> str | None:
+    """episode_summary in a recorded corridor; None if this version cannot build it."""
+    from corridor_rl.sim.config import EnvConfig
+
+    try:
+        env_cfg = EnvConfig(**{k: v for k, v in env.items() if k in EnvConfig.__dataclass_fields__})
+        return episode_summary(episodes, env_cfg)
+    except (TypeError, ValueError):
+        return None  # a corridor this version cannot build: the table says enough

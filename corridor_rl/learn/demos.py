@@ -208,23 +208,48 @@ def load_path(path: Path) -> DemoSet:
 FORMER_DEFAULTS = {"actions": "discrete", "obstacles": []}
 
 
+def corridor_differences(theirs: dict, ours: dict) -> list[tuple[str, object, object]]:
+    """The keys, with both values, in which two recorded corridors differ as a run sees them.
+    Both the check before training and `corridor-rl demos show` use it, so that show never
+    calls one corridor what a run refuses as two."""
+    diffs = []
+    for key in sorted(set(theirs) | set(ours)):
+        if key in POSE_NEUTRAL_KEYS:
+            continue
+        # A key the file predates means its default then: files written before continuous
+        # actions and obstacles existed are discrete, empty corridors.
+        a, b = (env.get(key, FORMER_DEFAULTS.get(key)) for env in (theirs, ours))
+        if key == "obstacles" and not a and not b:
+            continue
+        if not _same(a, b):
+            diffs.append((key, a, b))
+    return diffs
+
+
 def check_corridor(demos: DemoSet, env_cfg: EnvConfig) -> None:
     """Refuse demonstrations recorded in another corridor, naming the first key that differs."""
     here = env_record(env_cfg)
     for s_path, env in demos.files or [("demonstrations", demos.env)]:
-        for key in sorted(set(env) | set(here)):
-            if key in POSE_NEUTRAL_KEYS:
-                continue
-            # A key the file predates means its default then: files written before continuous
-            # actions and obstacles existed are discrete, empty corridors.
-            theirs, ours = env.get(key, FORMER_DEFAULTS.get(key)), here.get(key)
-            if key == "obstacles" and not theirs and not ours:
-                continue
-            if not _same(theirs, ours):
-                raise DemoError(
-                    f"{s_path}: recorded in another corridor: env.{key}={theirs!r} there, "
-                    f"{ours!r} here"
-                )
+        diffs = corridor_differences(env, here)
+        if diffs:
+            key, theirs, ours = diffs[0]
+            raise DemoError(
+                f"{s_path}: recorded in another corridor: env.{key}={theirs!r} there, {ours!r} here"
+            )
+
+
+def corridors(demos: DemoSet) -> list[tuple[dict, list[str]]]:
+    """The distinct corridors of a set's files (as check_corridor tells them apart), each with
+    its files in order: a run can use the files of one of them only."""
+    groups: list[tuple[dict, list[str]]] = []
+    for s_path, env in demos.files or [("demonstrations", demos.env)]:
+        for first, paths in groups:
+            if not corridor_differences(env, first):
+                paths.append(s_path)
+                break
+        else:
+            groups.append((env, [s_path]))
+    return groups
 
 
 def _same(a, b) -> bool:
