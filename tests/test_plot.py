@@ -428,3 +428,67 @@ def test_plot_into_a_pipe_whose_reader_left_is_no_error(grid, tmp_path):
     assert proc.wait(timeout=300) == 0
     assert proc.stderr.read() == b""
     assert (tmp_path / "out" / "steps_to_goal.png").is_file()
+
+
+# -- re-plotting, the phase marker against env_steps, no Q map --------------------------------
+def test_replot_into_the_same_out_leaves_no_stale_file(plotted, tmp_path, capsys):
+    """A one-group plot into an --out that holds a two-group plot's files: improvement.csv and
+    the other format's figures (plot's own names) go; a file of the user's stays."""
+    grid, first, _, _ = plotted
+    out = shutil.copytree(first, tmp_path / "out")
+    (out / "notes.txt").write_text("mine")
+    code, _, err = plot(capsys, grid / "bw0.05", "--out", out, "--format", "svg")
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [f"{name}.svg" for name in FIGURES] + ["summary.csv", "notes.txt"]
+    )
+
+
+def test_env_steps_marks_where_phase_two_starts(grid):
+    """Against env_steps the marker stands where a group's round-12 point does: the mean over
+    seeds of the transitions taken by the end of phase one (eval.csv's env_steps there). The
+    same teacher drives phase one in both groups: one grey line; with seed 3 alone in the
+    second group they differ: one line per group, in its colour."""
+    from corridor_rl.cli.plot import steps_to_goal
+
+    runs, _ = an.load_runs(grid)
+    groups, _ = an.group_runs(runs)
+
+    def at_round_12(bw, seeds) -> float:
+        ev = [pd.read_csv(grid / f"bw{bw}" / f"seed{s}" / "eval.csv") for s in seeds]
+        return float(np.mean([e.loc[e["round"] == 12, "env_steps"].iloc[0] for e in ev]))
+
+    def markers(groups) -> tuple[list, list]:
+        ax = steps_to_goal(groups, "env_steps")
+        lines = [line for line in ax.get_lines() if line.get_linestyle() == "-."]
+        labels = [t.get_text() for t in ax.get_legend().get_texts() if "phase two" in t.get_text()]
+        return sorted((line.get_xdata()[0], line.get_color()) for line in lines), labels
+
+    both = at_round_12(BANDWIDTHS[0], SEEDS)
+    assert both == at_round_12(BANDWIDTHS[1], SEEDS)
+    lines, labels = markers(groups)
+    assert lines == [(pytest.approx(both), "0.35")]
+    assert labels == [f"phase two starts (learned control after {both:,.0f} steps)"]
+    one_seed = dataclasses.replace(groups[1], runs=groups[1].runs[:1])
+    lines, labels = markers([groups[0], one_seed])
+    assert lines == [(pytest.approx(both), "C0"), (at_round_12(BANDWIDTHS[1], SEEDS[:1]), "C1")]
+    assert labels == ["phase two starts (each group's line in its colour)"]
+
+
+def test_no_hedger_group_no_q_map_and_one_line_why(grid, tmp_path, capsys):
+    """A controller's group first: the Q map is the HEDGER group's; a controller alone has no
+    value to map, and one line says so (and the Q map of an earlier plot there goes)."""
+    mixed = tmp_path / "mixed"
+    train(mixed / "controller", "agent=controller", "agent.controller=scripted")
+    copy_run(grid / "bw0.05" / f"seed{SEEDS[0]}", mixed / "hedger")
+    out = tmp_path / "out"
+    code, stdout, err = plot(capsys, mixed, "--out", out)
+    assert code == 0 and err == "", err
+    assert (out / "q_map.png").is_file()
+    code, stdout, err = plot(capsys, mixed / "controller", "--out", out)
+    assert code == 0
+    assert err.strip().splitlines() == [
+        "corridor-rl: warning: no Q map: it maps HEDGER's learned values, and no group here is "
+        "agent=hedger (agent=controller)"
+    ]
+    assert not (out / "q_map.png").exists() and (out / "paths.png").is_file()

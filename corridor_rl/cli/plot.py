@@ -1,7 +1,8 @@
 """`corridor-rl plot DIR`: Figure 4, Figure 5, the Q-value map and summary.csv from finished runs.
 
 Problems with the input end in one line on stderr and exit code 2; a bad run among good ones is
-skipped with a one-line warning. Nothing is written outside --out.
+skipped with a one-line warning. Nothing is written outside --out, and --out holds only what
+this plot made of plot's own files (`stale_files`).
 """
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ import sys
 from pathlib import Path
 
 from corridor_rl.cli.args import fail, parse
-from corridor_rl.cli.parser import command_parser
+from corridor_rl.cli.parser import FORMATS, command_parser
 from corridor_rl.common.checks import one_line
+
+FIGURES = ("steps_to_goal", "paths", "q_map")
+TABLES = ("summary.csv", "improvement.csv")
 
 
 def plot_command(argv: list[str]) -> int:
@@ -80,9 +84,18 @@ def make_plots(root: Path, out: Path | None, fmt: str, x: str = "round") -> tupl
             improvement = pairs[0] if len(pairs) == 1 else pd_concat(pairs)
             improvement.to_csv(out / "improvement.csv", index=False)
             written.append(out / "improvement.csv")
+        for path in stale_files(out, written):
+            path.unlink()
     except OSError as ex:
         raise an.PlotError(f"{out}: cannot write ({one_line(ex)})") from None
     return written, an.markdown_table(summary)
+
+
+def stale_files(out: Path, written: list[Path]) -> list[Path]:
+    """Files of plot's own names in `out` that this plot did not write (an earlier plot's
+    improvement.csv, Q map or other format), which would describe other runs; nothing else."""
+    own = [out / f"{name}.{fmt}" for name in FIGURES for fmt in FORMATS] + [out / t for t in TABLES]
+    return [path for path in own if path not in written and path.is_file()]
 
 
 def pd_concat(frames):
@@ -100,9 +113,7 @@ def steps_to_goal(groups, x: str, ax=None, title: str = ""):
     return pl.plot_steps_to_goal(
         curves,
         optimal_steps=[g.optimal_steps for g in groups],
-        phase_switch=[
-            g.config.schedule.phase1_rounds for g in groups if g.config.schedule.phase2_rounds
-        ],
+        phase_switch=phase_two_starts(groups, x),
         cutoff=max(g.config.env.max_steps for g in groups),
         episodes=groups[0].config.eval.episodes
         if len({g.config.eval.episodes for g in groups}) == 1
@@ -113,9 +124,27 @@ def steps_to_goal(groups, x: str, ax=None, title: str = ""):
     )
 
 
+def phase_two_starts(groups, x: str):
+    """Where Figure 4 marks phase two's start: after the last round of phase one or, against
+    env_steps, at each group's mean over seeds of the steps taken by then (the x at which its
+    curve's point of that round stands)."""
+    from corridor_rl.report import analysis as an
+
+    phased = [g for g in groups if g.config.schedule.phase2_rounds]
+    if x == "round":
+        return [g.config.schedule.phase1_rounds for g in phased]
+    starts = {}
+    for g in phased:
+        steps = [an.env_steps_after(run, g.config.schedule.phase1_rounds) for run in g.runs]
+        steps = [s for s in steps if s is not None]  # None: a run that stopped in phase one
+        if steps:
+            starts[g.local or g.label] = sum(steps) / len(steps)
+    return starts
+
+
 def run_figures(groups) -> dict:
-    """Figure 5 (the first group's lowest seed) and the Q map (the first HEDGER group's): the
-    only runs whose paths.csv and hedger.npz are read."""
+    """Figure 5 (the first group's lowest seed) and the Q map (the first HEDGER group's; none,
+    and a line why, without one): the only runs whose paths.csv and hedger.npz are read."""
     from corridor_rl.report import analysis as an
     from corridor_rl.report import figures as pl
 
@@ -135,6 +164,10 @@ def run_figures(groups) -> dict:
         qmap = an.q_map(learners[0].runs[0])
         title = pl.wrap_title(f"Learned value at the end of training ({who(learners[0])})")
         figures["q_map"] = pl.plot_q_map(qmap, learners[0].config.env, title=title).figure
+    else:  # a controller learns no value; tabular's table is not mapped
+        agents = ", ".join(sorted({g.config.agent.name for g in groups}))
+        why = f"it maps HEDGER's learned values, and no group here is agent=hedger (agent={agents})"
+        warn(f"no Q map: {why}")
     return figures
 
 

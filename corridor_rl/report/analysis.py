@@ -348,18 +348,37 @@ def env_steps_of(run: Run) -> pd.Series:
     if "env_steps" in run.eval.columns:
         return run.eval["env_steps"]
     path = run.path / "train.csv"
+    steps = steps_by_round(run, "env_steps, which this eval.csv lacks").reindex(
+        run.eval["round"].to_numpy()
+    )
+    if steps.isna().any():
+        raise RunError(path, "truncated: it lacks a round that eval.csv evaluated")
+    return pd.Series(steps.to_numpy(dtype=np.int64), index=run.eval.index, name="env_steps")
+
+
+def steps_by_round(run: Run, needed_for: str) -> pd.Series:
+    """train.csv's training transitions taken by the end of each round (round 0: none)."""
+    path = run.path / "train.csv"
     if not path.is_file():
-        raise RunError(path, "missing (needed for env_steps, which this eval.csv lacks)")
+        raise RunError(path, f"missing (needed for {needed_for})")
     try:
         train = pd.read_csv(path, usecols=["round", "steps"])
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as ex:
         raise RunError(path, f"malformed CSV ({one_line(ex)})") from None
     before = train.set_index("round")["steps"].sort_index().cumsum()
     before.loc[0] = 0
-    steps = before.reindex(run.eval["round"].to_numpy())
-    if steps.isna().any():
-        raise RunError(path, "truncated: it lacks a round that eval.csv evaluated")
-    return pd.Series(steps.to_numpy(dtype=np.int64), index=run.eval.index, name="env_steps")
+    return before
+
+
+def env_steps_after(run: Run, round_: int) -> int | None:
+    """The training transitions taken by the end of `round_` (Figure 4 marks phase two's start
+    there against env_steps): eval.csv's env_steps when that round was evaluated, as usual,
+    else train.csv's; None for a run that stopped before it."""
+    evaluated = run.eval["round"] == round_
+    if evaluated.any():
+        return int(env_steps_of(run)[evaluated].iloc[0])
+    before = steps_by_round(run, f"the env_steps of round {round_}, which eval.csv lacks")
+    return int(before[round_]) if round_ in before.index else None
 
 
 def check_agent_data(run: Run) -> None:

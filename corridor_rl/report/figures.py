@@ -98,7 +98,8 @@ def plot_steps_to_goal(
 
     `curves` maps a group's label to its learning curve (columns round, mean, low, high,
     seeds); the band is drawn where low/high are finite (two seeds or more). `phase_switch`:
-    the last round(s) of phase one; `cutoff`: the step limit of an episode; `episodes`: how
+    the last round(s) of phase one or, against env_steps, where it ended (a mapping of curve
+    labels to theirs: `_phase_two_lines`); `cutoff`: the step limit of an episode; `episodes`: how
     many evaluation episodes each point averages, for the axis label; `legend`: "inside" the
     axes (beside them for many lines), or "below" them (legend_below)."""
     if ax is None:
@@ -156,16 +157,7 @@ def plot_steps_to_goal(
                 label=f"episode cut off ({cutoff:g} steps, goal not reached)",
             )
         )
-    for switch in sorted(set(_as_list(phase_switch))) if x == "round" else ():
-        handles.append(
-            ax.axvline(
-                switch,
-                color="0.35",
-                linestyle="-.",
-                linewidth=1,
-                label=f"phase two starts (learned control after round {switch})",
-            )
-        )
+    handles += _phase_two_lines(ax, list(curves), phase_switch, x)
     everything = np.concatenate(values) if values else np.array([1.0])
     everything = everything[np.isfinite(everything) & (everything > 0)]
     if len(everything) and everything.max() / everything.min() > 10:
@@ -194,6 +186,33 @@ def plot_steps_to_goal(
     else:
         ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)
     return ax
+
+
+def _phase_two_lines(ax, labels: list[str], phase_switch, x: str) -> list:
+    """Where phase two starts: x positions, or a mapping of curve labels to theirs (against
+    env_steps each group had taken its own number of steps by then). One grey line per
+    position, or, when the curves' positions differ, one per curve in its colour; returns the
+    legend handles."""
+    style = {"linestyle": "-.", "linewidth": 1}
+    if isinstance(phase_switch, Mapping):
+        at = {label: phase_switch[label] for label in labels if label in phase_switch}
+        if len(set(at.values())) > 1:
+            for i, label in enumerate(labels):
+                if label in at:
+                    ax.axvline(at[label], color=f"C{i % 10}", **style)
+            label = "phase two starts (each group's line in its colour)"
+            return [Line2D([], [], color="0.35", label=label, **style)]
+        phase_switch = list(at.values())
+    unit = "round {:.0f}" if x == "round" else "{:,.0f} steps"
+    return [
+        ax.axvline(
+            v,
+            color="0.35",
+            label=f"phase two starts (learned control after {unit.format(v)})",
+            **style,
+        )
+        for v in sorted(set(_as_list(phase_switch)))
+    ]
 
 
 # -- the corridor -----------------------------------------------------------------------------
