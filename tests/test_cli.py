@@ -198,3 +198,21 @@ def test_episodes_too_short_to_reach_the_goal_are_warned_of(tmp_path, env, max_s
         f"{max_steps}"
     )
     assert proc.stderr.strip().splitlines() == ([warning] if optimum else [])
+
+
+def test_hydra_flags_after_the_overrides_are_taken_as_before_them(tmp_path):
+    """Hydra's parser takes the overrides as one run of arguments: a flag after one was refused
+    with argparse's 9-line usage. The flags go first, with their values, each in its order."""
+    from corridor_rl.cli.main import flags_first
+
+    assert flags_first(["+experiment=smoke", "-m", "seed=0,1"]) == [
+        "-m", "+experiment=smoke", "seed=0,1"
+    ]  # fmt: skip
+    assert flags_first(["a=1", "--cfg", "job", "-p", "env", "b=2", "--info", "c=3"]) == [
+        "--cfg", "job", "-p", "env", "--info", "a=1", "b=2", "c=3"
+    ]  # fmt: skip
+    assert flags_first(["a=1", "--info", "defaults", "--cfg=hydra"]) == [
+        "--info", "defaults", "--cfg=hydra", "a=1"
+    ]  # fmt: skip
+    run_cli("train", "+experiment=smoke", "-m", "seed=0,1", f"hydra.sweep.dir={tmp_path}")
+    assert all((tmp_path / job / "summary.json").is_file() for job in ("0", "1"))

@@ -94,6 +94,35 @@ def run_command(args, runner_path: str) -> int:
         return EXIT_CODES[name]
 
 
+# Hydra's flags that take a value (`--cfg job`); `--info` takes one of its topics, or none.
+VALUE_FLAGS = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name",
+               "-cn", "--config-dir", "-cd", "--experimental-rerun")  # fmt: skip
+INFO_FLAGS, INFO_TOPICS = ("--info", "-i"), ("all", "config", "defaults", "defaults-tree",
+                                             "plugins", "searchpath")  # fmt: skip
+
+
+def flags_first(args: list[str]) -> list[str]:
+    """Hydra's flags (with their values) before its overrides, each kept in its order: Hydra's
+    parser takes the overrides as one run of arguments, so a flag after one
+    (`train +experiment=smoke -m seed=0,1`) was refused with argparse's usage. An override never
+    starts with "-"."""
+    flags, overrides, rest = [], [], list(args)
+    while rest:
+        arg = rest.pop(0)
+        if not arg.startswith("-"):
+            overrides.append(arg)
+            continue
+        flags.append(arg)
+        takes_value = (
+            "=" not in arg
+            and rest
+            and (arg in VALUE_FLAGS or (arg in INFO_FLAGS and rest[0] in INFO_TOPICS))
+        )
+        if takes_value:
+            flags.append(rest.pop(0))
+    return flags + overrides
+
+
 def expand_sweep_shorthand(overrides: list[str]) -> list[str]:
     """`+sweep` alone means `+sweep=default`; a sweep runs on every core when joblib is there."""
     out = ["+sweep=default" if o == "+sweep" else o for o in overrides]
@@ -132,7 +161,7 @@ def train_command(overrides: list[str]) -> int:
     from corridor_rl.run.app import Refusal, RunDirError, hydra_main
     from corridor_rl.run.job_failure import failed_job
 
-    overrides = expand_sweep_shorthand(overrides)
+    overrides = expand_sweep_shorthand(flags_first(overrides))
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let errors reach us, to be told in one line
     sys.argv = ["corridor-rl train", *overrides]
     # A sweep's parent process, too, ends cleanly on SIGTERM (a single run's task has its own).
