@@ -3,6 +3,7 @@ demonstration; mistakes end in one line and exit code 2. A short corridor keeps 
 
 from __future__ import annotations
 
+import shutil
 import signal
 
 import pandas as pd
@@ -79,12 +80,16 @@ def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
         (["NOWHERE"], "no such run directory or demonstration file"),
         (["EMPTYDIR"], "no .hydra/config.yaml"),
         (["DEMO", "--fps", "0"], "--fps=0"),
+        (["UNFINISHED"], "summary.json: missing: the run did not complete"),
     ],
 )
 def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, args, expected):
     existing = tmp_path / "e.gif"
     existing.write_bytes(b"keep")
     (tmp_path / "empty").mkdir()
+    unfinished = tmp_path / "unfinished"  # a run stopped before its end: no summary.json
+    shutil.copytree(short_run, unfinished)
+    (unfinished / "summary.json").unlink()
     swap = {
         "RUN": str(short_run),
         "DEMO": str(demo_file),
@@ -92,6 +97,7 @@ def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, ar
         "EXISTING": str(existing),
         "NOWHERE": str(tmp_path / "nope"),
         "EMPTYDIR": str(tmp_path / "empty"),
+        "UNFINISHED": str(unfinished),
     }
     assert animate_command([swap.get(a, a) for a in args]) == 2  # in process: quicker
     lines = capsys.readouterr().err.strip().splitlines()

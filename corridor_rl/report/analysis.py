@@ -228,6 +228,8 @@ def _read_config(path: Path) -> tuple[TrainConfig, dict]:
 
 
 def read_summary(path: Path, config: TrainConfig) -> dict:
+    if not path.exists():  # written last: a run stopped before its end has none
+        raise RunError(path, "missing: the run did not complete (interrupted, or still running)")
     try:
         summary = files.read_summary(path)
     except files.RunFileError as ex:
