@@ -54,13 +54,16 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def interrupt(args: list[str], sig: signal.Signals, wait_for_workers: int) -> tuple[int, str, set]:
+def interrupt(
+    args: list[str], sig: signal.Signals, wait_for_workers: int, then_its_group: bool = False
+) -> tuple[int, str, set]:
     """Start the command, wait until it has `wait_for_workers` child processes (for one that
-    has none: until it has computed 2 CPU seconds, past its imports), signal it, and return
-    its code, stderr and the processes it had started."""
+    has none: until it has computed 2 CPU seconds, past its imports), signal it (and then its
+    whole process group, as `timeout -s INT` does), and return its code, stderr and the
+    processes it had started."""
     proc = subprocess.Popen(
         [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONHASHSEED": "0"},
+        env={**os.environ, "PYTHONHASHSEED": "0"}, start_new_session=True,
     )  # fmt: skip
     workers: set[int] = set()
     deadline = time.monotonic() + 120
@@ -75,19 +78,30 @@ def interrupt(args: list[str], sig: signal.Signals, wait_for_workers: int) -> tu
     assert proc.poll() is None, f"ended before the signal: {proc.stderr.read()}"
     workers |= descendants(proc.pid)
     proc.send_signal(sig)
+    if then_its_group:
+        os.killpg(proc.pid, sig)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err, workers
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_ladder_stops_its_workers(sweep, sig, code):
+@pytest.mark.parametrize(
+    ("sig", "code", "then_its_group"),
+    [(signal.SIGTERM, 143, False), (signal.SIGINT, 130, False), (signal.SIGINT, 130, True)],
+)
+def test_ladder_stops_its_workers(sweep, sig, code, then_its_group):
+    """Also when the whole process group gets the signal too (`timeout -s INT`, a second
+    Ctrl-C): it killed the `pgrep` loky runs to find the workers' children, and loky printed
+    some 50 lines of tracebacks after the one line."""
     returncode, err, workers = interrupt(
-        ["ladder", str(sweep), "--jobs", "2", "--episodes", "30", "--fresh"], sig, 2
-    )
+        ["ladder", str(sweep), "--jobs", "2", "--episodes", "30", "--fresh"], sig, 2,
+        then_its_group,
+    )  # fmt: skip
     assert len(workers) >= 2
     assert returncode == code, err
     lines = err.strip().splitlines()
-    assert lines[-1].startswith(f"corridor-rl: ladder: interrupted by {sig.name}"), err
+    assert lines == [lines[-1]] and lines[-1].startswith(
+        f"corridor-rl: ladder: interrupted by {sig.name}"
+    ), err
     assert "Traceback" not in err
     time.sleep(0.5)
     assert not [p for p in workers if alive(p)], "workers outlived ladder"

@@ -154,7 +154,15 @@ def sigterm_raises():
 
 def stop_joblib_workers() -> None:
     """End joblib's worker processes (loky's reusable pool) at once, mid-task or idle: an
-    interrupted command must not leave them computing."""
+    interrupted command must not leave them computing. SIGINT and SIGTERM are ignored while
+    they stop, by this process and by the `pgrep` loky runs to find their children: a second
+    signal (a second Ctrl-C, or `timeout -s INT`, which signals the whole process group) killed
+    that pgrep, and loky printed some 50 lines of tracebacks after the command's one line."""
     from joblib.externals.loky import get_reusable_executor
 
-    get_reusable_executor().shutdown(wait=True, kill_workers=True)
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        get_reusable_executor().shutdown(wait=True, kill_workers=True)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
