@@ -29,10 +29,10 @@ _claimed: dict[str, int] = {}  # folder (real path) -> its open descriptor, unde
 
 
 def claim_folder(folder: Path) -> None:
-    """Hold `folder` (made if absent) for this process: an exclusive lock on the folder itself,
-    so that no file is added to it, kept until `release_folders()` or the process ends, however
-    it ends. FolderInUse when another process holds it. A file system without locks (some NFS)
-    holds nothing, as before."""
+    """Hold `folder` (made if absent) for this process: an exclusive flock on the folder's own
+    descriptor (no lock file is added to it), kept until `release_folders()` or the process
+    ends, however it ends. FolderInUse when another process holds it. A file system without
+    locks (some NFS) holds nothing, as before."""
     key = os.path.realpath(folder)
     if key in _claimed:
         return
