@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +193,19 @@ def test_show_into_a_pipe_whose_reader_left_is_no_error(tmp_path):
     proc.stdout.close()  # gone before the command writes a line
     assert proc.wait(timeout=120) == 0
     assert proc.stderr.read() == b""
+
+
+def test_a_missing_out_folder_is_made_and_one_that_cannot_be_is_refused(tmp_path, capsys):
+    """drive, demos record and animate refused an --out in a missing folder, where train and
+    plot make theirs: README's `drive --out demos/me.npz` failed outside the checkout."""
+    out = tmp_path / "new" / "sub" / "s.npz"
+    assert demos_command(["record", "--teacher", "scripted", "--episodes", "1",
+                          "--out", str(out), "env.max_steps=20"]) == 0  # fmt: skip
+    assert out.is_file()
+    capsys.readouterr()
+    nowhere = Path("/proc/corridor_rl_test/s.npz")  # no folder can be made in /proc
+    assert demos_command(["record", "--teacher", "scripted", "--episodes", "1",
+                          "--out", str(nowhere)]) == 2  # fmt: skip
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"corridor-rl: --out {nowhere}: "), lines
+    assert "cannot be made" in lines[0]

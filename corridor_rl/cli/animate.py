@@ -190,12 +190,12 @@ def run(args) -> int:
 def check_out(out: Path, force: bool, fps: int) -> None:
     from matplotlib import animation
 
-    from corridor_rl.cli.demos import out_refusal
+    from corridor_rl.cli.demos import made_out_folder, out_refusal
 
     if fps < 1:
         raise AnimateError(f"--fps={fps}: must be an integer >= 1")
     if out.suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
         raise AnimateError(f"--out {out}: MP4 needs ffmpeg, which is not installed; use .gif")
-    problem = out_refusal(out, force, FORMATS)  # the check drive and demos record use
+    problem = out_refusal(out, force, FORMATS) or made_out_folder(out)  # as drive and demos
     if problem:
         raise AnimateError(problem)

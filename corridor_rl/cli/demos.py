@@ -47,15 +47,23 @@ def out_refusal(path: Path, force: bool, suffixes=(".npz",)) -> str | None:
         return f"--out {path}: must end in {kinds}"
     if path.exists() and not force:
         return f"{path}: exists; choose another --out, or pass --force"
-    if not path.parent.is_dir():
-        return f"--out {path}: no such folder {path.parent}"
+    return None
+
+
+def made_out_folder(path: Path) -> str | None:
+    """--out's folder, made where it is missing, as train and plot make theirs (README's
+    `drive --out demos/me.npz` works outside the checkout); why not, if it cannot be."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as ex:
+        return f"--out {path}: {path.parent} cannot be made ({ex.strerror or ex})"
     return None
 
 
 def refuse_existing(path: Path, force: bool) -> None:
     from corridor_rl.common.checks import ConfigError
 
-    problem = out_refusal(path, force)
+    problem = out_refusal(path, force) or made_out_folder(path)
     if problem:
         raise ConfigError(None, None, problem)
 
