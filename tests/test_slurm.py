@@ -96,13 +96,18 @@ def array_id(sweep: Path) -> str:
 
 
 def accounting(array: str, seconds: float = 60) -> dict[str, str]:
-    """job id -> state, as SLURM's accounting recorded it once every job has ended: a job's
-    result file can reach the submitter a moment before sacct stops calling it RUNNING."""
+    """job id -> state, as SLURM's accounting recorded it once every job of the array has ended
+    and has a record of its own: a job's result file can reach the submitter a moment before
+    sacct stops calling it RUNNING, and sacct can list the array as one record (`15`, or
+    `15_[0-1]`) for a moment before its tasks' (`15_0`, `15_1`)."""
     deadline = time.monotonic() + seconds
     while True:
         out = slurm("sacct", "-n", "-X", "-P", "-o", "JobID,State", "-j", array)
         states = dict(line.split("|") for line in out.splitlines())
-        if not {"RUNNING", "COMPLETING", "PENDING"} & set(states.values()):
+        split = bool(states) and all(
+            job.startswith(f"{array}_") and "[" not in job for job in states
+        )
+        if split and not {"RUNNING", "COMPLETING", "PENDING"} & set(states.values()):
             return states
         if time.monotonic() > deadline:
             return states
