@@ -186,10 +186,7 @@ def recorded_with(envs: list[dict]) -> str | None:
     default = env_record(EnvConfig())
     parts = []
     for key in POSE_NEUTRAL_KEYS:
-        values = []
-        for v in (env[key] for env in envs if key in env):
-            if v not in values:
-                values.append(v)
+        values = list(dict.fromkeys(env[key] for env in envs if key in env))  # each once
         if any(v != default[key] for v in values):
             parts.append(f"env.{key}=" + " or ".join(str(v) for v in values))
     if not parts:
