@@ -191,3 +191,26 @@ def signal_on_call(owner, name: str, calls: int, signum: int, monkeypatch) -> No
         return result
 
     monkeypatch.setattr(owner, name, wrapped)
+
+
+def folder_in_the_way(path: Path) -> Path:
+    """A folder where a command's --out file would go, holding a file of the user's."""
+    path.mkdir()
+    (path / "inside").write_bytes(b"keep")
+    return path
+
+
+def assert_left_as_it_was(folder: Path) -> None:
+    """`folder_in_the_way`'s folder, alone in its parent, holding just its file, unchanged."""
+    assert [p.name for p in folder.parent.iterdir()] == [folder.name]
+    assert [p.name for p in folder.iterdir()] == ["inside"]
+    assert (folder / "inside").read_bytes() == b"keep"
+
+
+def never_called(what: str):
+    """A stand-in for a command's work, failing the test if the command gets that far."""
+
+    def called(*args, **kwargs):
+        raise AssertionError(f"{what} before refusing --out")
+
+    return called

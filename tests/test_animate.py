@@ -8,7 +8,14 @@ import signal
 
 import pandas as pd
 import pytest
-from helpers import run_cli, signal_on_call, signals_reaching_the_test_fail_it
+from helpers import (
+    assert_left_as_it_was,
+    folder_in_the_way,
+    never_called,
+    run_cli,
+    signal_on_call,
+    signals_reaching_the_test_fail_it,
+)
 from PIL import Image
 
 from corridor_rl.cli.animate import animate_command
@@ -112,20 +119,12 @@ def test_a_folder_as_out_is_refused_before_drawing(demo_file, tmp_path, monkeypa
     (the file could never replace it), and without suggesting --force."""
     from corridor_rl.cli import animate as an
 
-    folder = tmp_path / "d.gif"
-    folder.mkdir()
-    (folder / "inside").write_bytes(b"keep")
-
-    def not_yet(*args, **kwargs):
-        raise AssertionError("drew before refusing --out")
-
-    monkeypatch.setattr(an, "animate", not_yet)
+    folder = folder_in_the_way(tmp_path / "d.gif")
+    monkeypatch.setattr(an, "animate", never_called("drew"))
     assert animate_command([str(demo_file), "--out", str(folder), *force]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines == [f"corridor-rl: --out {folder}: is a folder; give a file path (.gif or .mp4)"]
-    assert [p.name for p in tmp_path.iterdir()] == ["d.gif"]
-    assert [p.name for p in folder.iterdir()] == ["inside"]
-    assert (folder / "inside").read_bytes() == b"keep"
+    assert_left_as_it_was(folder)
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import CLI, run_cli
+from helpers import CLI, assert_left_as_it_was, folder_in_the_way, never_called, run_cli
 
 from corridor_rl.cli.demos import demos_command
 from corridor_rl.learn import demos as dm
@@ -145,21 +145,13 @@ def test_mistakes_are_one_line_exit_2(tmp_path, capsys, args, expected):
 def test_a_folder_as_out_is_refused_before_recording(tmp_path, monkeypatch, capsys, force):
     """A folder named like the file, with or without --force: refused before any episode is
     recorded (the file could never replace it), and without suggesting --force."""
-    folder = tmp_path / "s.npz"
-    folder.mkdir()
-    (folder / "inside").write_bytes(b"keep")
-
-    def not_yet(*args, **kwargs):
-        raise AssertionError("recorded before refusing --out")
-
-    monkeypatch.setattr(dm, "record_episode", not_yet)
+    folder = folder_in_the_way(tmp_path / "s.npz")
+    monkeypatch.setattr(dm, "record_episode", never_called("recorded"))
     args = ["record", "--teacher", "scripted", "--episodes", "1", "--out", str(folder), *force]
     assert demos_command(args) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines == [f"corridor-rl: --out {folder}: is a folder; give a file path (.npz)"]
-    assert [p.name for p in tmp_path.iterdir()] == ["s.npz"]
-    assert [p.name for p in folder.iterdir()] == ["inside"]
-    assert (folder / "inside").read_bytes() == b"keep"
+    assert_left_as_it_was(folder)
 
 
 def test_a_save_cut_short_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):

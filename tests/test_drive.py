@@ -8,7 +8,12 @@ import signal
 
 import numpy as np
 import pytest
-from helpers import signals_reaching_the_test_fail_it
+from helpers import (
+    assert_left_as_it_was,
+    folder_in_the_way,
+    never_called,
+    signals_reaching_the_test_fail_it,
+)
 
 from corridor_rl.cli import drive as dr
 from corridor_rl.learn import demos as dm
@@ -134,20 +139,12 @@ def test_drive_command_prints_and_refuses(tmp_path, monkeypatch, capsys):
 def test_a_folder_as_out_is_refused_before_the_window_opens(tmp_path, monkeypatch, capsys, force):
     """A folder named like the file, with or without --force: refused before driving, since the
     file could never replace it (the driven episodes would be lost at the end)."""
-    folder = tmp_path / "me.npz"
-    folder.mkdir()
-    (folder / "inside").write_bytes(b"keep")
-
-    def no_window(*args, **kwargs):
-        raise AssertionError("drove before refusing --out")
-
-    monkeypatch.setattr(dr, "drive", no_window)
+    folder = folder_in_the_way(tmp_path / "me.npz")
+    monkeypatch.setattr(dr, "drive", never_called("drove"))
     assert dr.drive_command(["--out", str(folder), *force]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"corridor-rl: --out {folder}: is a folder; give a file path (.npz)"]
-    assert [p.name for p in tmp_path.iterdir()] == ["me.npz"]
-    assert [p.name for p in folder.iterdir()] == ["inside"]
-    assert (folder / "inside").read_bytes() == b"keep"
+    assert_left_as_it_was(folder)
 
 
 def test_drive_without_a_display_is_one_line(tmp_path, monkeypatch, capsys):
