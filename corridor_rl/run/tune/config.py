@@ -145,8 +145,7 @@ def compose_search(
             ovr = [*settings.overrides, *extra, *experiment_overrides]
             for text in ovr:  # the keys a search sets itself
                 key, _, value = text.lstrip("~+").partition("=")
-                head = key.partition(".")[0].partition("/")[0]
-                if head in REFUSED:
+                if (head := re.split("[./]", key)[0]) in REFUSED:
                     raise ConfigError(key, value, REFUSED[head])
             try:
                 cfg = compose(config_name="config", overrides=ovr)
@@ -232,9 +231,8 @@ def label_of(choice: dict) -> str:
 
 
 def parse_space(space: dict, *experiments: dict) -> dict[str, Param]:
-    """The YAML space as Params, each key one every experiment has and each bound and choice
-    one it takes (a run config built with it, the rest left as they are); else a ConfigError
-    naming the first malformed parameter."""
+    """The YAML space as Params, each key one that every experiment has and each bound and choice
+    one it takes (a run built with it); else a ConfigError naming the first malformed one."""
     params = {name: parse_param(name, spec) for name, spec in space.items()}
     for experiment, param in itertools.product(experiments, params.values()):
         cfg, where, d = OmegaConf.create(experiment), f"tune.space.{param.name}", param.distribution
@@ -242,9 +240,8 @@ def parse_space(space: dict, *experiments: dict) -> dict[str, Param]:
             sets = param.assignments(corner)
             for key in sets:
                 if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
-                    agent = experiment["agent"]["name"]
-                    why = f"{where}: no key {key} in the experiment (agent={agent})"
-                    raise ConfigError(None, None, why)
+                    why = f"no key {key} in the experiment (agent={experiment['agent']['name']})"
+                    raise ConfigError(None, None, f"{where}: {why}")
             try:
                 train_config(experiment, sets, seed=0)
             except ConfigError as ex:

@@ -26,9 +26,8 @@ def trials_table(search: Search, study) -> pd.DataFrame:
     for t in study.get_trials(deepcopy=False, states=STARTED):
         row = {"number": t.number, "state": t.state.name, "score": t.value}
         row["seeds"] = len({r["seed"] for r in t.user_attrs.get("runs", [])})
-        row["stopped_by"] = "pruner" if t.state == TrialState.PRUNED else ""
-        if t.user_attrs.get("timed_out"):
-            row["stopped_by"] = "time limit"
+        timed_out, pruned = t.user_attrs.get("timed_out"), t.state == TrialState.PRUNED
+        row["stopped_by"] = "time limit" if timed_out else "pruner" if pruned else ""
         row["retry_of"] = RetryHeartbeatStaleTrialCallback.retried_trial_number(t)
         row["wall_s"] = t.user_attrs.get("wall_s")
         for i, seeds in enumerate(s.stages):
@@ -55,10 +54,8 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
     for name, value in trial.params.items():
         for key, v in search.space[name].assignments(value).items():
             OmegaConf.update(body, key, v)
-    s, complete = search.settings, counts["COMPLETE"]
-    tasks = (
-        f" over the tasks {', '.join(search.tasks)}" if list(search.tasks) != ["default"] else ""
-    )
+    s, complete, names = search.settings, counts["COMPLETE"], ", ".join(search.tasks)
+    tasks = f" over the tasks {names}" if names != "default" else ""
     queued = " (queued: tune.baseline or tune.enqueue)" if trial.user_attrs.get("queued") else ""
     header = [
         "@package _global_",
@@ -101,8 +98,7 @@ def plot(study, out: Path) -> tuple[list[Path], list[str]]:
 
 
 def write_outputs(search: Search, study, command: str) -> dict:
-    """Everything in tune.out, each file whole or not at all; returns what was written and the
-    study's counts."""
+    """Every file of tune.out, each whole or not at all; returns what was written, the counts."""
     trials = trials_table(search, study)
     runs = [
         {"trial": t.number, **r}

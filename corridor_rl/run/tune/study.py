@@ -1,10 +1,7 @@
-"""The study of one `corridor-rl tune` command: its storage and folder, its workers, and one
-trial's seeds in stages, each stage's score reported at step reduction_factor**stage (one rung
-of successive halving); then tune.out's files, written from the whole study (output.py).
-
-Workers ask under a lock in tune.out, only while complete + pruned + running < tune.trials, so
-the study ends with exactly that many; a trial whose process is gone is failed and queued again
-for the same directory (Optuna's RetryHeartbeatStaleTrialCallback)."""
+"""The study of one `corridor-rl tune` command: its storage, folder and workers, and each
+trial's seeds in stages, stage k's score reported at step reduction_factor**k (a rung of
+successive halving). Workers ask under a lock in tune.out, so the study ends with exactly
+tune.trials; a trial whose process is gone is queued again for its directory (docs/tuning.md)."""
 
 from __future__ import annotations
 
@@ -50,6 +47,11 @@ SAMPLERS = {
     "tpe": optuna.samplers.TPESampler,
     "random": optuna.samplers.RandomSampler,
     "cmaes": lambda seed: optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False),
+}
+PRUNERS = {  # of the reduction factor and the last stage's step
+    "successive_halving": lambda rf, top: optuna.pruners.SuccessiveHalvingPruner(1, rf, 0),
+    "hyperband": lambda rf, top: optuna.pruners.HyperbandPruner(1, top, reduction_factor=rf),
+    "none": lambda rf, top: optuna.pruners.NopPruner(),
 }
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
 # Our heartbeat beats around ask and tell as optimize's own thread would.
@@ -103,13 +105,8 @@ def load(search: Search):
             grace_period=math.ceil(s.grace_s),
             heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(),
         )
-    if s.pruner == "none" or len(s.stages) == 1:
-        pruner = optuna.pruners.NopPruner()
-    elif s.pruner == "hyperband":
-        top = s.reduction_factor ** (len(s.stages) - 1)
-        pruner = optuna.pruners.HyperbandPruner(1, top, reduction_factor=s.reduction_factor)
-    else:
-        pruner = optuna.pruners.SuccessiveHalvingPruner(1, s.reduction_factor, 0)
+    rf, rungs = s.reduction_factor, len(s.stages)
+    pruner = PRUNERS[s.pruner if rungs > 1 else "none"](rf, rf ** (rungs - 1))
     sampler, name = SAMPLERS[s.sampler](seed=s.seed), search.study_name
     return optuna.create_study(
         storage=storage, sampler=sampler, pruner=pruner, study_name=name, load_if_exists=True
@@ -152,25 +149,20 @@ def open_study(search: Search):
             study.set_user_attr(SIGNATURE, ours)
             for params in queued:
                 study.enqueue_trial(params, user_attrs={"queued": True})
-    if not (search.out / MARKER).is_file():
-        (search.out / MARKER).write_text(json.dumps(marker(search), indent=2) + "\n")
     return study
-
-
-def marker(search: Search) -> dict:
-    return {"storage": search.storage, "study_name": search.study_name}
 
 
 @contextlib.contextmanager
 def taken_out(search: Search):
     """tune.out, absent, empty, or this study's own folder (its marker names this study), made
-    and locked for the block, and taken away again if the block refuses the command."""
+    and locked for the block, marked after it, and taken away again if it refuses the command."""
     out, path = search.out, search.out / MARKER
+    mine = {"storage": search.storage, "study_name": search.study_name}
     try:
         owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
         owner = "unreadable"
-    if owner is not None and owner != marker(search):
+    if owner is not None and owner != mine:
         why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
         raise ConfigError("tune.out", str(out), why)
     ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
@@ -187,10 +179,11 @@ def taken_out(search: Search):
     try:
         with locked(out / LOCK):
             yield
+            if owner is None:
+                path.write_text(json.dumps(mine, indent=2) + "\n")
     except BaseException:
-        if new:
-            (out / LOCK).unlink(missing_ok=True)
-        for folder in new:
+        for folder in new:  # the lock and folders made here, left if the storage is in them
+            (folder / LOCK).unlink(missing_ok=True)
             with contextlib.suppress(OSError):
                 folder.rmdir()
         raise
@@ -215,8 +208,7 @@ def requeue_lost(study, search: Search) -> None:
 
 
 def next_trial(study, search: Search):
-    """A new trial and the experiment keys it sets, or (None, None) once the study has its
-    tune.trials (counted under the lock)."""
+    """A new trial and the experiment keys it sets, or (None, None) once the study is full."""
     s = search.settings
     with locked(search.out / LOCK):
         requeue_lost(study, search)
@@ -324,15 +316,13 @@ def objective(rows: list[dict], late_penalty: float) -> float:
 
 
 def run_workers(search: Search) -> int:
-    """tune.jobs workers on the study (joblib runs one in this process); returns how many
-    trials they ran."""
+    """tune.jobs workers on the study (one: in this process); returns the trials they ran."""
     from joblib import Parallel, delayed
 
     s, done = search.settings, len(load(search).get_trials(deepcopy=False, states=FINISHED))
     workers = max(1, min(s.jobs or os.cpu_count() or 1, s.trials - done))
-    return sum(
-        Parallel(n_jobs=workers, backend="loky")(delayed(work)(search) for _ in range(workers))
-    )
+    parallel = Parallel(n_jobs=workers, backend="loky")  # processes: a time limit each (SIGALRM)
+    return sum(parallel(delayed(work)(search) for _ in range(workers)))
 
 
 def submit_workers(search: Search) -> int:
@@ -348,9 +338,8 @@ def submit_workers(search: Search) -> int:
         name=f"tune-{search.study_name}", slurm_partition=sub.partition, **shared
     )
     settings = dataclasses.replace(search.settings, jobs=sub.cpus_per_task, progress=False)
-    jobs = executor.map_array(
-        run_workers, [dataclasses.replace(search, settings=settings)] * sub.jobs
-    )
+    job_search = dataclasses.replace(search, settings=settings)
+    jobs = executor.map_array(run_workers, [job_search] * sub.jobs)
     ran = 0
     for job in jobs:
         try:
