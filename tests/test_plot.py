@@ -417,6 +417,48 @@ def test_several_sweeps_one_panel_each_and_env_steps(grid, tmp_path, capsys):
     ]
 
 
+def test_runs_outside_any_sweep_are_named_by_their_folder(grid, tmp_path, capsys):
+    """`plot outputs/` over outputs/sweeps/... and single runs in outputs/runs/DATE/TIME: the
+    single runs are one group named `runs` (their common folder), in the table, the panel's
+    title and a duplicate seed's warning; never ".", as before."""
+    root = tmp_path / "outputs"
+    shutil.copytree(grid / f"bw{BANDWIDTHS[0]}", root / "sweeps" / "first")
+    (root / "sweeps" / "first" / "multirun.yaml").write_text("hydra: {}\n")
+    single = grid / f"bw{BANDWIDTHS[1]}"
+    shutil.copytree(single / f"seed{SEEDS[0]}", root / "runs" / "day1" / "10-00-00")
+    shutil.copytree(single / f"seed{SEEDS[1]}", root / "runs" / "day2" / "10-00-00")
+    shutil.copytree(single / f"seed{SEEDS[1]}", root / "runs" / "day2" / "11-00-00")  # again
+    code, stdout, err = plot(capsys, root, "--out", tmp_path / "out")
+    assert code == 0, err
+    rows = [line.split("|")[1].strip() for line in stdout.splitlines() if line.startswith("| ")]
+    assert rows[1:] == ["runs", "sweeps/first"]
+    assert f"seed {SEEDS[1]} again in group runs (first: " in err
+    runs, _ = an.load_runs(root)
+    outside = [r for r in runs if "runs" in r.path.parts[len(root.parts) :]]
+    assert an.outside_sweeps_name(outside, root) == "runs"
+    assert an.outside_sweeps_name(outside[:1], root) == outside[0].path.relative_to(root).as_posix()
+    moved = tmp_path / "flat"  # single runs straight under the folder plotted
+    shutil.copytree(single / f"seed{SEEDS[0]}", moved / "a")
+    shutil.copytree(single / f"seed{SEEDS[1]}", moved / "b")
+    flat, _ = an.load_runs(moved)
+    assert an.outside_sweeps_name(flat, moved) == an.OUTSIDE_SWEEPS
+
+
+def test_a_panel_of_corridors_with_other_optima_says_whose_each_is():
+    from corridor_rl.report.figures import plot_steps_to_goal
+
+    curve = pd.DataFrame({"round": [0, 5], "mean": [500.0, 100.0], "low": np.nan,
+                          "high": np.nan, "seeds": 1})  # fmt: skip
+    ax = plot_steps_to_goal({"env=default": curve, "env=pillar": curve}, optimal_steps=[71, 72])
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "optimum of env=default (71 steps), the shortest path" in texts
+    assert "optimum of env=pillar (72 steps), the shortest path" in texts
+    ax = plot_steps_to_goal({"a": curve, "b": curve}, optimal_steps=[71, 71])
+    assert "optimum (71 steps), the shortest path" in [
+        t.get_text() for t in ax.get_legend().get_texts()
+    ]
+
+
 def test_plot_into_a_pipe_whose_reader_left_is_no_error(grid, tmp_path):
     """`corridor-rl plot DIR | head`: the reader is gone before the table; exit 0, nothing on
     stderr (cli/main.py, for every subcommand)."""

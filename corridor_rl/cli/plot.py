@@ -64,7 +64,7 @@ def make_plots(root: Path, out: Path | None, fmt: str, x: str = "round") -> tupl
     else:
         fig = pl.panels(len(sweeps))
         for ax, (sweep, members) in zip(fig.axes, sweeps.items(), strict=False):
-            steps_to_goal(members, x, ax=ax, title=f": {sweep or '.'}")
+            steps_to_goal(members, x, ax=ax, title=f": {sweep}")
         figures = {"steps_to_goal": fig}
     figures.update(run_figures(groups))
     summary = an.summarize(groups)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import os
 import re
 import sys
 import zipfile
@@ -422,10 +423,11 @@ def _sort_key(values: tuple) -> tuple:
     return tuple((0, v, "") if isinstance(v, int | float) else (1, 0, str(v)) for v in values)
 
 
-def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
+def group_runs(runs: list[Run], within: str | None = None) -> tuple[list[Group], list[str]]:
     """Runs grouped by their config without `seed` (and `progress`, `resume`), each labelled
     by `group_labels`, or `default` for one group. A second run with a seed already in its
-    group is left out, with a warning."""
+    group is left out, with a warning that names the group as plot shows it (in the sweep
+    `within`, when the folder holds several)."""
     by_config: dict[tuple, list[Run]] = {}
     for run in sorted(runs, key=lambda r: (r.seed, str(r.path))):
         key = tuple(sorted((k, _hashable(v)) for k, v in run.flat.items() if k not in NOT_GROUPED))
@@ -440,7 +442,8 @@ def group_runs(runs: list[Run]) -> tuple[list[Group], list[str]]:
         for run in members:
             if run.seed in seen:
                 warnings.append(
-                    f"{run.path}: seed {run.seed} again in group {label} (first: "
+                    f"{run.path}: seed {run.seed} again in group "
+                    f"{label if within is None else in_sweep(within, label)} (first: "
                     f"{seen[run.seed]}); skipped"
                 )
                 continue
@@ -508,9 +511,21 @@ def sweep_of(run: Run, root: Path) -> str:
     return ""
 
 
+OUTSIDE_SWEEPS = "runs outside any sweep"
+
+
+def outside_sweeps_name(runs: list[Run], root: Path) -> str:
+    """What names the runs under `root` that belong to no sweep: their nearest common folder
+    (`runs` for outputs/runs/DATE/TIME), the run's own folder for one run, or OUTSIDE_SWEEPS
+    where that is `root` itself."""
+    common = Path(os.path.commonpath([run.path for run in runs])).relative_to(Path(root))
+    return OUTSIDE_SWEEPS if common == Path() else common.as_posix()
+
+
 def group_by_sweep(runs: list[Run], root: Path) -> tuple[list[Group], list[str]]:
     """Runs grouped within each sweep under `root`, each group labelled among its sweep's, and
-    named `SWEEP: label` when the folder holds several sweeps."""
+    named `SWEEP: label` when the folder holds several sweeps (the runs outside any sweep
+    named by `outside_sweeps_name`)."""
     by_sweep: dict[str, list[Run]] = {}
     for run in runs:
         by_sweep.setdefault(sweep_of(run, root), []).append(run)
@@ -521,16 +536,21 @@ def group_by_sweep(runs: list[Run], root: Path) -> tuple[list[Group], list[str]]
         return groups, warnings
     groups, warnings = [], []
     for sweep in sorted(by_sweep):
-        found, more = group_runs(by_sweep[sweep])
+        name = sweep or outside_sweeps_name(by_sweep[sweep], root)
+        found, more = group_runs(by_sweep[sweep], within=name)
         for group in found:
-            group.sweep = sweep
-            name = sweep or "."
+            group.sweep = name
             told = _told_by_all(group.runs) if len(found) == 1 else None
             group.local = " ".join(told) if told else group.label  # a lone group: what it was told
-            group.label = name if group.label == "default" else f"{name}: {group.label}"
+            group.label = in_sweep(name, group.label)
         groups += found
         warnings += more
     return groups, warnings
+
+
+def in_sweep(sweep: str, label: str) -> str:
+    """A group's name among several sweeps: the sweep alone for its only group."""
+    return sweep if label == "default" else f"{sweep}: {label}"
 
 
 # -- statistics -------------------------------------------------------------------------------

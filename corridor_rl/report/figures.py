@@ -136,14 +136,20 @@ def plot_steps_to_goal(
     handles, _ = ax.get_legend_handles_labels()
     if banded:
         handles.append(Patch(color="0.5", alpha=0.3, label="95% bootstrap CI over seeds"))
-    for opt in sorted(set(_as_list(optimal_steps))):
+    optima = _as_list(optimal_steps)
+    for opt in sorted(set(optima)):
+        # Corridors of other optima in one panel: each line says whose it is.
+        whose = [label for label, o in zip(curves, optima, strict=False) if o == opt]
+        of = (
+            f" of {', '.join(whose)}" if len(set(optima)) > 1 and len(optima) == len(curves) else ""
+        )
         handles.append(
             ax.axhline(
                 opt,
                 color="black",
                 linestyle="--",
                 linewidth=1,
-                label=f"optimum ({opt:g} steps), the shortest path",
+                label=f"optimum{of} ({opt:g} steps), the shortest path",
             )
         )
         values.append(np.array([opt]))
