@@ -52,6 +52,11 @@ CASES = {
     "unknown launcher": (["hydra/launcher=nope"], ["hydra/launcher='nope'", "basic"]),
     "bad syntax": (["seed=[1"], ["seed=[1", "override syntax"]),
     "no equals sign": (["seed"], ["'seed'", "key=value"]),
+    "~ not expanded": (["hydra.run.dir=~/x"], ["hydra.run.dir=~/x", "expand ~", "$HOME/"]),
+    "preset given twice": (
+        ["+experiment=smoke", "+experiment=report"],
+        ["+experiment", "given 2 times (smoke, report)", "choose one"],
+    ),
     "sweep value without -m": (["seed=0,1"], ["seed=0,1", "--multirun", "seed=[0,1]"]),
     "sweep with one bad value": (["-m", "seed=0,1,-1"], ["seed=-1", ">= 0"]),
     "sweep with one bad type": (["-m", "agent.alpha=0.1,abc"], ["agent.alpha='abc'", "number"]),

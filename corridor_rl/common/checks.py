@@ -207,6 +207,10 @@ def config_error_from(ex: BaseException, overrides: Sequence[str] = (), config=N
             hint = f"; launchers come from plugins, e.g. pip install hydra-{name}-launcher"
         return ConfigError(group, name, f"no such config in {group}/; available: {available}{hint}")
     if isinstance(ex, OverrideParseException):
+        key, _, value = (ex.override or "").partition("=")
+        if value.startswith("~"):  # no shell expands it after `key=`
+            why = f"the shell does not expand ~ after {key}=; write the whole path, {key}=$HOME/..."
+            return ConfigError(None, None, f"{ex.override}: {why}")
         reason = [s.strip() for s in ex.message.splitlines() if s.strip()]
         reason = [s for s in reason if not s.startswith(("Error parsing override", "See "))]
         why = f" ({reason[0]})" if reason else ""
@@ -215,6 +219,13 @@ def config_error_from(ex: BaseException, overrides: Sequence[str] = (), config=N
             ex.override,
             f"not valid override syntax{why}; write key=value, see {OVERRIDE_GRAMMAR}",
         )
+    twice = re.match(r"Multiple values for (\S+)\. To override a value use 'override", str(ex))
+    given = [
+        t.partition("=")[2] for t in overrides if twice and t.lstrip("+").startswith(f"{twice[1]}=")
+    ]
+    if len(given) > 1:  # Hydra's hint is for a defaults list, not a command line
+        why = f"given {len(given)} times ({', '.join(given)}); a group takes one, choose one"
+        return ConfigError(None, None, f"+{twice[1]}: {why}")
     ambiguous = re.match(r"Ambiguous value for argument '([^=']+)=(.*)'", str(ex))
     if ambiguous:  # Hydra's three numbered lines, as one
         key, value = ambiguous.groups()
