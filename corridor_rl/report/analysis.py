@@ -623,10 +623,13 @@ def probability_of_improvement(x, y) -> float:
 
 
 def _pairwise_improvement(x, y, axis=-1):
-    """probability_of_improvement over the last axis, for many resamples at once."""
+    """probability_of_improvement over the last axis, for many resamples at once: counts of
+    the pairs (no array of halves), the same floats as their mean."""
     x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
     diff = y[..., None, :] - x[..., :, None]
-    return ((diff > 0) + 0.5 * (diff == 0)).mean(axis=(-2, -1))
+    fewer = np.count_nonzero(diff > 0, axis=(-2, -1))
+    ties = np.count_nonzero(diff == 0, axis=(-2, -1))
+    return (fewer + 0.5 * ties) / (x.shape[-1] * y.shape[-1])
 
 
 def improvement_ci(x, y, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
