@@ -66,6 +66,12 @@ def test_run_episode_has_one_frame_per_pose(short_run, tmp_path):
     first = paths[(paths["round"] == 0) & (paths["episode"] == 0)]
     assert animate_command([str(short_run), "--round", "0"]) == 0  # in process: quicker
     assert frames(short_run / "animation-round0-episode0.gif") == len(first)
+    # The frame is 2.9 × 6.4 inches: 290 × 640 pixels at the default --dpi 100.
+    with Image.open(out) as im:
+        assert im.size == (290, 640)
+    assert animate_command([str(short_run), "--out", str(tmp_path / "s.gif"), "--dpi", "50"]) == 0
+    with Image.open(tmp_path / "s.gif") as im:
+        assert im.size == (145, 320)
 
 
 def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
@@ -87,6 +93,7 @@ def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
         (["NOWHERE"], "no such run directory or demonstration file"),
         (["EMPTYDIR"], "no .hydra/config.yaml"),
         (["DEMO", "--fps", "0"], "--fps=0"),
+        (["DEMO", "--dpi", "10"], "--dpi"),
         (["UNFINISHED"], "summary.json: missing: the run did not complete"),
     ],
 )

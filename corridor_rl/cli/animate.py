@@ -103,7 +103,7 @@ def demo_clip(path: Path, round_: int | None, episode: int | None) -> Clip:
     )
 
 
-def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
+def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True, dpi: int = 100) -> int:
     """Write the animation; returns the number of frames (one per pose). The frames go to a
     file beside `out`, renamed to it once whole: an error or Ctrl-C leaves `out` as it was (a
     writer's `saving` finishes the file it began on the way out)."""
@@ -127,7 +127,7 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     ax.set_xlabel("")
     ax.set_ylabel("")
     ax.tick_params(labelsize=6)
-    fig.suptitle(clip.caption, fontsize=6.5)
+    fig.suptitle(pl.wrap_title(clip.caption, width=52), fontsize=6.5)  # in the frame, any dpi
     title = ax.set_title("", fontsize=8)
     ending = "reached the goal" if clip.success else "did not reach the goal"
 
@@ -153,7 +153,7 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True) -> int:
     try:
         # Each frame drawn once, by the writer's grab (Animation.save would draw it twice more).
         with (
-            writer.saving(fig, partial, dpi=80),
+            writer.saving(fig, partial, dpi=dpi),
             tqdm(total=n, desc="animate", unit="frame", disable=not show) as bar,
         ):
             for i in range(n):
@@ -180,7 +180,7 @@ def run(args) -> int:
         clip = (run_clip if source.is_dir() else demo_clip)(source, args.round, args.episode)
         out = args.out or clip.default_out
         check_out(out, args.force, args.fps)
-        frames = animate(clip, out, args.fps)
+        frames = animate(clip, out, args.fps, dpi=args.dpi)
     except AnimateError as ex:
         return fail(str(ex))
     print(f"wrote {out}: {frames} frames ({frames / args.fps:.1f} s at {args.fps} fps)")

@@ -203,6 +203,9 @@ def add_animate(sub) -> None:
         "--out", type=Path, default=None, help="FILE.gif or FILE.mp4 (default: beside the source)"
     )
     p.add_argument("--fps", **int_at_least(1), default=15, help="frames a second")
+    p.add_argument(
+        "--dpi", **int_at_least(40), default=100, help="pixels per inch: 100 is 290 × 640 pixels"
+    )
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
 
 
