@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import run_cli
+from helpers import alive, descendants, run_cli
 
 CLI = [sys.executable, "-m", "corridor_rl"]
 
@@ -22,31 +22,6 @@ def sweep(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("signals") / "sweep"
     run_cli("train", "-m", "+experiment=smoke", "seed=0,1,2,3", f"hydra.sweep.dir={out}")
     return out
-
-
-def descendants(pid: int) -> set[int]:
-    """Every process below `pid`, from /proc (each process's parent)."""
-    parents = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            parents[int(entry.name)] = int(stat.rpartition(")")[2].split()[1])
-    found, frontier = set(), {pid}
-    while frontier:
-        frontier = {p for p, parent in parents.items() if parent in frontier} - found
-        found |= frontier
-    return found
-
-
-def alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rpartition(")")[2].split()[0] != "Z"
 
 
 def cpu_seconds(pid: int) -> float:

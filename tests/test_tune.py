@@ -15,7 +15,7 @@ from pathlib import Path
 import optuna
 import pandas as pd
 import pytest
-from helpers import CLI, run_cli
+from helpers import CLI, alive, descendants, run_cli
 from omegaconf import OmegaConf
 
 from corridor_rl.cli.main import main
@@ -197,6 +197,61 @@ def test_killed_search_resumes_where_it_stopped(tmp_path):
     assert list(trials["state"]) == ["FAIL", "COMPLETE"]  # the lost one, then its retry
     assert trials["retry_of"].iloc[1] == 0
     assert sorted(p.name for p in (out / "trials").iterdir()) == ["0"]
+
+
+@pytest.mark.parametrize("to_group", [True, False], ids=["ctrl-c to the group", "sigterm to it"])
+def test_an_interrupted_search_of_two_workers_queues_both_trials_again(tmp_path, to_group):
+    """Ctrl-C at a terminal (SIGINT to the process group), or SIGTERM to the command alone
+    (passed on to its workers): each worker queues its running trial again before it ends,
+    and none is left running. joblib's pool killed them with SIGKILL mid-way: a trial was
+    left failed with no copy, its settings never run."""
+    out = tmp_path / "tune"
+    slow = ("tune.trials=2", "tune.stages=[2]", "schedule.phase2_rounds=60", "tune.jobs=2")
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    args = [*CLI, "tune", "tune=smoke", f"tune.out={out}", *QUIET, *slow]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)  # fmt: skip
+    started = [out / "trials" / str(n) / "seed0" / "eval.csv" for n in (0, 1)]
+    deadline, workers = time.monotonic() + 240, set()
+    while not all(p.exists() for p in started) and proc.poll() is None:
+        assert time.monotonic() < deadline, "the workers did not start"
+        workers |= descendants(proc.pid)
+        time.sleep(0.05)
+    workers |= descendants(proc.pid)
+    if to_group:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == (130 if to_group else 143), err
+    assert "rerun the same command" in err.strip().splitlines()[-1]
+    time.sleep(0.5)
+    assert len(workers) >= 2 and not [p for p in workers if alive(p)], "workers outlived tune"
+    trials = study_of(out).get_trials()
+    lost = [t.number for t in trials if t.state.name == "FAIL"]
+    copies = [optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(t)
+              for t in trials if t.state.name == "WAITING"]  # fmt: skip
+    assert sorted(lost) == sorted(copies) and len(lost) >= 1, [t.state for t in trials]
+    assert all(t.state.name in ("FAIL", "WAITING", "COMPLETE") for t in trials)
+
+
+def test_requeue_queues_a_trial_once(tmp_path):
+    """A process stopped between requeue's two steps left the trial running with its copy
+    queued: the next requeue only fails it."""
+    from corridor_rl.run.tune.study import requeue
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path}/s.db")
+    trial = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    optuna.storages.RetryHeartbeatStaleTrialCallback()(study, study.get_trials()[0])
+    requeue(study, trial.number)
+    requeue(study, trial.number)  # again: nothing more
+    assert [t.state.name for t in study.get_trials()] == ["FAIL", "WAITING"]
+    fresh = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    assert fresh.number == 1  # the copy is asked first
+    requeue(study, fresh.number)
+    assert [t.state.name for t in study.get_trials()] == ["FAIL", "FAIL", "WAITING"]
+    copy = study.get_trials()[2]
+    assert optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(copy) == 0
 
 
 def test_sigterm_queues_the_running_trial_again(tmp_path):
