@@ -150,6 +150,30 @@ def test_tiny_search_end_to_end(tmp_path):
     run_cli("plot", str(out / "trials" / "0"), "--out", str(tmp_path / "plots"))
 
 
+def test_best_yaml_of_a_search_with_group_choices_is_a_preset_train_takes(tmp_path):
+    """`tune ... env=pillar teacher=scripted`: best.yaml's defaults hold `override /env: pillar`
+    as the mapping Hydra reads (it was written as a quoted string, which Hydra took for the
+    name of a config: "Could not load 'experiment/override /env: pillar'")."""
+    from optuna.distributions import FloatDistribution
+    from optuna.trial import create_trial
+
+    from corridor_rl.run.tune.output import best_preset
+
+    search = compose_search("smoke", [], ["env=pillar", "teacher=scripted"], find_conf_dir())
+    name = next(iter(search.space))
+    trial = create_trial(params={name: 0.5}, distributions={name: FloatDistribution(0, 1)},
+                         value=1.5)  # fmt: skip
+    text = best_preset(search, trial, "corridor-rl tune ...", {"COMPLETE": 1, "PRUNED": 0})
+    presets = tmp_path / "conf" / "experiment"
+    presets.mkdir(parents=True)
+    (presets / "mine.yaml").write_text(text)
+    searchpath = f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
+    proc = run_cli("train", "+experiment=mine", searchpath, "--cfg", "job")
+    cfg = OmegaConf.create(proc.stdout)
+    assert cfg.env.obstacles == [[150.0, 400.0, 50.0]] and cfg.teacher.name == "scripted"
+    assert OmegaConf.select(cfg, name) == 0.5
+
+
 def test_rerun_finishes_the_study_without_rerunning_a_trial(tmp_path):
     out = tmp_path / "tune"
     tune(out, "tune.trials=2")

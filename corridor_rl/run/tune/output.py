@@ -48,7 +48,7 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
         elif key == "experiment":
             defaults.append(values[key])
         elif key in EXPERIMENT_GROUPS:
-            defaults.append(f"override /{key}: {values[key]}")
+            defaults.append({f"override /{key}": values[key]})  # a mapping, as Hydra reads it
         else:
             OmegaConf.update(body, key, values[key])
     for name, value in trial.params.items():
