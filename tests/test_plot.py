@@ -444,19 +444,27 @@ def test_runs_outside_any_sweep_are_named_by_their_folder(grid, tmp_path, capsys
     assert an.outside_sweeps_name(flat, moved) == an.OUTSIDE_SWEEPS
 
 
-def test_a_panel_of_corridors_with_other_optima_says_whose_each_is():
+def test_groups_of_other_optima_or_cut_offs_draw_each_in_its_colour():
+    """One legend entry for the optima (or cut-offs) of groups that differ, each group's line
+    in its colour: naming each line's groups made a legend wider than the figure."""
     from corridor_rl.report.figures import plot_steps_to_goal
 
     curve = pd.DataFrame({"round": [0, 5], "mean": [500.0, 100.0], "low": np.nan,
                           "high": np.nan, "seeds": 1})  # fmt: skip
     ax = plot_steps_to_goal({"env=default": curve, "env=pillar": curve}, optimal_steps=[71, 72])
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "optimum of env=default (71 steps), the shortest path" in texts
-    assert "optimum of env=pillar (72 steps), the shortest path" in texts
-    ax = plot_steps_to_goal({"a": curve, "b": curve}, optimal_steps=[71, 71])
-    assert "optimum (71 steps), the shortest path" in [
-        t.get_text() for t in ax.get_legend().get_texts()
-    ]
+    assert "optimum (71, 72 steps), the shortest path: each group's, in its colour" in texts
+    dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert sorted((line.get_ydata()[0], line.get_color()) for line in dashed) == [
+        (71, "C0"), (72, "C1")]  # fmt: skip
+    ax = plot_steps_to_goal({"a": curve, "b": curve}, optimal_steps=[71, 71], cutoff=[300, 2000])
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "optimum (71 steps), the shortest path" in texts
+    assert (
+        "episode cut off (300, 2000 steps, goal not reached): each group's, in its colour" in texts
+    )
+    dotted = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == ":")
+    assert dotted == [300, 2000]
 
 
 def test_plot_into_a_pipe_whose_reader_left_is_no_error(grid, tmp_path):

@@ -114,7 +114,7 @@ def steps_to_goal(groups, x: str, ax=None, title: str = ""):
         curves,
         optimal_steps=[g.optimal_steps for g in groups],
         phase_switch=phase_two_starts(groups, x),
-        cutoff=max(g.config.env.max_steps for g in groups),
+        cutoff=[g.config.env.max_steps for g in groups],
         episodes=groups[0].config.eval.episodes
         if len({g.config.eval.episodes for g in groups}) == 1
         else None,

@@ -136,33 +136,10 @@ def plot_steps_to_goal(
     handles, _ = ax.get_legend_handles_labels()
     if banded:
         handles.append(Patch(color="0.5", alpha=0.3, label="95% bootstrap CI over seeds"))
-    optima = _as_list(optimal_steps)
-    for opt in sorted(set(optima)):
-        # Corridors of other optima in one panel: each line says whose it is.
-        whose = [label for label, o in zip(curves, optima, strict=False) if o == opt]
-        of = (
-            f" of {', '.join(whose)}" if len(set(optima)) > 1 and len(optima) == len(curves) else ""
-        )
-        handles.append(
-            ax.axhline(
-                opt,
-                color="black",
-                linestyle="--",
-                linewidth=1,
-                label=f"optimum{of} ({opt:g} steps), the shortest path",
-            )
-        )
-        values.append(np.array([opt]))
+    handles += _reference_lines(ax, list(curves), optimal_steps, "optimum", "--", "black")
+    values += [np.array(_as_list(optimal_steps), dtype=float)]
     if cutoff is not None:
-        handles.append(
-            ax.axhline(
-                cutoff,
-                color="0.55",
-                linestyle=":",
-                linewidth=1,
-                label=f"episode cut off ({cutoff:g} steps, goal not reached)",
-            )
-        )
+        handles += _reference_lines(ax, list(curves), cutoff, "episode cut off", ":", "0.55")
     handles += _phase_two_lines(ax, list(curves), phase_switch, x)
     everything = np.concatenate(values) if values else np.array([1.0])
     everything = everything[np.isfinite(everything) & (everything > 0)]
@@ -190,15 +167,43 @@ def plot_steps_to_goal(
             )
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=7)
     else:
-        ax.legend(handles=handles, loc="center right", fontsize=8, framealpha=0.9)
+        ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.9)
     return ax
+
+
+REFERENCE_TEXT = {
+    "optimum": "optimum ({}), the shortest path",
+    "episode cut off": "episode cut off ({}, goal not reached)",
+}
+
+
+def _reference_lines(ax, labels: list[str], value, kind: str, style: str, color) -> list:
+    """The optimum's (or the cut-off's) horizontal line: one per distinct value where every
+    group shares it; where the groups' corridors (or max_steps) differ, each group's line in
+    its curve's colour, with one legend entry listing the values, so that the legend stays
+    the width of its longest group name however many groups differ (naming each line's
+    groups made a legend wider than the figure)."""
+    values = _as_list(value)
+    text = REFERENCE_TEXT[kind]
+    if len(set(values)) == 1 or len(values) != len(labels):
+        return [
+            ax.axhline(
+                v, color=color, linestyle=style, linewidth=1, label=text.format(f"{v:g} steps")
+            )
+            for v in sorted(set(values))
+        ]
+    for i, v in enumerate(values):
+        ax.axhline(v, color=f"C{i % 10}", linestyle=style, linewidth=1, alpha=0.8)
+    listed = ", ".join(f"{v:g}" for v in sorted(set(values)))
+    label = text.format(f"{listed} steps") + ": each group's, in its colour"
+    return [Line2D([], [], color=color, linestyle=style, linewidth=1, label=label)]
 
 
 def _phase_two_lines(ax, labels: list[str], phase_switch, x: str) -> list:
     """Where phase two starts: x positions, or a mapping of curve labels to theirs (against
     env_steps each group had taken its own number of steps by then). One grey line per
-    position, or, when the curves' positions differ, one per curve in its colour; returns the
-    legend handles."""
+    position (one legend entry for them all), or, when the curves' positions differ, one per
+    curve in its colour; returns the legend handles."""
     style = {"linestyle": "-.", "linewidth": 1}
     if isinstance(phase_switch, Mapping):
         at = {label: phase_switch[label] for label in labels if label in phase_switch}
@@ -209,16 +214,18 @@ def _phase_two_lines(ax, labels: list[str], phase_switch, x: str) -> list:
             label = "phase two starts (each group's line in its colour)"
             return [Line2D([], [], color="0.35", label=label, **style)]
         phase_switch = list(at.values())
-    unit = "round {:.0f}" if x == "round" else "{:,.0f} steps"
-    return [
-        ax.axvline(
-            v,
-            color="0.35",
-            label=f"phase two starts (learned control after {unit.format(v)})",
-            **style,
+    positions = sorted(set(_as_list(phase_switch)))
+    if not positions:
+        return []
+    lines = [ax.axvline(v, color="0.35", **style) for v in positions]
+    if x == "round":
+        after = f"round{'s' if len(positions) > 1 else ''} " + ", ".join(
+            f"{v:.0f}" for v in positions
         )
-        for v in sorted(set(_as_list(phase_switch)))
-    ]
+    else:
+        after = ", ".join(f"{v:,.0f}" for v in positions) + " steps"
+    lines[0].set_label(f"phase two starts (learned control after {after})")  # one entry for all
+    return lines[:1]
 
 
 # -- the corridor -----------------------------------------------------------------------------
