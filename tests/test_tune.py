@@ -377,6 +377,7 @@ def test_a_trial_over_its_time_limit_is_pruned_and_recorded(tmp_path):
         (("tune.storage=sqlite:////nonexistent/dir/study.db",), "no directory /nonexistent"),
         (("tune.storage=/nonexistent/dir/study.log",), "no directory /nonexistent"),
         (("seed=3",), "set by the search"),
+        (("tune.space.agent.alpha.low=2",), "++tune.space={agent.alpha:{low:2}} changes it"),
     ],
 )
 def test_refusals_are_one_line_and_write_nothing(tmp_path, capsys, args, message):

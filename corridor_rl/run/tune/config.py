@@ -128,6 +128,13 @@ def compose_search(
         except Exception as ex:
             error = config_error_from(ex, overrides)
             free = re.match(r"tune\.(space|tasks|enqueue)\.", error.key or "")
+            typed = [o for o in overrides if re.match(r"tune\.space(\.[^.=]+){3,}=", o)]
+            if free and free[1] == "space" and typed:  # `tune.space.agent.alpha.low=2`
+                key, _, value = typed[0].partition("=")
+                entry, _, field = key.removeprefix("tune.space.").rpartition(".")
+                why = f"the space's entries are named with dots ({entry}), which a dotted key "
+                why += f"cannot reach: ++tune.space={{{entry}:{{{field}:{value}}}}} changes it"
+                raise ConfigError(None, None, f"{typed[0]}: {why}") from None
             if free and "unknown key" in error.allowed:
                 why = f"new keys under tune.{free[1]} need ++ on the command line, e.g. "
                 why += "++tune.space={agent.alpha:{type:float,low:0.1,high:1}}"
