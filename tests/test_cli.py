@@ -110,6 +110,10 @@ def test_completion_offers_groups_choices_and_keys():
     keys = complete_overrides("agent.", parsed_args=parsed)
     assert "agent.learning_rate=" in keys and "agent.bandwidth=" not in keys
     assert not any("base_" in k for k in complete_overrides(""))
+    tune = type("Args", (), {"overrides": ["tune=smoke"], "command": "tune"})()
+    assert complete_overrides("tune.tr", parsed_args=tune) == ["tune.trials="]
+    assert "tune.submit.partition=" in complete_overrides("tune.sub", parsed_args=tune)
+    assert not any(k.startswith("tune.") for k in complete_overrides("tu", parsed_args=parsed))
 
 
 def test_the_completion_script_is_argcompletes():

@@ -3,8 +3,8 @@
 `corridor-rl completion bash >> ~/.bashrc` installs it; the shell then calls `corridor-rl`
 with argcomplete's environment variables at each Tab, and `main` answers from the one parser
 (cli/parser.py) before doing anything else. The overrides of `train` and `tune` are completed
-here: the groups and their choices from the config files, and every key of the config composed
-from the overrides already typed (`agent=dqn agent.` offers DQN's keys).
+here: the groups and their choices from the config files, every key of the config composed
+from the overrides already typed (`agent=dqn agent.` offers DQN's keys), and tune's settings.
 """
 
 from __future__ import annotations
@@ -53,6 +53,8 @@ def complete_overrides(prefix: str, parsed_args=None, **kwargs) -> list[str]:
         return []
     candidates = [f"+{g}=" if g in PRESETS else f"{g}=" for g in options]
     candidates += ["+sweep", *HYDRA_KEYS, "--multirun", "--cfg", "--info", "--help"]
+    if command == "tune":
+        candidates += tune_keys()
     if "." in prefix or not any(c.startswith(prefix) for c in candidates):
         candidates += config_keys([t for t in typed if "=" in t and not t.startswith("-")])
     return sorted(c for c in candidates if c.startswith(prefix))
@@ -62,7 +64,7 @@ def config_keys(overrides: list[str]) -> list[str]:
     """`KEY=` for every leaf of the config composed from `overrides` (Hydra's public compose
     API); none when the overrides do not compose."""
     from hydra import compose, initialize_config_dir
-    from omegaconf import DictConfig, ListConfig
+    from omegaconf import DictConfig
 
     from corridor_rl.run.config import register_configs
 
@@ -81,8 +83,18 @@ def config_keys(overrides: list[str]) -> list[str]:
             full = f"{path}{name}"
             if isinstance(value, DictConfig) and len(value):
                 walk(value, f"{full}.")
-            elif not isinstance(value, ListConfig) or True:
+            else:
                 keys.append(f"{full}=")
 
     walk(cfg, "")
     return keys
+
+
+def tune_keys() -> list[str]:
+    """`tune.KEY=` for each setting of a search: TuneConfig's, and tune.submit's."""
+    import dataclasses
+
+    from corridor_rl.run.tune.config import SubmitConfig, TuneConfig
+
+    keys = [f"tune.{f.name}=" for f in dataclasses.fields(TuneConfig) if f.name != "submit"]
+    return keys + [f"tune.submit.{f.name}=" for f in dataclasses.fields(SubmitConfig)]
