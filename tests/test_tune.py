@@ -148,6 +148,9 @@ def test_tiny_search_end_to_end(tmp_path):
     assert f"best: trial {int(best['number'])}" in proc.stdout
     # each seed is a run `corridor-rl plot` reads
     run_cli("plot", str(out / "trials" / "0"), "--out", str(tmp_path / "plots"))
+    # rerun without plots (QUIET): the earlier plots, which would go stale, are gone
+    tune(out)
+    assert not list(out.glob("*.png")) and (out / "trials.csv").is_file()
 
 
 def test_best_yaml_of_a_search_with_group_choices_is_a_preset_train_takes(tmp_path):

@@ -93,6 +93,7 @@ def plot(study, out: Path) -> tuple[list[Path], list[str]]:
             written.append(out / f"{name}.png")
         except Exception as ex:
             skipped.append(f"{name}: {first_line(ex)}")
+            (out / f"{name}.png").unlink(missing_ok=True)  # an earlier command's, now stale
         plt.close("all")
     return written, skipped
 
@@ -118,6 +119,11 @@ def write_outputs(search: Search, study, command: str) -> dict:
     for name, text in files.items():
         (search.out / f"{name}.tmp").write_text(text)
         (search.out / f"{name}.tmp").replace(search.out / name)
-    plots, skipped = plot(study, search.out) if search.settings.plots else ([], [])
+    if search.settings.plots:
+        plots, skipped = plot(study, search.out)
+    else:
+        plots, skipped = [], []
+        for name in PLOTS:  # an earlier command's would show fewer trials than trials.csv
+            (search.out / f"{name}.png").unlink(missing_ok=True)
     written = [search.out / name for name in files] + plots
     return {"counts": counts, "best": best, "written": written, "skipped": skipped}
