@@ -101,6 +101,20 @@ def test_train_help_lists_the_groups_without_schemas():
     assert "base_" not in proc.stdout
 
 
+def test_ctrl_c_during_the_imports_is_one_line_and_130(monkeypatch, capsys):
+    """Before a command takes SIGINT over (its imports: the first ~0.7 s of `train`), Ctrl-C
+    printed a KeyboardInterrupt traceback of up to 58 lines."""
+    from corridor_rl.cli import main as cli_main
+
+    def importing(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_main, "dispatch", importing)
+    assert cli_main.main(["train"]) == 130
+    err = capsys.readouterr().err
+    assert err == "corridor-rl: interrupted by SIGINT before the command started\n"
+
+
 def test_completion_offers_groups_choices_and_keys():
     assert "agent=" in complete_overrides("ag")
     assert complete_overrides("agent=ta") == ["agent=tabular"]

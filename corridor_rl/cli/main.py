@@ -7,7 +7,6 @@ theirs.
 
 from __future__ import annotations
 
-import importlib.metadata
 import importlib.util
 import logging
 import os
@@ -32,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
         if not silenced_if_reader_left():  # then also the exit's flush goes to /dev/null
             raise
         return code
+    except KeyboardInterrupt:  # Ctrl-C before the command took the signal over (its imports)
+        print("corridor-rl: interrupted by SIGINT before the command started", file=sys.stderr)
+        return 130
 
 
 def dispatch(argv: list[str] | None) -> int:
@@ -145,9 +147,11 @@ def train_command(overrides: list[str]) -> int:
         print(train_help(), end="")
         return 0
     if "--version" in overrides:  # corridor-rl's, not Hydra's (Hydra's own: train --info)
+        from importlib.metadata import version
+
         from corridor_rl import __version__
 
-        print(f"corridor-rl {__version__} (Hydra {importlib.metadata.version('hydra-core')})")
+        print(f"corridor-rl {__version__} (Hydra {version('hydra-core')})")
         return 0
     refused = refuse_hydra_completion(overrides)
     if refused:
