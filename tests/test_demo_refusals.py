@@ -138,3 +138,18 @@ def test_good_demonstrations_train(tmp_path):
         f"hydra.run.dir={tmp_path / 'run'}",
     )
     assert (tmp_path / "run" / "summary.json").is_file()
+
+
+def test_a_missing_relative_path_says_where_it_was_read_from(tmp_path, monkeypatch):
+    """`+sweep=teachers` run outside the checkout: its demos/... path is read from the current
+    folder, and the refusal says which."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(dm.DemoError) as relative:
+        dm.load(Path("demos/none.npz"))
+    assert (
+        str(relative.value)
+        == f"demos/none.npz: no such file (a relative path is read from {tmp_path})"
+    )
+    with pytest.raises(dm.DemoError) as absolute:
+        dm.load(tmp_path / "none.npz")
+    assert str(absolute.value) == f"{tmp_path / 'none.npz'}: no such file"

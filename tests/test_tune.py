@@ -380,6 +380,7 @@ def test_a_trial_over_its_time_limit_is_pruned_and_recorded(tmp_path):
         (("tune.storage=sqlite:////nonexistent/dir/study.db",), "no directory /nonexistent"),
         (("tune.storage=/nonexistent/dir/study.log",), "no directory /nonexistent"),
         (("seed=3",), "set by the search"),
+        (("++tune.space={seed:{type:int,low:0,high:3}}",), "tune.space.seed: set by the search"),
         (("tune.space.agent.alpha.low=2",), "++tune.space={agent.alpha:{low:2}} changes it"),
     ],
 )

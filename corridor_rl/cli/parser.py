@@ -166,7 +166,9 @@ def add_demos(sub) -> None:
     )
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION", parser_class=Parser)
     rec = actions.add_parser("record", label="demos record", help="demonstrations by a controller")
-    rec.add_argument("--teacher", choices=CONTROLLERS, required=True)
+    rec.add_argument(
+        "--teacher", choices=CONTROLLERS, required=True, help="the controller that drives"
+    )
     rec.add_argument(
         "--episodes", **int_at_least(1), required=True, help="how many runs down the corridor"
     )

@@ -129,7 +129,8 @@ def load(path: Path) -> DemoSet:
     """Read one file, checking every array; a DemoError names what is wrong."""
     path = Path(path)
     if not path.exists():
-        raise DemoError(f"{path}: no such file")
+        where = "" if path.is_absolute() else f" (a relative path is read from {Path.cwd()})"
+        raise DemoError(f"{path}: no such file{where}")
     if not path.is_file():
         raise DemoError(f"{path}: not a file")
     if not zipfile.is_zipfile(path):

@@ -246,6 +246,8 @@ def parse_space(space: dict, *experiments: dict) -> dict[str, Param]:
         for corner in d.choices if isinstance(d, CategoricalDistribution) else (d.low, d.high):
             sets = param.assignments(corner)
             for key in sets:
+                if key.partition(".")[0] in REFUSED:  # `seed`: set by the search itself
+                    raise ConfigError(None, None, f"{where}: {REFUSED[key.partition('.')[0]]}")
                 if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
                     why = f"no key {key} in the experiment (agent={experiment['agent']['name']})"
                     raise ConfigError(None, None, f"{where}: {why}")
