@@ -95,6 +95,7 @@ def test_demo_episode_has_one_frame_per_pose(demo_file, tmp_path):
         (["DEMO", "--fps", "0"], "--fps=0"),
         (["DEMO", "--dpi", "10"], "--dpi"),
         (["UNFINISHED"], "summary.json: missing: the run did not complete"),
+        (["SWEEP"], "a sweep, not one run: give one of its runs"),
     ],
 )
 def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, args, expected):
@@ -112,7 +113,10 @@ def test_mistakes_are_one_line_exit_2(short_run, demo_file, tmp_path, capsys, ar
         "NOWHERE": str(tmp_path / "nope"),
         "EMPTYDIR": str(tmp_path / "empty"),
         "UNFINISHED": str(unfinished),
+        "SWEEP": str(tmp_path / "sweep"),
     }
+    (tmp_path / "sweep").mkdir()
+    (tmp_path / "sweep" / "multirun.yaml").write_text("hydra: {}\n")
     assert animate_command([swap.get(a, a) for a in args]) == 2  # in process: quicker
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and expected in lines[0], lines

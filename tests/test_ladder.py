@@ -216,3 +216,17 @@ def test_ladder_refusals(tmp_path, sweep):
         proc = run_cli("ladder", *args, check=False)
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
         assert part in proc.stderr
+
+
+def test_the_ladder_table_gives_no_interval_for_one_seed():
+    """From one seed there is no bootstrap interval: the mean alone, not "[nan, nan]"."""
+    from corridor_rl.report.ladder import markdown_ladder
+
+    row = {"group": "default", "rung": 1, "name": "exact", "median_ratio": 1.2, "mean_ratio": 1.25,
+           "mean_low": 1.1, "mean_high": 1.4, "value_ratio": 0.9, "agreement": 0.8,
+           "turn_error": 3.0, "converged": 0}  # fmt: skip
+    two = markdown_ladder(pd.DataFrame([{**row, "seeds": 2}])).splitlines()[-1]
+    one = markdown_ladder(pd.DataFrame([{**row, "seeds": 1, "mean_low": math.nan,
+                                         "mean_high": math.nan}])).splitlines()[-1]  # fmt: skip
+    assert "| 1.25 [1.10, 1.40] |" in two
+    assert "| 1.25 |" in one and "nan" not in one

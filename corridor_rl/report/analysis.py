@@ -163,6 +163,8 @@ def load_run(path: Path) -> Run:
     path = Path(path)
     config_path = path / ".hydra" / "config.yaml"
     if not config_path.is_file():
+        if (path / "multirun.yaml").is_file():
+            raise RunError(path, "a sweep, not one run: give one of its runs, e.g. its 0/")
         raise RunError(path, "no .hydra/config.yaml, so not a run written by `corridor-rl train`")
     config, flat = read_config(config_path)
     summary = read_summary(path / files.SUMMARY, config)

@@ -348,10 +348,12 @@ def markdown_ladder(summary: pd.DataFrame) -> str:
     for row in summary.to_dict("records"):
         converged = f"{row['converged']} of {row['seeds']}" if row["rung"] == 2 else ""
         turn = "–" if np.isnan(row["turn_error"]) else f"{row['turn_error']:.1f}"
+        ci = (  # none from one seed
+            f" [{row['mean_low']:.2f}, {row['mean_high']:.2f}]" if row["seeds"] > 1 else ""
+        )
         lines.append(
             f"| {row['group']} | {row['rung']}: {row['name']} | {row['seeds']} "
-            f"| {row['median_ratio']:.2f} | {row['mean_ratio']:.2f} [{row['mean_low']:.2f}, "
-            f"{row['mean_high']:.2f}] | {row['value_ratio']:.3g} | {row['agreement']:.0%} "
-            f"| {turn} | {converged} |"
+            f"| {row['median_ratio']:.2f} | {row['mean_ratio']:.2f}{ci} "
+            f"| {row['value_ratio']:.3g} | {row['agreement']:.0%} | {turn} | {converged} |"
         )
     return "\n".join(lines)
