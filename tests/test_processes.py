@@ -1,15 +1,25 @@
 """common.processes: a lock two processes cannot hold at once, a process named by host and pid
-known gone only once it has ended (and only on its own host), the SLURM job in its name, and a
-call repeated in a thread until the block ends."""
+known gone only once it has ended (and only on its own host), the SLURM job in its name, a
+call repeated in a thread until the block ends, and workers in processes of their own."""
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import socket
 import time
 
-from corridor_rl.common.processes import is_gone, locked, repeating, this_process
+import pytest
+
+from corridor_rl.common.processes import (
+    is_gone,
+    locked,
+    repeating,
+    run_in_processes,
+    this_process,
+)
+from corridor_rl.common.signals import Interrupted
 
 
 def hold(path, started):
@@ -67,3 +77,47 @@ def test_repeating_calls_now_and_then_every_period_until_the_block_ends():
     ended = len(calls)
     time.sleep(0.05)
     assert len(calls) == ended  # none after the block
+
+
+def worker_noting_its_pid(folder):
+    """A worker: its pid written to `folder`, then 2 (or an error where `folder` says so)."""
+    (folder / str(os.getpid())).touch()
+    if (folder / "fail").exists():
+        raise ValueError("this worker's own error")
+    if (folder / "wait").exists():
+        try:
+            time.sleep(60)
+        except Interrupted:  # SIGTERM from run_in_processes: note it, then end as interrupted
+            (folder / f"{os.getpid()}.stopped").touch()
+            raise
+    return 2
+
+
+def test_workers_return_their_results_and_raise_their_errors(tmp_path):
+    assert run_in_processes(worker_noting_its_pid, tmp_path, 3) == [2, 2, 2]
+    assert len([p for p in tmp_path.iterdir()]) == 3  # three processes of their own
+    (tmp_path / "fail").touch()
+    with pytest.raises(ValueError, match="this worker's own error"):
+        run_in_processes(worker_noting_its_pid, tmp_path, 2)
+
+
+def test_an_interrupted_caller_stops_its_workers_with_sigterm_and_waits(tmp_path):
+    """SIGALRM here stands for Ctrl-C: the caller's exception. Each worker gets SIGTERM, which
+    it raises as Interrupted, and is waited for while it cleans up."""
+    (tmp_path / "wait").touch()
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    signal.alarm(5)  # the workers' interpreters start in ~1 s
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_in_processes(worker_noting_its_pid, tmp_path, 2)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    started = [p for p in tmp_path.iterdir() if p.name.isdigit()]
+    stopped = [p for p in tmp_path.iterdir() if p.name.endswith(".stopped")]
+    assert len(started) == 2 and len(stopped) == 2
+    assert not [p for p in started if not is_gone({"host": socket.gethostname(), "pid": p.name})]

@@ -9,10 +9,7 @@ import contextlib
 import dataclasses
 import json
 import math
-import multiprocessing
-import multiprocessing.connection
 import os
-import signal
 import sys
 import time
 import warnings
@@ -26,15 +23,15 @@ from optuna.storages import JournalStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from corridor_rl.common.checks import ConfigError, first_line
-from corridor_rl.common.processes import is_gone, locked, repeating, this_process
-from corridor_rl.common.schema import reached_goal_late
-from corridor_rl.common.signals import (
-    EXIT_CODES,
-    held,
-    interruption,
-    raise_interrupted,
-    time_limit,
+from corridor_rl.common.processes import (
+    is_gone,
+    locked,
+    repeating,
+    run_in_processes,
+    this_process,
 )
+from corridor_rl.common.schema import reached_goal_late
+from corridor_rl.common.signals import held, interruption, time_limit
 from corridor_rl.run.files import SUMMARY
 from corridor_rl.run.job_failure import last_error_line
 from corridor_rl.run.resume import comparable_config, record_completed, same_completed_run
@@ -333,66 +330,12 @@ def objective(rows: list[dict], late_penalty: float) -> float:
 
 def run_workers(search: Search) -> int:
     """tune.jobs workers on the study, each a process of its own (its time limit is its own
-    SIGALRM), or one in this process; returns the trials they ran. Interrupted, or one of them
-    failing, the others are sent SIGTERM and waited for while they queue their trials again:
+    SIGALRM), or one in this process; returns the trials they ran. Interrupted, each is sent
+    SIGTERM and waited for while it queues its trial again (common/processes.run_in_processes):
     joblib's pool, used before, killed them at once (SIGKILL), mid-way through that."""
     s, done = search.settings, len(load(search).get_trials(deepcopy=False, states=FINISHED))
     workers = max(1, min(s.jobs or os.cpu_count() or 1, s.trials - done))
-    if workers == 1:
-        return work(search)
-    context = multiprocessing.get_context("spawn")  # a fresh interpreter: no threads forked
-    results = context.SimpleQueue()
-    processes = [context.Process(target=worker, args=(search, results)) for _ in range(workers)]
-    for process in processes:
-        process.start()
-    ran, running = 0, list(processes)
-    try:
-        while running:
-            multiprocessing.connection.wait([p.sentinel for p in running])
-            for process in [p for p in running if not p.is_alive()]:
-                running.remove(process)
-                why = f"a tune worker ended with exit code {process.exitcode}"
-                outcome = results.get() if process.exitcode == 0 else RuntimeError(why)
-                if isinstance(outcome, BaseException):
-                    raise outcome
-                ran += outcome
-    except BaseException:
-        stop_workers(running)
-        raise
-    return ran
-
-
-WORKER_GRACE_S = 60  # an interrupted worker's time to queue its trial again before SIGKILL
-
-
-def worker(search: Search, results) -> None:
-    """One worker process: SIGTERM raised as in the command's own process, its count (or its
-    error) sent back; interrupted, it ends quietly once run_trial has queued its trial again."""
-    signal.signal(signal.SIGTERM, raise_interrupted)
-    try:
-        outcome = work(search)
-    except BaseException as ex:
-        if (signame := interruption(ex)) is not None:
-            sys.exit(EXIT_CODES.get(signame, 130))
-        outcome = ex
-    results.put(outcome)
-
-
-def stop_workers(processes: list) -> None:
-    """SIGTERM to each worker still running, and each waited for (killed after WORKER_GRACE_S);
-    a second Ctrl-C or SIGTERM meanwhile is ignored, so that none is left mid-requeue."""
-    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        for process in processes:
-            if process.is_alive():
-                os.kill(process.pid, signal.SIGTERM)
-        for process in processes:
-            process.join(WORKER_GRACE_S)
-            if process.is_alive():
-                process.kill()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    return work(search) if workers == 1 else sum(run_in_processes(work, search, workers))
 
 
 def submit_workers(search: Search) -> int:
