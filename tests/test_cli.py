@@ -112,7 +112,7 @@ def test_ctrl_c_during_the_imports_is_one_line_and_130(monkeypatch, capsys):
     monkeypatch.setattr(cli_main, "dispatch", importing)
     assert cli_main.main(["train"]) == 130
     err = capsys.readouterr().err
-    assert err == "corridor-rl: interrupted by SIGINT before the command started\n"
+    assert err == "corridor-rl: interrupted by SIGINT\n"
 
 
 def test_completion_offers_groups_choices_and_keys():

@@ -453,18 +453,21 @@ def test_groups_of_other_optima_or_cut_offs_draw_each_in_its_colour():
                           "high": np.nan, "seeds": 1})  # fmt: skip
     ax = plot_steps_to_goal({"env=default": curve, "env=pillar": curve}, optimal_steps=[71, 72])
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "optimum (71, 72 steps), the shortest path: each group's, in its colour" in texts
+    assert "optimum (71, 72 steps), the shortest path: in each group's colour" in texts
     dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
     assert sorted((line.get_ydata()[0], line.get_color()) for line in dashed) == [
         (71, "C0"), (72, "C1")]  # fmt: skip
     ax = plot_steps_to_goal({"a": curve, "b": curve}, optimal_steps=[71, 71], cutoff=[300, 2000])
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "optimum (71 steps), the shortest path" in texts
-    assert (
-        "episode cut off (300, 2000 steps, goal not reached): each group's, in its colour" in texts
-    )
+    assert "episode cut off (300, 2000 steps, goal not reached): in each group's colour" in texts
     dotted = sorted(line.get_ydata()[0] for line in ax.get_lines() if line.get_linestyle() == ":")
     assert dotted == [300, 2000]
+    # two of three groups share 71: their line in black, not in the last one's colour
+    ax = plot_steps_to_goal({"a": curve, "b": curve, "c": curve}, optimal_steps=[71, 71, 72])
+    dashed = {(line.get_ydata()[0], line.get_color()) for line in ax.get_lines()
+              if line.get_linestyle() == "--"}  # fmt: skip
+    assert dashed == {(71, "black"), (72, "C2")}
 
 
 def test_plot_into_a_pipe_whose_reader_left_is_no_error(grid, tmp_path):

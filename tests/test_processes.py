@@ -80,42 +80,90 @@ def test_repeating_calls_now_and_then_every_period_until_the_block_ends():
 
 
 def worker_noting_its_pid(folder):
-    """A worker: its pid written to `folder`, then 2 (or an error where `folder` says so)."""
+    """A worker: its pid noted in `folder`, then 2; or, as `folder` says, an error (from the
+    first worker to start), a long wait (noting when SIGTERM stops it), a large result, an
+    error that cannot be pickled, or its own death by SIGKILL."""
     (folder / str(os.getpid())).touch()
-    if (folder / "fail").exists():
+    if (folder / "fail").exists() and _first(folder):
+        deadline = time.monotonic() + 60
+        while len([p for p in folder.iterdir() if p.name.isdigit()]) < 2:  # the other started
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        time.sleep(0.2)  # and is waiting
         raise ValueError("this worker's own error")
-    if (folder / "wait").exists():
+    if (folder / "wait").exists() or (folder / "fail").exists():
         try:
             time.sleep(60)
         except Interrupted:  # SIGTERM from run_in_processes: note it, then end as interrupted
             (folder / f"{os.getpid()}.stopped").touch()
             raise
+    if (folder / "large").exists():
+        return b"x" * 200_000  # more than a pipe's buffer
+    if (folder / "unpicklable").exists():
+        raise UnpicklableError("a path", "its problem")
+    if (folder / "killed").exists():
+        os.kill(os.getpid(), signal.SIGKILL)
     return 2
+
+
+def _first(folder) -> bool:
+    try:
+        (folder / "first").mkdir()
+    except FileExistsError:
+        return False
+    return True
+
+
+class UnpicklableError(Exception):
+    def __init__(self, path, problem):
+        super().__init__(f"{path}: {problem}")
 
 
 def test_workers_return_their_results_and_raise_their_errors(tmp_path):
     assert run_in_processes(worker_noting_its_pid, tmp_path, 3) == [2, 2, 2]
     assert len([p for p in tmp_path.iterdir()]) == 3  # three processes of their own
+    (tmp_path / "large").touch()  # it hung: the worker blocked in a full pipe, never read
+    assert run_in_processes(worker_noting_its_pid, tmp_path, 1) == [b"x" * 200_000]
+    (tmp_path / "large").unlink()
+    (tmp_path / "unpicklable").touch()
+    with pytest.raises(RuntimeError, match="UnpicklableError: a path: its problem"):
+        run_in_processes(worker_noting_its_pid, tmp_path, 1)
+    (tmp_path / "unpicklable").unlink()
+    (tmp_path / "killed").touch()
+    with pytest.raises(RuntimeError, match="killed by SIGKILL"):
+        run_in_processes(worker_noting_its_pid, tmp_path, 1)
+
+
+def test_a_failing_worker_stops_the_others(tmp_path):
+    """The first worker raises; the other, waiting, is sent SIGTERM and stops; the error comes
+    with the worker's traceback as a note."""
     (tmp_path / "fail").touch()
-    with pytest.raises(ValueError, match="this worker's own error"):
+    with pytest.raises(ValueError, match="this worker's own error") as failed:
         run_in_processes(worker_noting_its_pid, tmp_path, 2)
+    assert "in worker process" in failed.value.__notes__[0]
+    assert "worker_noting_its_pid" in failed.value.__notes__[0]
+    assert len(list(tmp_path.glob("*.stopped"))) == 1
 
 
 def test_an_interrupted_caller_stops_its_workers_with_sigterm_and_waits(tmp_path):
-    """SIGALRM here stands for Ctrl-C: the caller's exception. Each worker gets SIGTERM, which
-    it raises as Interrupted, and is waited for while it cleans up."""
+    """SIGALRM here stands for Ctrl-C: the caller's exception, once both workers have started.
+    Each worker gets SIGTERM, which it raises as Interrupted, and is waited for while it cleans
+    up."""
     (tmp_path / "wait").touch()
 
     def interrupt(signum, frame):
+        if len([p for p in tmp_path.iterdir() if p.name.isdigit()]) < 2:
+            signal.setitimer(signal.ITIMER_REAL, 0.1)  # not yet: look again
+            return
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGALRM, interrupt)
-    signal.alarm(5)  # the workers' interpreters start in ~1 s
+    signal.setitimer(signal.ITIMER_REAL, 0.1)
     try:
         with pytest.raises(KeyboardInterrupt):
             run_in_processes(worker_noting_its_pid, tmp_path, 2)
     finally:
-        signal.alarm(0)
+        signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
     started = [p for p in tmp_path.iterdir() if p.name.isdigit()]
     stopped = [p for p in tmp_path.iterdir() if p.name.endswith(".stopped")]

@@ -156,13 +156,16 @@ def test_tiny_search_end_to_end(tmp_path):
 def test_best_yaml_of_a_search_with_group_choices_is_a_preset_train_takes(tmp_path):
     """`tune ... env=pillar teacher=scripted`: best.yaml's defaults hold `override /env: pillar`
     as the mapping Hydra reads (it was written as a quoted string, which Hydra took for the
-    name of a config: "Could not load 'experiment/override /env: pillar'")."""
+    name of a config: "Could not load 'experiment/override /env: pillar'"), after the preset
+    whichever was typed first."""
     from optuna.distributions import FloatDistribution
     from optuna.trial import create_trial
 
     from corridor_rl.run.tune.output import best_preset
 
-    search = compose_search("smoke", [], ["env=pillar", "teacher=scripted"], find_conf_dir())
+    # a group choice typed before the preset: Hydra wants the `override`s after it
+    ordered = ["tune.overrides=['env=pillar','+experiment=smoke']"]
+    search = compose_search("smoke", ordered, ["teacher=scripted"], find_conf_dir())
     name = next(iter(search.space))
     trial = create_trial(params={name: 0.5}, distributions={name: FloatDistribution(0, 1)},
                          value=1.5)  # fmt: skip

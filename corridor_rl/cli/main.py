@@ -31,8 +31,8 @@ def main(argv: list[str] | None = None) -> int:
         if not silenced_if_reader_left():  # then also the exit's flush goes to /dev/null
             raise
         return code
-    except KeyboardInterrupt:  # Ctrl-C before the command took the signal over (its imports)
-        print("corridor-rl: interrupted by SIGINT before the command started", file=sys.stderr)
+    except KeyboardInterrupt:  # Ctrl-C outside a command's own handling (its imports, mostly)
+        print("corridor-rl: interrupted by SIGINT", file=sys.stderr)
         return 130
 
 

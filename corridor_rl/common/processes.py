@@ -11,10 +11,13 @@ import fcntl
 import multiprocessing
 import multiprocessing.connection
 import os
+import pickle
 import signal
 import socket
 import sys
 import threading
+import time
+import traceback
 from pathlib import Path
 
 
@@ -105,43 +108,51 @@ def repeating(call, every: float):
 
 def run_in_processes(function, argument, count: int, grace_s: float = 60.0) -> list:
     """`function(argument)` in `count` processes of their own (spawn: a fresh interpreter, no
-    threads forked), and their results. When this process is interrupted, or one of them
-    fails, the others are sent SIGTERM, which they raise as Interrupted (as a command's own
-    process does), and waited for `grace_s` seconds while they clean up, then killed; the
-    error is raised here. A second Ctrl-C or SIGTERM meanwhile is ignored."""
+    threads forked), and their results, each sent back through a pipe of its own. When this
+    process is interrupted, or one of them fails, the others are sent SIGTERM, which they
+    raise as Interrupted (as a command's own process does), and given `grace_s` seconds in
+    all to clean up, then killed; the error is raised here, a worker's own with its traceback
+    as a note. A second Ctrl-C or SIGTERM meanwhile is ignored, here and in each worker; a
+    worker whose parent dies is sent SIGTERM (Linux)."""
     context = multiprocessing.get_context("spawn")
-    results = context.SimpleQueue()
-    processes = [
-        context.Process(target=_in_process, args=(function, argument, results))
-        for _ in range(count)
-    ]
-    for process in processes:
-        process.start()
-    found, running = [], list(processes)
+    pending: dict = {}  # each running worker -> the end of the pipe its outcome comes by
+    found = []
     try:
-        while running:
-            multiprocessing.connection.wait([p.sentinel for p in running])
-            for process in [p for p in running if not p.is_alive()]:
-                running.remove(process)
-                outcome = results.get() if process.exitcode == 0 else _ended(process.exitcode)
+        for _ in range(count):
+            receiver, sender = context.Pipe(duplex=False)
+            process = context.Process(
+                target=_in_process, args=(function, argument, sender, os.getpid())
+            )
+            process.start()
+            sender.close()  # the worker holds its own copy: its end closes with it
+            pending[process] = receiver
+        while pending:
+            ready = multiprocessing.connection.wait(
+                [*pending.values(), *(process.sentinel for process in pending)]
+            )
+            for process, receiver in list(pending.items()):
+                if receiver not in ready and process.sentinel not in ready:
+                    continue
+                outcome = _outcome(process, receiver)
+                del pending[process]
                 if isinstance(outcome, BaseException):
                     raise outcome
                 found.append(outcome)
     except BaseException:
-        previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            for process in running:
-                if process.is_alive():
-                    os.kill(process.pid, signal.SIGTERM)
-            for process in running:
-                process.join(grace_s)
-                if process.is_alive():
-                    process.kill()
-        finally:
-            for s, handler in previous.items():
-                signal.signal(s, handler)
+        _stop(list(pending), grace_s)
         raise
     return found
+
+
+def _outcome(process, receiver):
+    """What a worker that has sent something, or ended, came to: its result or its error."""
+    try:
+        if receiver.poll():
+            return receiver.recv()
+    except EOFError:  # it ended without sending
+        pass
+    process.join()
+    return _ended(process.exitcode)
 
 
 def _ended(exitcode: int) -> BaseException:
@@ -154,19 +165,81 @@ def _ended(exitcode: int) -> BaseException:
         return KeyboardInterrupt()
     if signame is not None:
         return Interrupted(signame)
-    return RuntimeError(f"a worker process ended with exit code {exitcode}")
+    if exitcode < 0:
+        return RuntimeError(f"a worker process was killed by {signal.Signals(-exitcode).name}")
+    return RuntimeError(f"a worker process ended with exit code {exitcode} and no result")
 
 
-def _in_process(function, argument, results) -> None:
-    """One worker process: SIGTERM raised as Interrupted, its result (or its error) sent back;
-    interrupted, it ends quietly with the shell's code once `function` has cleaned up."""
-    from corridor_rl.common.signals import EXIT_CODES, interruption, raise_interrupted
+def _ignored(signum, frame) -> None:
+    """A handler that does nothing (SIG_IGN makes Python warn of a race on some signals)."""
 
-    signal.signal(signal.SIGTERM, raise_interrupted)
+
+def _stop(processes: list, grace_s: float) -> None:
+    """SIGTERM to each worker still running, then all waited for until one deadline, and
+    killed after it; this process ignores Ctrl-C and SIGTERM meanwhile."""
+    stopping = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, _ignored) for s in stopping}
+    try:
+        for process in processes:
+            if process.is_alive():
+                os.kill(process.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+                process.join()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _in_process(function, argument, sender, parent: int) -> None:
+    """One worker process: the first SIGINT or SIGTERM raised (KeyboardInterrupt, Interrupted)
+    and any later one ignored, so that `function` cleans up undisturbed; its parent's death
+    sent as SIGTERM; its result, or its error with the traceback as a note, sent back;
+    interrupted, it ends quietly with the shell's code."""
+    from corridor_rl.common.signals import EXIT_CODES, Interrupted, interruption
+
+    def first_only(signum, frame):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, _ignored)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Interrupted(signal.Signals(signum).name)
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, first_only)
+    _on_parent_death(signal.SIGTERM, parent)
     try:
         outcome = function(argument)
     except BaseException as ex:
         if (signame := interruption(ex)) is not None:
             sys.exit(EXIT_CODES.get(signame, 130))
-        outcome = ex
-    results.put(outcome)
+        ex.add_note(f"in worker process {os.getpid()}:\n{traceback.format_exc()}".rstrip())
+        outcome = ex if _round_trips(ex) else RuntimeError(f"{type(ex).__name__}: {ex}")
+        outcome.__notes__ = ex.__notes__
+    sender.send(outcome)
+
+
+def _round_trips(ex: BaseException) -> bool:
+    """Whether the error comes back whole through a pipe (some exceptions' __init__ cannot
+    be called again with their args, and would fail in the parent instead)."""
+    try:
+        pickle.loads(pickle.dumps(ex))
+    except Exception:
+        return False
+    return True
+
+
+def _on_parent_death(signum: int, parent: int) -> None:
+    """Ask Linux to send `signum` to this process when its parent dies (prctl's
+    PR_SET_PDEATHSIG); a parent already gone gets it sent now. Elsewhere, nothing."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signum)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:
+        os.kill(os.getpid(), signum)

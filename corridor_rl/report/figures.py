@@ -86,7 +86,7 @@ def plot_steps_to_goal(
     curves: Mapping[str, pd.DataFrame],
     optimal_steps: float | Sequence[float],
     phase_switch: int | Sequence[int] = (),
-    cutoff: int | None = None,
+    cutoff: int | Sequence[int] | None = None,
     episodes: int | None = None,
     ax=None,
     x: str = "round",
@@ -192,10 +192,11 @@ def _reference_lines(ax, labels: list[str], value, kind: str, style: str, color)
             )
             for v in sorted(set(values))
         ]
-    for i, v in enumerate(values):
-        ax.axhline(v, color=f"C{i % 10}", linestyle=style, linewidth=1, alpha=0.8)
+    for i, v in enumerate(values):  # a value two groups share: in the neutral colour
+        own = values.count(v) == 1
+        ax.axhline(v, color=f"C{i % 10}" if own else color, linestyle=style, linewidth=1, alpha=0.8)
     listed = ", ".join(f"{v:g}" for v in sorted(set(values)))
-    label = text.format(f"{listed} steps") + ": each group's, in its colour"
+    label = text.format(f"{listed} steps") + ": in each group's colour"
     return [Line2D([], [], color=color, linestyle=style, linewidth=1, label=label)]
 
 

@@ -128,7 +128,11 @@ def compose_search(
         except Exception as ex:
             error = config_error_from(ex, overrides)
             free = re.match(r"tune\.(space|tasks|enqueue)\.", error.key or "")
-            typed = [o for o in overrides if re.match(r"tune\.space(\.[^.=]+){3,}=", o)]
+            typed = [  # the override that failed, when it reaches into an entry's fields
+                o
+                for o in overrides
+                if o.startswith(f"{error.key}.") and re.match(r"tune\.space(\.[^.=]+){3,}=", o)
+            ]
             if free and free[1] == "space" and typed:  # `tune.space.agent.alpha.low=2`
                 key, _, value = typed[0].partition("=")
                 entry, _, field = key.removeprefix("tune.space.").rpartition(".")
@@ -152,8 +156,8 @@ def compose_search(
             ovr = [*settings.overrides, *extra, *experiment_overrides]
             for text in ovr:  # the keys a search sets itself
                 key, _, value = text.lstrip("~+").partition("=")
-                if (head := re.split("[./]", key)[0]) in REFUSED:
-                    raise ConfigError(key, value, REFUSED[head])
+                if refused(key):
+                    raise ConfigError(key, value, refused(key))
             try:
                 cfg = compose(config_name="config", overrides=ovr)
             except Exception as ex:
@@ -172,6 +176,11 @@ REFUSED = {  # the experiment's keys a search sets itself
     "hydra": "tune runs its own workers (tune.jobs), or cluster jobs (tune.submit)",
     "sweep": "tune takes one experiment, no sweep",
 }
+
+
+def refused(key: str) -> str | None:
+    """Why the search sets `key` (`seed`, `hydra.*`, `sweep`) itself, or None."""
+    return REFUSED.get(re.split("[./]", key)[0])
 
 
 def train_config(plain: dict, values: dict[str, Any], seed: int) -> tuple:
@@ -246,8 +255,8 @@ def parse_space(space: dict, *experiments: dict) -> dict[str, Param]:
         for corner in d.choices if isinstance(d, CategoricalDistribution) else (d.low, d.high):
             sets = param.assignments(corner)
             for key in sets:
-                if key.partition(".")[0] in REFUSED:  # `seed`: set by the search itself
-                    raise ConfigError(None, None, f"{where}: {REFUSED[key.partition('.')[0]]}")
+                if refused(key):  # `seed`: set by the search itself
+                    raise ConfigError(None, None, f"{where}: {refused(key)}")
                 if OmegaConf.select(cfg, key, default=ABSENT) is ABSENT:
                     why = f"no key {key} in the experiment (agent={experiment['agent']['name']})"
                     raise ConfigError(None, None, f"{where}: {why}")

@@ -39,7 +39,7 @@ def trials_table(search: Search, study) -> pd.DataFrame:
 def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> str:
     """best.yaml: the trial's settings on top of the plain overrides every task shares, the
     shared group choices in its defaults list."""
-    defaults, body, other = [], OmegaConf.create(), []
+    defaults, overrides, body, other = [], [], OmegaConf.create(), []
     values = override_values(search.shared_overrides)
     for text in search.shared_overrides:
         key = text.lstrip("+").partition("=")[0]
@@ -48,7 +48,7 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
         elif key == "experiment":
             defaults.append(values[key])
         elif key in EXPERIMENT_GROUPS:
-            defaults.append({f"override /{key}": values[key]})  # a mapping, as Hydra reads it
+            overrides.append({f"override /{key}": values[key]})  # a mapping, as Hydra reads it
         else:
             OmegaConf.update(body, key, values[key])
     for name, value in trial.params.items():
@@ -69,8 +69,8 @@ def best_preset(search: Search, trial, command: str, counts: dict[str, int]) -> 
         *([f"Also tuned with: {' '.join(other)}"] if other else []),
     ]
     text = "".join(f"# {line}\n" for line in header)
-    if defaults:
-        text += OmegaConf.to_yaml({"defaults": [*defaults, "_self_"]})
+    if defaults or overrides:  # Hydra wants every `override` after the configs it names
+        text += OmegaConf.to_yaml({"defaults": [*defaults, *overrides, "_self_"]})
     return text + OmegaConf.to_yaml(body)
 
 

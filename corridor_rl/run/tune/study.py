@@ -164,13 +164,7 @@ def taken_out(search: Search):
     and locked for the block, marked after it, and taken away again if it refuses the command."""
     out, path = search.out, search.out / MARKER
     mine = {"storage": search.storage, "study_name": search.study_name}
-    try:
-        owner = json.loads(path.read_text()) if path.is_file() else None
-    except ValueError:
-        owner = "unreadable"
-    if owner is not None and owner != mine:
-        why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
-        raise ConfigError("tune.out", str(out), why)
+    owner = owner_of(search)
     ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
     others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
     if owner is None and others:
@@ -185,7 +179,7 @@ def taken_out(search: Search):
     try:
         with locked(out / LOCK):
             yield
-            if owner is None:
+            if owner_of(search) is None:  # looked at again: another first command may be done
                 path.write_text(json.dumps(mine, indent=2) + "\n")
     except BaseException:
         for folder in new:  # the lock and folders made here, left if the storage is in them
@@ -193,6 +187,19 @@ def taken_out(search: Search):
             with contextlib.suppress(OSError):
                 folder.rmdir()
         raise
+
+
+def owner_of(search: Search) -> dict | str | None:
+    """What tune.out's marker names (None: no marker); a ConfigError if another study."""
+    path, mine = search.out / MARKER, {"storage": search.storage, "study_name": search.study_name}
+    try:
+        owner = json.loads(path.read_text()) if path.is_file() else None
+    except ValueError:
+        owner = "unreadable"
+    if owner is not None and owner != mine:
+        why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
+        raise ConfigError("tune.out", str(search.out), why)
+    return owner
 
 
 def requeue(study, number: int) -> None:
@@ -230,9 +237,10 @@ def next_trial(study, search: Search):
             return None, None
         # Trial n draws with seed + n: reproducible alone, and no two workers draw alike.
         study.sampler = SAMPLERS[s.sampler](seed=s.seed + len(trials))
-        trial = study.ask({name: p.distribution for name, p in search.space.items()})
-        trial.set_user_attr("owner", this_process())
-        trial.set_user_attr("heartbeat", time.time())
+        with held():  # a trial running with no owner would never be found lost
+            trial = study.ask({name: p.distribution for name, p in search.space.items()})
+            trial.set_user_attr("owner", this_process())
+            trial.set_user_attr("heartbeat", time.time())
     params = {name: p.assignments(trial.params[name]) for name, p in search.space.items()}
     return trial, {key: value for sets in params.values() for key, value in sets.items()}
 
@@ -284,7 +292,7 @@ def run_trial(study, trial, values: dict, search: Search) -> None:
             if signame is None:
                 study.tell(trial, state=TrialState.FAIL)
             else:
-                with locked(search.out / LOCK):  # so no worker counts the study between the steps
+                with held(), locked(search.out / LOCK):  # no worker counts between the steps
                     requeue(study, trial.number)
             raise
         trial.set_user_attr("runs", rows)
