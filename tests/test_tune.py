@@ -229,12 +229,13 @@ def test_killed_search_resumes_where_it_stopped(tmp_path):
     assert sorted(p.name for p in (out / "trials").iterdir()) == ["0"]
 
 
-@pytest.mark.parametrize("to_group", [True, False], ids=["ctrl-c to the group", "sigterm to it"])
-def test_an_interrupted_search_of_two_workers_queues_both_trials_again(tmp_path, to_group):
-    """Ctrl-C at a terminal (SIGINT to the process group), or SIGTERM to the command alone
-    (passed on to its workers): each worker queues its running trial again before it ends,
-    and none is left running. joblib's pool killed them with SIGKILL mid-way: a trial was
-    left failed with no copy, its settings never run."""
+@pytest.mark.parametrize("how", ["ctrl-c to the group", "sigterm to it", "sigkill to it"])
+def test_an_interrupted_search_of_two_workers_queues_both_trials_again(tmp_path, how):
+    """Ctrl-C at a terminal (SIGINT to the process group), SIGTERM to the command alone
+    (passed on to its workers), or SIGKILL to it (Linux sends each worker SIGTERM as its
+    parent dies): each worker queues its running trial again before it ends, and none is
+    left running. joblib's pool killed them with SIGKILL mid-way: a trial was left failed
+    with no copy, its settings never run."""
     out = tmp_path / "tune"
     slow = ("tune.trials=2", "tune.stages=[2]", "schedule.phase2_rounds=60", "tune.jobs=2")
     env = {**os.environ, "PYTHONHASHSEED": "0"}
@@ -248,14 +249,18 @@ def test_an_interrupted_search_of_two_workers_queues_both_trials_again(tmp_path,
         workers |= descendants(proc.pid)
         time.sleep(0.05)
     workers |= descendants(proc.pid)
-    if to_group:
+    if how == "ctrl-c to the group":
         os.killpg(proc.pid, signal.SIGINT)
     else:
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGTERM if how == "sigterm to it" else signal.SIGKILL)
     _, err = proc.communicate(timeout=180)
-    assert proc.returncode == (130 if to_group else 143), err
-    assert "rerun the same command" in err.strip().splitlines()[-1]
-    time.sleep(0.5)
+    code = {"ctrl-c to the group": 130, "sigterm to it": 143, "sigkill to it": -9}[how]
+    assert proc.returncode == code, err
+    if how != "sigkill to it":
+        assert "rerun the same command" in err.strip().splitlines()[-1]
+    deadline = time.monotonic() + 60  # killed, the command did not wait for its workers
+    while [p for p in workers if alive(p)] and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert len(workers) >= 2 and not [p for p in workers if alive(p)], "workers outlived tune"
     trials = study_of(out).get_trials()
     lost = [t.number for t in trials if t.state.name == "FAIL"]
