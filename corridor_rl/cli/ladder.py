@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if LOKY_TRACKER_QUIET not in sys.warnoptions:
         sys.warnoptions.append(LOKY_TRACKER_QUIET)
     try:
-        with sigterm_raises():
+        with sigterm_raises(then_ignored=True):
             work = Parallel(n_jobs=args.jobs, return_as="generator")(
                 delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
                 for r in climbing

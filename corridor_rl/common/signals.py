@@ -111,18 +111,25 @@ def time_limit(seconds: float):
 
 
 @contextlib.contextmanager
-def sigterm_raises():
+def sigterm_raises(then_ignored: bool = False):
     """SIGTERM raises Interrupted in the main thread for the block, as Ctrl-C raises
     KeyboardInterrupt, so that one `except` stops a command's workers for both. A signal that
     lands inside a C extension's import (numba's, at start-up) comes out as that module's
     ImportError, the exception it raised lost: the block's handlers note each signal, and an
     error that leaves the block after one is raised again as that signal's exception. A signal
     whose exception Python ignored (raised in a callback: importlib's module-lock one, a weakref
-    finalizer) is raised on leaving the block, without the "Exception ignored" traceback."""
+    finalizer) is raised on leaving the block, without the "Exception ignored" traceback.
+    `then_ignored`: after the first signal both are ignored (SIG_IGN, which the processes
+    started meanwhile inherit) until the block ends, so that a second one, or the same one
+    sent to the whole process group (`timeout -s INT`), cannot stop the workers' shutdown
+    half-way: loky kills its workers through a `pgrep` that the group's SIGINT killed too."""
     arrived: list[str] = []
 
     def on_signal(signum, frame):
         arrived.append(signal.Signals(signum).name)
+        if then_ignored:
+            for s in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(s, signal.SIG_IGN)
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
         raise_interrupted(signum, frame)
