@@ -6,6 +6,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import os
+import signal
 import tempfile
 import threading
 from pathlib import Path
@@ -27,6 +28,13 @@ WARM_KINDS = (
 
 
 def pytest_configure(config):
+    # Started in the background of a non-interactive shell (`make test &`, `(bash .ci/run &)`),
+    # this process inherits SIGINT ignored, and so would every command a test starts: a bash
+    # script cannot trap an inherited-ignored signal, and the Ctrl-C tests' SIGINT would go
+    # unheard (the nested SLURM cluster then never came down). A terminal's Ctrl-C reaches
+    # commands with SIGINT at its default: so do the tests.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     worker = os.environ.get("PYTEST_XDIST_WORKER")
     if worker:
         lock_kernel_compilation()

@@ -95,11 +95,12 @@ def array_id(sweep: Path) -> str:
     return ids.pop()
 
 
-def accounting(array: str, seconds: float = 60) -> dict[str, str]:
+def accounting(array: str, seconds: float = 60, tasks: int = 0) -> dict[str, str]:
     """job id -> state, as SLURM's accounting recorded it once every job of the array has ended
     and has a record of its own: a job's result file can reach the submitter a moment before
-    sacct stops calling it RUNNING, and sacct can list the array as one record (`15`, or
-    `15_[0-1]`) for a moment before its tasks' (`15_0`, `15_1`)."""
+    sacct stops calling it RUNNING, sacct can list the array as one record (`15`, or
+    `15_[0-1]`) for a moment before its tasks' (`15_0`, `15_1`), and one task's record before
+    the other's (CI read {'15_1': 'COMPLETED'} alone): with `tasks`, until it lists that many."""
     deadline = time.monotonic() + seconds
     while True:
         out = slurm("sacct", "-n", "-X", "-P", "-o", "JobID,State", "-j", array)
@@ -107,7 +108,8 @@ def accounting(array: str, seconds: float = 60) -> dict[str, str]:
         split = bool(states) and all(
             job.startswith(f"{array}_") and "[" not in job for job in states
         )
-        if split and not {"RUNNING", "COMPLETING", "PENDING"} & set(states.values()):
+        ended = not {"RUNNING", "COMPLETING", "PENDING"} & set(states.values())
+        if split and ended and len(states) >= tasks:
             return states
         if time.monotonic() > deadline:
             return states
@@ -140,7 +142,7 @@ def test_slurm_sweep_is_byte_identical_to_the_basic_launcher(tmp_path, partition
     run_cli("train", *SMOKE, "hydra/launcher=basic", f"hydra.sweep.dir={basic_dir}")
     assert_same_results(slurm_dir, basic_dir)
     array = array_id(slurm_dir)
-    assert accounting(array) == {f"{array}_{job}": "COMPLETED" for job in JOBS}
+    assert accounting(array, tasks=len(JOBS)) == {f"{array}_{job}": "COMPLETED" for job in JOBS}
     for job in JOBS:
         assert (slurm_dir / ".submitit" / f"{array}_{job}" / f"{array}_{job}_0_log.out").exists()
 

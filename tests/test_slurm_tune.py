@@ -37,7 +37,7 @@ def test_submitted_search_runs_its_trials_as_slurm_jobs_on_one_storage(tmp_path,
     assert len(logs) == 2 and len(arrays) == 1, logs
     (array,) = arrays
     jobs = {f"{array}_0", f"{array}_1"}
-    assert accounting(array) == dict.fromkeys(jobs, "COMPLETED")
+    assert accounting(array, tasks=len(jobs)) == dict.fromkeys(jobs, "COMPLETED")
 
     storage = optuna.storages.JournalStorage(
         optuna.storages.journal.JournalFileBackend(str(journal))
