@@ -66,9 +66,12 @@ def test_run_episode_has_one_frame_per_pose(short_run, tmp_path):
     first = paths[(paths["round"] == 0) & (paths["episode"] == 0)]
     assert animate_command([str(short_run), "--round", "0"]) == 0  # in process: quicker
     assert frames(short_run / "animation-round0-episode0.gif") == len(first)
-    # The frame is 2.9 × 6.4 inches: 290 × 640 pixels at the default --dpi 100.
+    # The frame is 2.9 × 6.4 inches: 290 × 640 pixels at the default --dpi 100; at the default
+    # --fps 15 it lasts 70 ms, the nearest whole hundredth of a second a GIF keeps (Pillow's
+    # writer asked for 66 ms, which the GIF cut to 60), and the line says so.
     with Image.open(out) as im:
-        assert im.size == (290, 640)
+        assert im.size == (290, 640) and im.info["duration"] == 70
+    assert f"({len(poses) * 0.07:.1f} s, 70 ms a frame)" in proc.stdout
     assert animate_command([str(short_run), "--out", str(tmp_path / "s.gif"), "--dpi", "50"]) == 0
     with Image.open(tmp_path / "s.gif") as im:
         assert im.size == (145, 320)

@@ -142,7 +142,7 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True, dpi: in
         return path_line, robot, heading, title
 
     if out.suffix == ".gif":
-        writer = animation.PillowWriter(fps=fps)
+        writer = gif_writer(animation)(fps=fps)
     else:
         writer = animation.FFMpegWriter(fps=fps)
     draw(n - 1)  # the longest title: lay the figure out once, for every frame
@@ -167,6 +167,25 @@ def animate(clip: Clip, out: Path, fps: int = 15, progress: bool = True, dpi: in
     return n
 
 
+def frame_ms(out: Path, fps: int) -> float:
+    """How long a frame lasts: 1000 / fps, or in a GIF, which keeps whole hundredths of a
+    second, the nearest of those (70 ms at --fps 15)."""
+    return max(1, round(100 / fps)) * 10 if out.suffix == ".gif" else 1000 / fps
+
+
+def gif_writer(animation):
+    """Pillow's GIF writer with each frame's time `frame_ms`: Pillow's own asks for
+    int(1000 / fps) ms, which the GIF cuts down to 60 ms at --fps 15 (8.1 s said, 7.3 played)."""
+
+    class GifWriter(animation.PillowWriter):
+        def finish(self):
+            ms = frame_ms(Path(self.outfile), self.fps)
+            first, *rest = self._frames
+            first.save(self.outfile, save_all=True, append_images=rest, duration=ms, loop=0)
+
+    return GifWriter
+
+
 def animate_command(argv: list[str]) -> int:
     args = parse(command_parser("animate"), argv)
     return args if isinstance(args, int) else run(args)
@@ -183,7 +202,8 @@ def run(args) -> int:
         frames = animate(clip, out, args.fps, dpi=args.dpi)
     except AnimateError as ex:
         return fail(str(ex))
-    print(f"wrote {out}: {frames} frames ({frames / args.fps:.1f} s at {args.fps} fps)")
+    ms = frame_ms(out, args.fps)
+    print(f"wrote {out}: {frames} frames ({frames * ms / 1000:.1f} s, {ms:g} ms a frame)")
     return 0
 
 
