@@ -139,8 +139,8 @@ def show(path: Path) -> int:
     demos = load_path(path)
     groups = corridors(demos)
     envs = dict(demos.files)
-    n = len(demos.episodes)
-    print(f"{path}: {n} episode{'' if n == 1 else 's'}; source: {demos.source}")
+    count = len(demos.episodes)
+    print(f"{path}: {count} episode{'' if count == 1 else 's'}; source: {demos.source}")
     if len(groups) == 1:
         print(f"corridor: {corridor_text(groups[0][0])}")
     for n, (env, files) in enumerate(groups, 1):

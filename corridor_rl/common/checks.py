@@ -220,12 +220,12 @@ def config_error_from(ex: BaseException, overrides: Sequence[str] = (), config=N
             f"not valid override syntax{why}; write key=value, see {OVERRIDE_GRAMMAR}",
         )
     twice = re.match(r"Multiple values for (\S+)\. To override a value use 'override", str(ex))
-    given = [
-        t.partition("=")[2] for t in overrides if twice and t.lstrip("+").startswith(f"{twice[1]}=")
-    ]
-    if len(given) > 1:  # Hydra's hint is for a defaults list, not a command line
-        why = f"given {len(given)} times ({', '.join(given)}); a group takes one, choose one"
-        return ConfigError(None, None, f"+{twice[1]}: {why}")
+    if twice:  # Hydra's hint is for a defaults list, not a command line
+        group = twice[1]
+        given = [t.partition("=")[2] for t in overrides if t.lstrip("+").startswith(f"{group}=")]
+        if len(given) > 1:
+            why = f"given {len(given)} times ({', '.join(given)}); a group takes one, choose one"
+            return ConfigError(None, None, f"+{group}: {why}")
     ambiguous = re.match(r"Ambiguous value for argument '([^=']+)=(.*)'", str(ex))
     if ambiguous:  # Hydra's three numbered lines, as one
         key, value = ambiguous.groups()

@@ -170,16 +170,12 @@ def _ended(exitcode: int) -> BaseException:
     return RuntimeError(f"a worker process ended with exit code {exitcode} and no result")
 
 
-def _ignored(signum, frame) -> None:
-    """A handler that does nothing (SIG_IGN makes Python warn of a race on some signals)."""
-
-
 def _stop(processes: list, grace_s: float) -> None:
     """SIGTERM to each worker still running, then all waited for until one deadline, and
     killed after it; this process ignores Ctrl-C and SIGTERM meanwhile."""
-    stopping = (signal.SIGINT, signal.SIGTERM)
-    previous = {s: signal.signal(s, _ignored) for s in stopping}
-    try:
+    from corridor_rl.common.signals import signals_ignored
+
+    with signals_ignored():
         for process in processes:
             if process.is_alive():
                 os.kill(process.pid, signal.SIGTERM)
@@ -189,36 +185,27 @@ def _stop(processes: list, grace_s: float) -> None:
             if process.is_alive():
                 process.kill()
                 process.join()
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 def _in_process(function, argument, sender, parent: int) -> None:
     """One worker process: the first SIGINT or SIGTERM raised (KeyboardInterrupt, Interrupted)
-    and any later one ignored, so that `function` cleans up undisturbed; its parent's death
-    sent as SIGTERM; its result, or its error with the traceback as a note, sent back;
-    interrupted, it ends quietly with the shell's code."""
-    from corridor_rl.common.signals import EXIT_CODES, Interrupted, interruption
+    and any later one ignored (sigterm_raises), so that `function` cleans up undisturbed; its
+    parent's death sent as SIGTERM; its result, or its error with the traceback as a note, sent
+    back; interrupted, it ends quietly with the shell's code."""
+    from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
 
-    def first_only(signum, frame):
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, _ignored)
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise Interrupted(signal.Signals(signum).name)
-
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, first_only)
-    _on_parent_death(signal.SIGTERM, parent)
     try:
-        outcome = function(argument)
+        with sigterm_raises(then_ignored=True):
+            _on_parent_death(signal.SIGTERM, parent)
+            outcome = function(argument)
     except BaseException as ex:
         if (signame := interruption(ex)) is not None:
             sys.exit(EXIT_CODES.get(signame, 130))
         ex.add_note(f"in worker process {os.getpid()}:\n{traceback.format_exc()}".rstrip())
-        outcome = ex if _round_trips(ex) else RuntimeError(f"{type(ex).__name__}: {ex}")
-        outcome.__notes__ = ex.__notes__
+        outcome = ex
+        if not _round_trips(ex):
+            outcome = RuntimeError(f"{type(ex).__name__}: {ex}")
+            outcome.__notes__ = ex.__notes__
     sender.send(outcome)
 
 

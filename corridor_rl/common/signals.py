@@ -159,6 +159,18 @@ def sigterm_raises(then_ignored: bool = False):
             signal.signal(s, handler)
 
 
+@contextlib.contextmanager
+def signals_ignored():
+    """SIGINT and SIGTERM ignored for the block (SIG_IGN, which the processes started in it
+    inherit), so that a second Ctrl-C cannot stop a shutdown half-way."""
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def stop_joblib_workers() -> None:
     """End joblib's worker processes (loky's reusable pool) at once, mid-task or idle: an
     interrupted command must not leave them computing. SIGINT and SIGTERM are ignored while
@@ -167,9 +179,5 @@ def stop_joblib_workers() -> None:
     that pgrep, and loky printed some 50 lines of tracebacks after the command's one line."""
     from joblib.externals.loky import get_reusable_executor
 
-    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with signals_ignored():
         get_reusable_executor().shutdown(wait=True, kill_workers=True)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)

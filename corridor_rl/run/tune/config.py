@@ -133,7 +133,7 @@ def compose_search(
                 for o in overrides
                 if o.startswith(f"{error.key}.") and re.match(r"tune\.space(\.[^.=]+){3,}=", o)
             ]
-            if free and free[1] == "space" and typed:  # `tune.space.agent.alpha.low=2`
+            if typed:  # `tune.space.agent.alpha.low=2`
                 key, _, value = typed[0].partition("=")
                 entry, _, field = key.removeprefix("tune.space.").rpartition(".")
                 why = f"the space's entries are named with dots ({entry}), which a dotted key "

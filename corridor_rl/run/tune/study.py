@@ -163,7 +163,6 @@ def taken_out(search: Search):
     """tune.out, absent, empty, or this study's own folder (its marker names this study), made
     and locked for the block, marked after it, and taken away again if it refuses the command."""
     out, path = search.out, search.out / MARKER
-    mine = {"storage": search.storage, "study_name": search.study_name}
     owner = owner_of(search)
     ours = {LOCK, "study.db"} if search.settings.storage is None else {LOCK}
     others = sorted(p.name for p in out.iterdir() if p.name not in ours) if out.is_dir() else []
@@ -180,7 +179,7 @@ def taken_out(search: Search):
         with locked(out / LOCK):
             yield
             if owner_of(search) is None:  # looked at again: another first command may be done
-                path.write_text(json.dumps(mine, indent=2) + "\n")
+                path.write_text(json.dumps(marker(search), indent=2) + "\n")
     except BaseException:
         for folder in new:  # the lock and folders made here, left if the storage is in them
             (folder / LOCK).unlink(missing_ok=True)
@@ -189,14 +188,19 @@ def taken_out(search: Search):
         raise
 
 
+def marker(search: Search) -> dict:
+    """What tune.out's MARKER holds: the study it belongs to."""
+    return {"storage": search.storage, "study_name": search.study_name}
+
+
 def owner_of(search: Search) -> dict | str | None:
     """What tune.out's marker names (None: no marker); a ConfigError if another study."""
-    path, mine = search.out / MARKER, {"storage": search.storage, "study_name": search.study_name}
+    path = search.out / MARKER
     try:
         owner = json.loads(path.read_text()) if path.is_file() else None
     except ValueError:
         owner = "unreadable"
-    if owner is not None and owner != mine:
+    if owner is not None and owner != marker(search):
         why = f"holds the trials of another study ({path}: {owner}); choose another tune.out"
         raise ConfigError("tune.out", str(search.out), why)
     return owner
