@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import signal
 import socket
+import threading
 import time
 
 import pytest
@@ -169,3 +170,42 @@ def test_an_interrupted_caller_stops_its_workers_with_sigterm_and_waits(tmp_path
     stopped = [p for p in tmp_path.iterdir() if p.name.endswith(".stopped")]
     assert len(started) == 2 and len(stopped) == 2
     assert not [p for p in started if not is_gone({"host": socket.gethostname(), "pid": p.name})]
+
+
+SLOW_START = """
+import os, pathlib, time
+if "CORRIDOR_TEST_FOLDER" in os.environ:  # in the worker: a slow import
+    pathlib.Path(os.environ["CORRIDOR_TEST_FOLDER"], str(os.getpid())).touch()
+    time.sleep(2)
+
+
+def work(folder):
+    return 2
+"""
+
+
+def test_a_ctrl_c_while_a_worker_starts_prints_no_traceback(tmp_path, monkeypatch, capfd):
+    """Ctrl-C reaches the whole process group: here SIGINT to the worker alone, while it
+    imports the module of its function. It printed a KeyboardInterrupt traceback and ended
+    with code 1, an error here; it now starts ignoring SIGINT and returns its result (the
+    command, which got the same Ctrl-C, stops it with SIGTERM)."""
+    (tmp_path / "slow_start.py").write_text(SLOW_START)
+    monkeypatch.syspath_prepend(str(tmp_path))  # spawn passes sys.path on to the worker
+    import slow_start
+
+    monkeypatch.setenv("CORRIDOR_TEST_FOLDER", str(tmp_path))  # for the worker's import
+
+    def interrupt_the_worker():
+        deadline = time.monotonic() + 60
+        while not (started := [p for p in tmp_path.iterdir() if p.name.isdigit()]):
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(int(started[0].name), signal.SIGINT)
+
+    thread = threading.Thread(target=interrupt_the_worker)
+    thread.start()
+    try:
+        assert run_in_processes(slow_start.work, tmp_path, 1) == [2]
+    finally:
+        thread.join()
+    assert "Traceback" not in capfd.readouterr().err

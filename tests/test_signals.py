@@ -30,12 +30,16 @@ def cpu_seconds(pid: int) -> float:
 
 
 def interrupt(
-    args: list[str], sig: signal.Signals, wait_for_workers: int, then_its_group: bool = False
+    args: list[str],
+    sig: signal.Signals,
+    wait_for_workers: int,
+    then_its_group: bool = False,
+    settle: float = 1.0,
 ) -> tuple[int, str, set]:
-    """Start the command, wait until it has `wait_for_workers` child processes (for one that
-    has none: until it has computed 2 CPU seconds, past its imports), signal it (and then its
-    whole process group, as `timeout -s INT` does), and return its code, stderr and the
-    processes it had started."""
+    """Start the command, wait until it has `wait_for_workers` child processes and `settle`
+    seconds more (for one that has none: until it has computed 2 CPU seconds, past its
+    imports), signal it (and then its whole process group, as `timeout -s INT` does), and
+    return its code, stderr and the processes it had started."""
     proc = subprocess.Popen(
         [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONHASHSEED": "0"}, start_new_session=True,
@@ -45,7 +49,7 @@ def interrupt(
     while time.monotonic() < deadline and proc.poll() is None:
         workers |= descendants(proc.pid)
         if wait_for_workers and len(workers) >= wait_for_workers:
-            time.sleep(1.0)  # the workers are computing
+            time.sleep(settle)  # 1 s: the workers are computing; 0.05 s: still importing
             break
         if not wait_for_workers and cpu_seconds(proc.pid) > 2:
             break
@@ -80,6 +84,29 @@ def test_ladder_stops_its_workers(sweep, sig, code, then_its_group):
     assert "Traceback" not in err
     time.sleep(0.5)
     assert not [p for p in workers if alive(p)], "workers outlived ladder"
+
+
+@pytest.mark.parametrize("settle", [0.05, 1.0], ids=["starting", "computing"])
+@pytest.mark.parametrize("command", ["ladder", "joblib sweep"])
+def test_ctrl_c_while_the_workers_start_is_one_line(sweep, tmp_path, command, settle):
+    """Ctrl-C at a terminal (SIGINT to the whole process group) as loky's workers start, or
+    once they compute. Each worker still importing printed a KeyboardInterrupt traceback of
+    10-50 lines after the command's one line: they now start ignoring SIGINT, and the command
+    stops them."""
+    args = {
+        "ladder": ["ladder", str(sweep), "--jobs", "2", "--episodes", "30", "--fresh"],
+        "joblib sweep": ["train", "-m", "+experiment=smoke", "seed=0,1,2,3", "progress=false",
+                         "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                         f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+    }[command]  # fmt: skip
+    returncode, err, workers = interrupt(args, signal.SIGINT, 2, True, settle)
+    assert returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith(f"corridor-rl: {'ladder: ' if command == 'ladder' else ''}interrupted")
+    deadline = time.monotonic() + 30
+    while [p for p in workers if alive(p)] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if alive(p)], "a worker outlived the command"
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])

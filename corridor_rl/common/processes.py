@@ -114,18 +114,21 @@ def run_in_processes(function, argument, count: int, grace_s: float = 60.0) -> l
     all to clean up, then killed; the error is raised here, a worker's own with its traceback
     as a note. A second Ctrl-C or SIGTERM meanwhile is ignored, here and in each worker; a
     worker whose parent dies is sent SIGTERM (Linux)."""
+    from corridor_rl.common.signals import started_deaf_to_ctrl_c
+
     context = multiprocessing.get_context("spawn")
     pending: dict = {}  # each running worker -> the end of the pipe its outcome comes by
     found = []
     try:
-        for _ in range(count):
-            receiver, sender = context.Pipe(duplex=False)
-            process = context.Process(
-                target=_in_process, args=(function, argument, sender, os.getpid())
-            )
-            process.start()
-            sender.close()  # the worker holds its own copy: its end closes with it
-            pending[process] = receiver
+        with started_deaf_to_ctrl_c():  # until the worker's handlers are in place
+            for _ in range(count):
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(
+                    target=_in_process, args=(function, argument, sender, os.getpid())
+                )
+                process.start()
+                sender.close()  # the worker holds its own copy: its end closes with it
+                pending[process] = receiver
         while pending:
             ready = multiprocessing.connection.wait(
                 [*pending.values(), *(process.sentinel for process in pending)]

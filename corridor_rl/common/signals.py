@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import _signal  # signal's own C functions (see held)
 import contextlib
+import functools
 import signal
 import sys
 import threading
@@ -169,6 +170,43 @@ def signals_ignored():
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+@contextlib.contextmanager
+def started_deaf_to_ctrl_c():
+    """The processes started in the block ignore SIGINT (SIG_IGN survives fork and exec; a
+    blocked signal mask does not survive multiprocessing's or loky's start), so that a Ctrl-C,
+    which reaches the whole process group, cannot land in their start-up: each worker still
+    importing printed a KeyboardInterrupt traceback of 10-50 lines after the command's one
+    line. The command stops them itself (SIGTERM, or SIGKILL for loky's); a worker that
+    handles signals sets its own handlers. Keep the block to the start alone, on the main
+    thread: this process ignores a Ctrl-C in it too (a few milliseconds)."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def loky_workers_start_deaf_to_ctrl_c() -> None:
+    """Every loky worker (joblib's: `ladder`, Hydra's joblib launcher) that this process's
+    main thread starts from now on starts deaf to Ctrl-C (`started_deaf_to_ctrl_c`, around
+    loky's fork_exec, which it looks up as it starts each one). Installed once per process."""
+    from joblib.externals.loky.backend import fork_exec as module
+
+    start = module.fork_exec
+    if getattr(start, "deaf_to_ctrl_c", False):
+        return
+
+    @functools.wraps(start)
+    def deaf_start(*args, **kwargs):
+        if threading.current_thread() is not threading.main_thread():
+            return start(*args, **kwargs)  # only the main thread may set a handler
+        with started_deaf_to_ctrl_c():
+            return start(*args, **kwargs)
+
+    deaf_start.deaf_to_ctrl_c = True
+    module.fork_exec = deaf_start
 
 
 def stop_joblib_workers() -> None:
