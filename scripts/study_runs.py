@@ -106,9 +106,9 @@ class Lanes:
         """Run `step(item)` for each item of each chain, a chain's items in order on one lane,
         the chains taken in order by whichever lane is free; the first error stops the rest
         and is raised here."""
-        with (
-            ThreadPoolExecutor(self.count) as pool,
+        with (  # the lanes' bars closed before the study's: else they were left on screen
             tqdm(total=sum(map(len, chains)), desc=desc, unit="step", position=0) as bar,
+            ThreadPoolExecutor(self.count) as pool,
         ):
 
             def chain(items: list) -> None:
