@@ -86,13 +86,16 @@ def test_ladder_stops_its_workers(sweep, sig, code, then_its_group):
     assert not [p for p in workers if alive(p)], "workers outlived ladder"
 
 
-@pytest.mark.parametrize("settle", [0.05, 1.0], ids=["starting", "computing"])
-@pytest.mark.parametrize("command", ["ladder", "joblib sweep"])
+@pytest.mark.parametrize(
+    ("command", "settle"),
+    [("ladder", 0.05), ("joblib sweep", 0.05), ("joblib sweep", 1.0)],
+    ids=["ladder starting", "joblib sweep starting", "joblib sweep computing"],
+)
 def test_ctrl_c_while_the_workers_start_is_one_line(sweep, tmp_path, command, settle):
     """Ctrl-C at a terminal (SIGINT to the whole process group) as loky's workers start, or
-    once they compute. Each worker still importing printed a KeyboardInterrupt traceback of
-    10-50 lines after the command's one line: they now start ignoring SIGINT, and the command
-    stops them."""
+    once they compute (ladder's: test_ladder_stops_its_workers). Each worker still importing
+    printed a KeyboardInterrupt traceback of 10-50 lines after the command's one line: they
+    now start ignoring SIGINT, and the command stops them."""
     args = {
         "ladder": ["ladder", str(sweep), "--jobs", "2", "--episodes", "30", "--fresh"],
         "joblib sweep": ["train", "-m", "+experiment=smoke", "seed=0,1,2,3", "progress=false",
