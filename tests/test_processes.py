@@ -186,26 +186,31 @@ def work(folder):
 
 def test_a_ctrl_c_while_a_worker_starts_prints_no_traceback(tmp_path, monkeypatch, capfd):
     """Ctrl-C reaches the whole process group: here SIGINT to the worker alone, while it
-    imports the module of its function. It printed a KeyboardInterrupt traceback and ended
-    with code 1, an error here; it now starts ignoring SIGINT and returns its result (the
-    command, which got the same Ctrl-C, stops it with SIGTERM)."""
+    imports the module of its function. It printed a KeyboardInterrupt traceback and was
+    "killed by SIGINT", an error here; it now starts with SIGINT blocked, and raises it once
+    its handlers are in place: an interruption, ended quietly with the shell's code."""
     (tmp_path / "slow_start.py").write_text(SLOW_START)
     monkeypatch.syspath_prepend(str(tmp_path))  # spawn passes sys.path on to the worker
     import slow_start
 
     monkeypatch.setenv("CORRIDOR_TEST_FOLDER", str(tmp_path))  # for the worker's import
+    sent = []
 
     def interrupt_the_worker():
         deadline = time.monotonic() + 60
         while not (started := [p for p in tmp_path.iterdir() if p.name.isdigit()]):
-            assert time.monotonic() < deadline
+            if time.monotonic() > deadline:
+                return
             time.sleep(0.01)
         os.kill(int(started[0].name), signal.SIGINT)
+        sent.append(started[0].name)
 
     thread = threading.Thread(target=interrupt_the_worker)
     thread.start()
     try:
-        assert run_in_processes(slow_start.work, tmp_path, 1) == [2]
+        with pytest.raises(KeyboardInterrupt):
+            run_in_processes(slow_start.work, tmp_path, 1)
     finally:
         thread.join()
+    assert sent, "the worker never started its import"
     assert "Traceback" not in capfd.readouterr().err

@@ -20,7 +20,6 @@ from corridor_rl.common.checks import one_line
 from corridor_rl.common.signals import (
     EXIT_CODES,
     interruption,
-    loky_workers_start_deaf_to_ctrl_c,
     sigterm_raises,
     stop_joblib_workers,
 )
@@ -77,7 +76,6 @@ def run(args: argparse.Namespace) -> int:
         sys.warnoptions.append(LOKY_TRACKER_QUIET)
     try:
         with sigterm_raises(then_ignored=True):
-            loky_workers_start_deaf_to_ctrl_c()
             work = Parallel(n_jobs=args.jobs, return_as="generator")(
                 delayed(ld.ladder_of_run)(r, args.episodes, r.path in fqi_runs, args.fresh)
                 for r in climbing

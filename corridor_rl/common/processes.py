@@ -114,13 +114,16 @@ def run_in_processes(function, argument, count: int, grace_s: float = 60.0) -> l
     all to clean up, then killed; the error is raised here, a worker's own with its traceback
     as a note. A second Ctrl-C or SIGTERM meanwhile is ignored, here and in each worker; a
     worker whose parent dies is sent SIGTERM (Linux)."""
-    from corridor_rl.common.signals import started_deaf_to_ctrl_c
+    from multiprocessing import resource_tracker
+
+    from corridor_rl.common.signals import STOPS, started_blocking
 
     context = multiprocessing.get_context("spawn")
     pending: dict = {}  # each running worker -> the end of the pipe its outcome comes by
     found = []
+    resource_tracker.ensure_running()  # its start unblocks SIGINT and SIGTERM (Python 3.11)
     try:
-        with started_deaf_to_ctrl_c():  # until the worker's handlers are in place
+        with started_blocking(*STOPS):  # in each worker until its handlers are in place
             for _ in range(count):
                 receiver, sender = context.Pipe(duplex=False)
                 process = context.Process(
@@ -195,10 +198,17 @@ def _in_process(function, argument, sender, parent: int) -> None:
     and any later one ignored (sigterm_raises), so that `function` cleans up undisturbed; its
     parent's death sent as SIGTERM; its result, or its error with the traceback as a note, sent
     back; interrupted, it ends quietly with the shell's code."""
-    from corridor_rl.common.signals import EXIT_CODES, interruption, sigterm_raises
+    from corridor_rl.common.signals import (
+        EXIT_CODES,
+        STOPS,
+        interruption,
+        sigterm_raises,
+        unblocked,
+    )
 
     try:
         with sigterm_raises(then_ignored=True):
+            unblocked(*STOPS)  # blocked since it started: one that came meanwhile, raised now
             _on_parent_death(signal.SIGTERM, parent)
             outcome = function(argument)
     except BaseException as ex:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import _signal  # signal's own C functions (see held)
 import contextlib
-import functools
 import signal
 import sys
 import threading
@@ -68,6 +67,7 @@ class held:
 
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as a shell reports
+STOPS = (signal.SIGINT, signal.SIGTERM)  # the signals that stop a command
 
 
 class Interrupted(BaseException):
@@ -129,7 +129,7 @@ def sigterm_raises(then_ignored: bool = False):
     def on_signal(signum, frame):
         arrived.append(signal.Signals(signum).name)
         if then_ignored:
-            for s in (signal.SIGINT, signal.SIGTERM):
+            for s in STOPS:
                 signal.signal(s, signal.SIG_IGN)
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
@@ -139,7 +139,7 @@ def sigterm_raises(then_ignored: bool = False):
         if not isinstance(report.exc_value, KeyboardInterrupt | Interrupted):
             previous_hook(report)
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, on_signal) for s in STOPS}
     previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
 
     def as_raised() -> BaseException:
@@ -164,7 +164,7 @@ def sigterm_raises(then_ignored: bool = False):
 def signals_ignored():
     """SIGINT and SIGTERM ignored for the block (SIG_IGN, which the processes started in it
     inherit), so that a second Ctrl-C cannot stop a shutdown half-way."""
-    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOPS}
     try:
         yield
     finally:
@@ -173,40 +173,30 @@ def signals_ignored():
 
 
 @contextlib.contextmanager
-def started_deaf_to_ctrl_c():
-    """The processes started in the block ignore SIGINT (SIG_IGN survives fork and exec; a
-    blocked signal mask does not survive multiprocessing's or loky's start), so that a Ctrl-C,
-    which reaches the whole process group, cannot land in their start-up: each worker still
-    importing printed a KeyboardInterrupt traceback of 10-50 lines after the command's one
-    line. The command stops them itself (SIGTERM, or SIGKILL for loky's); a worker that
-    handles signals sets its own handlers. Keep the block to the start alone, on the main
-    thread: this process ignores a Ctrl-C in it too (a few milliseconds)."""
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+def started_blocking(*signums: int):
+    """The processes started in the block begin with `signums` blocked, as this thread has
+    them meanwhile: a signal mask survives fork and exec. A Ctrl-C reaches the whole process
+    group, and each worker still importing when it came printed a KeyboardInterrupt traceback
+    of 10-50 lines after the command's one line; blocked, it waits until the worker unblocks
+    it with its handlers in place (`unblocked`). Nothing is lost here: what arrives meanwhile
+    is delivered as the block ends (SIG_IGN instead would drop it). Not for loky's workers:
+    blocked for good, a worker that then blocked writing a result nobody read any more kept a
+    joblib sweep from ever ending (1 in 12 tries), and Python's own resource tracker unblocks
+    the signals again in any process that starts it (3.11)."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signums)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-def loky_workers_start_deaf_to_ctrl_c() -> None:
-    """Every loky worker (joblib's: `ladder`, Hydra's joblib launcher) that this process's
-    main thread starts from now on starts deaf to Ctrl-C (`started_deaf_to_ctrl_c`, around
-    loky's fork_exec, which it looks up as it starts each one). Installed once per process."""
-    from joblib.externals.loky.backend import fork_exec as module
-
-    start = module.fork_exec
-    if getattr(start, "deaf_to_ctrl_c", False):
-        return
-
-    @functools.wraps(start)
-    def deaf_start(*args, **kwargs):
-        if threading.current_thread() is not threading.main_thread():
-            return start(*args, **kwargs)  # only the main thread may set a handler
-        with started_deaf_to_ctrl_c():
-            return start(*args, **kwargs)
-
-    deaf_start.deaf_to_ctrl_c = True
-    module.fork_exec = deaf_start
+def unblocked(*signums: int) -> None:
+    """`signums` delivered to this thread again, one after the other: one that arrived while
+    blocked is raised now, and the rest stay blocked (two delivered at once, SIGINT and then
+    SIGTERM, made the first one's handler fail on the second: "Signal 15 ignored due to race
+    condition")."""
+    for signum in signums:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, (signum,))
 
 
 def stop_joblib_workers() -> None:

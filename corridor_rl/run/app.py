@@ -31,7 +31,6 @@ from corridor_rl.common.signals import (  # Interrupted: re-exported for its old
     EXIT_CODES,
     Interrupted,  # noqa: F401
     interruption,
-    loky_workers_start_deaf_to_ctrl_c,
     raise_interrupted,
 )
 from corridor_rl.learn.registry import check_agent
@@ -242,8 +241,6 @@ class Preflight(Callback):
             # other sweepers choose their jobs as they go: each is checked in `train`
             claim(output_location, "hydra.sweep.dir")
         warn_once([short_episodes(job) for job in checked])
-        if "joblib" in str(config.hydra.launcher.get("_target_", "")):
-            loky_workers_start_deaf_to_ctrl_c()  # the launcher's, about to start
 
     def on_run_end(self, config: DictConfig, **kwargs) -> None:
         release_folders()
