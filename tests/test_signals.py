@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -183,6 +184,29 @@ def test_a_signal_python_ignored_in_a_callback_is_raised_without_its_traceback(m
     assert ref() is None
     assert reported == []
     assert sys.unraisablehook == reported.append  # put back
+
+
+def test_two_signals_at_once_end_in_the_first_without_a_race_traceback(monkeypatch):
+    """A tune worker gets the group's SIGINT and its parent's SIGTERM at once; the first
+    handler ignores both (then_ignored), and Python then reports the second as "OSError:
+    Signal 15 ignored due to race condition" through sys.unraisablehook, a traceback after the
+    command's one line. Both are made to arrive in one unblock, as they did there."""
+    from corridor_rl.common.signals import STOPS, sigterm_raises
+
+    reported = []
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    this_thread = threading.get_ident()  # os.kill's could land in another thread, unblocked
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sigterm_raises(then_ignored=True):
+                signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+                signal.pthread_kill(this_thread, signal.SIGINT)
+                signal.pthread_kill(this_thread, signal.SIGTERM)
+                signal.pthread_sigmask(signal.SIG_SETMASK, previous)  # SIGINT's handler raises
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    assert reported == []
 
 
 def test_python_m_exits_with_the_commands_code_after_a_handled_interrupt(tmp_path):

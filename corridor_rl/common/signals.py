@@ -136,7 +136,8 @@ def sigterm_raises(then_ignored: bool = False):
         raise_interrupted(signum, frame)
 
     def unraisable(report):
-        if not isinstance(report.exc_value, KeyboardInterrupt | Interrupted):
+        ours = isinstance(report.exc_value, KeyboardInterrupt | Interrupted)
+        if not (ours or (arrived and dropped_by_its_ignore(report.exc_value))):
             previous_hook(report)
 
     previous = {s: signal.signal(s, on_signal) for s in STOPS}
@@ -155,9 +156,20 @@ def sigterm_raises(then_ignored: bool = False):
         if arrived:
             raise as_raised()
     finally:
+        if arrived and then_ignored:
+            # A second signal that came with the first waits, since the first one's raise, for
+            # Python's next check; that check reports it to the hook, so it is made here.
+            signal.pthread_kill(threading.get_ident(), 0)
         sys.unraisablehook = previous_hook
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def dropped_by_its_ignore(ex: BaseException) -> bool:
+    """Whether `ex` is Python's note that a signal arrived as its handler became SIG_IGN: the
+    group's SIGINT and the parent's SIGTERM reach a worker at once, and the first one's
+    handler ignores both (`then_ignored`). What was meant; it printed a traceback."""
+    return isinstance(ex, OSError) and "ignored due to race condition" in str(ex)
 
 
 @contextlib.contextmanager
