@@ -129,11 +129,10 @@ def _exit_code(ex: SystemExit) -> int:
     return 1
 
 
-def train_refusals(root: Path, cases: dict[str, list[str]], workers: int = 2) -> dict:
+def train_refusals(root: Path, cases: dict[str, list[str]]) -> dict:
     """`corridor-rl train OVERRIDES +run/sweep dirs` for every case, each in its own directory
     under root: {name: (process, directory)}. In this process, one after the other (each is a
-    composition and a refusal, a fraction of a second); `workers` is kept for callers that
-    pass it."""
+    composition and a refusal, a fraction of a second)."""
 
     def run(name, overrides):
         where = root / name.replace(" ", "_")
