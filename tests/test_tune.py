@@ -15,7 +15,7 @@ from pathlib import Path
 import optuna
 import pandas as pd
 import pytest
-from helpers import CLI, alive, descendants, run_cli
+from helpers import CLI, alive, descendants, run_cli, signal_on_call
 from omegaconf import OmegaConf
 
 from corridor_rl.cli.main import main
@@ -307,6 +307,21 @@ def test_sigterm_queues_the_running_trial_again(tmp_path):
     assert "rerun the same command" in err.strip().splitlines()[-1]
     states = [t.state.name for t in study_of(out).get_trials()]
     assert states == ["FAIL", "WAITING"]
+
+
+def test_a_ctrl_c_while_the_search_composes_says_nothing_was_written(tmp_path, monkeypatch):
+    """Interrupted before the study exists, tune said the study "keeps every finished trial"
+    and to rerun the command to finish it: there was no study."""
+    import corridor_rl.run.tune.config as tune_config
+
+    signal_on_call(tune_config, "build", 1, signal.SIGINT, monkeypatch)  # the first task's
+    out = tmp_path / "tune"
+    proc = run_cli("tune", "tune=smoke", f"tune.out={out}", *QUIET, check=False)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "corridor-rl: interrupted by SIGINT before the search started; nothing was written"
+    ]
+    assert not out.exists()
 
 
 def test_two_processes_on_one_journal_file_finish_one_study(tmp_path):

@@ -64,6 +64,7 @@ def tune_command(argv: list[str]) -> int:
             f"config error: tune: choose a search, tune=NAME; available: {', '.join(available)}"
         )
     previous = signal.signal(signal.SIGTERM, app.raise_interrupted)
+    search = None
     try:
         search = compose_search(name, search_overrides, experiment_overrides, app.find_conf_dir())
         from corridor_rl.run.tune.study import run_search
@@ -81,10 +82,13 @@ def tune_command(argv: list[str]) -> int:
         signame = app.interruption(ex)
         if signame is None:
             raise
-        fail(
-            f"interrupted by {signame}; the study keeps every finished trial and queues the "
-            "running ones again: rerun the same command to finish it"
-        )
+        if search is None:  # still composing: no study, no file yet
+            fail(f"interrupted by {signame} before the search started; nothing was written")
+        else:
+            fail(
+                f"interrupted by {signame}; the study keeps every finished trial and queues the "
+                "running ones again: rerun the same command to finish it"
+            )
         return EXIT_CODES.get(signame, 130)
     finally:
         signal.signal(signal.SIGTERM, previous)
