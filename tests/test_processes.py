@@ -172,6 +172,38 @@ def test_an_interrupted_caller_stops_its_workers_with_sigterm_and_waits(tmp_path
     assert not [p for p in started if not is_gone({"host": socket.gethostname(), "pid": p.name})]
 
 
+def test_a_ctrl_c_another_thread_takes_while_workers_start_stops_them_all(tmp_path, monkeypatch):
+    """A progress bar's thread has SIGINT unblocked, so the kernel may hand it the group's
+    Ctrl-C while this thread starts the workers; Python then raised KeyboardInterrupt here
+    right after the first worker's start, before it was among the workers to stop, and that
+    worker ran on (sent no SIGTERM). Here the first start is followed by a SIGINT to a thread
+    of the test's own; both workers must be stopped by their SIGTERM."""
+    (tmp_path / "wait").touch()
+    other_ready, other_done = threading.Event(), threading.Event()
+    other = threading.Thread(target=lambda: (other_ready.set(), other_done.wait(60)))
+    other.start()
+    other_ready.wait()
+    real_start, starts = multiprocessing.get_context("spawn").Process.start, []
+
+    def start_then_ctrl_c(process):
+        real_start(process)
+        starts.append(process)
+        if len(starts) == 1:
+            signal.pthread_kill(other.ident, signal.SIGINT)
+            time.sleep(0.05)  # the handler runs on this thread at its next bytecode
+
+    monkeypatch.setattr(multiprocessing.get_context("spawn").Process, "start", start_then_ctrl_c)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_in_processes(worker_noting_its_pid, tmp_path, 2)
+    finally:
+        other_done.set()
+        other.join()
+    assert len(starts) == 2
+    assert all(not p.is_alive() for p in starts), "a worker outlived its interrupted caller"
+    assert [p.exitcode for p in starts] == [143, 143]  # each ended by its SIGTERM
+
+
 SLOW_START = """
 import os, pathlib, time
 if "CORRIDOR_TEST_FOLDER" in os.environ:  # in the worker: a slow import

@@ -44,11 +44,12 @@ def interrupt(
     args: list[str], sig: signal.Signals, wait_for_workers: int, then_its_group: bool = False
 ) -> tuple[int, str, set]:
     """Start the command, wait until it has `wait_for_workers` loky workers that have each
-    computed 1.5 CPU seconds, past their imports (for one that has none: until it has computed
-    2 CPU seconds), signal it (and then its whole process group, as `timeout -s INT` does),
-    and return its code, stderr and the processes it had started. Signalled while a worker
-    still imported, after a fixed second, the test failed on a loaded machine: the worker's
-    own KeyboardInterrupt traceback (loky's start-up, left alone)."""
+    used 3 CPU seconds, past their imports (a worker's first task began after 1.25 to 1.92 CPU
+    s in a review's timing; ladder's here use about 11.6 each), or for a command without
+    workers until it has used 2, signal it (and then its whole process group, as `timeout -s
+    INT` does), and return its code, stderr and the processes it had started. Signalled while
+    a worker still imported, after a fixed second, the test failed on a loaded machine: the
+    worker's own KeyboardInterrupt traceback (loky's start-up, left alone)."""
     proc = subprocess.Popen(
         [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONHASHSEED": "0"}, start_new_session=True,
@@ -57,7 +58,7 @@ def interrupt(
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         workers |= descendants(proc.pid)
-        computing = [p for p in workers if "popen_loky" in cmdline(p) and cpu_seconds(p) > 1.5]
+        computing = [p for p in workers if "popen_loky" in cmdline(p) and cpu_seconds(p) > 3]
         if wait_for_workers and len(computing) >= wait_for_workers:
             break
         if not wait_for_workers and cpu_seconds(proc.pid) > 2:

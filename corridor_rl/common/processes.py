@@ -113,17 +113,20 @@ def run_in_processes(function, argument, count: int, grace_s: float = 60.0) -> l
     raise as Interrupted (as a command's own process does), and given `grace_s` seconds in
     all to clean up, then killed; the error is raised here, a worker's own with its traceback
     as a note. A second Ctrl-C or SIGTERM meanwhile is ignored, here and in each worker; a
-    worker whose parent dies is sent SIGTERM (Linux)."""
+    worker whose parent dies is sent SIGTERM (Linux). A worker takes its signals only once its
+    imports are done and its handlers in place: one that comes earlier waits until then."""
     from multiprocessing import resource_tracker
 
-    from corridor_rl.common.signals import STOPS, started_blocking
+    from corridor_rl.common.signals import STOPS, held, started_blocking
 
     context = multiprocessing.get_context("spawn")
     pending: dict = {}  # each running worker -> the end of the pipe its outcome comes by
     found = []
     resource_tracker.ensure_running()  # its start unblocks SIGINT and SIGTERM (Python 3.11)
     try:
-        with started_blocking(*STOPS):  # in each worker until its handlers are in place
+        # Blocked in each worker until its handlers are in place; here held until every
+        # started worker is in `pending`, so that an interruption stops them all.
+        with held(), started_blocking(*STOPS):
             for _ in range(count):
                 receiver, sender = context.Pipe(duplex=False)
                 process = context.Process(

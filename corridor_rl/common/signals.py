@@ -156,20 +156,24 @@ def sigterm_raises(then_ignored: bool = False):
         if arrived:
             raise as_raised()
     finally:
-        if arrived and then_ignored:
-            # A second signal that came with the first waits, since the first one's raise, for
-            # Python's next check; that check reports it to the hook, so it is made here.
-            signal.pthread_kill(threading.get_ident(), 0)
-        sys.unraisablehook = previous_hook
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        try:
+            if arrived and then_ignored:
+                # A second signal that came with the first waits, since the first one's raise,
+                # for Python's next check; that check reports it to the hook: made here.
+                signal.pthread_kill(threading.get_ident(), 0)
+        finally:
+            sys.unraisablehook = previous_hook
+            for s, handler in previous.items():
+                signal.signal(s, handler)
 
 
 def dropped_by_its_ignore(ex: BaseException) -> bool:
     """Whether `ex` is Python's note that a signal arrived as its handler became SIG_IGN: the
     group's SIGINT and the parent's SIGTERM reach a worker at once, and the first one's
     handler ignores both (`then_ignored`). What was meant; it printed a traceback."""
-    return isinstance(ex, OSError) and "ignored due to race condition" in str(ex)
+    return isinstance(ex, OSError) and any(
+        str(ex) == f"Signal {s} ignored due to race condition" for s in STOPS
+    )
 
 
 @contextlib.contextmanager
@@ -190,8 +194,10 @@ def started_blocking(*signums: int):
     them meanwhile: a signal mask survives fork and exec. A Ctrl-C reaches the whole process
     group, and each worker still importing when it came printed a KeyboardInterrupt traceback
     of 10-50 lines after the command's one line; blocked, it waits until the worker unblocks
-    it with its handlers in place (`unblocked`). Nothing is lost here: what arrives meanwhile
-    is delivered as the block ends (SIG_IGN instead would drop it). Not for loky's workers:
+    it with its handlers in place (`unblocked`), and nothing is lost (SIG_IGN would drop it).
+    Here it is blocked for this thread only: another thread (a progress bar's) may take it,
+    and Python then runs this process's handler on the main thread inside the block, unless
+    `held()` defers it (run_in_processes does). Not for loky's workers:
     blocked for good, a worker that then blocked writing a result nobody read any more kept a
     joblib sweep from ever ending (1 in 12 tries), and Python's own resource tracker unblocks
     the signals again in any process that starts it (3.11)."""
