@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -216,6 +217,25 @@ def test_ladder_refusals(tmp_path, sweep):
         proc = run_cli("ladder", *args, check=False)
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
         assert part in proc.stderr
+
+
+def test_a_run_removed_while_the_ladder_runs_ends_in_one_line(tmp_path, sweep, monkeypatch):
+    """A run's folder removed while its rungs were computed ended ladder in a traceback."""
+    copy = tmp_path / "sweep"
+    shutil.copytree(sweep, copy)
+    real = ld.ladder
+
+    def then_removed(run_dir, *args):
+        rungs = real(run_dir, *args)
+        shutil.rmtree(run_dir)
+        return rungs
+
+    monkeypatch.setattr(ld, "ladder", then_removed)
+    proc = run_cli("ladder", str(copy), "--fresh", "--episodes", "2", "--jobs", "1", check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith(f"corridor-rl: {copy / '0'}: ") and "No such file" in lines[0]
 
 
 def test_the_ladder_table_gives_no_interval_for_one_seed():

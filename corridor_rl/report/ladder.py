@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from corridor_rl.common.checks import one_line
 from corridor_rl.common.signals import held
 from corridor_rl.learn.agent import Agent
 from corridor_rl.learn.registry import hedger_model
@@ -223,8 +224,11 @@ def ladder_of_run(run, episodes: int = EPISODES, fqi: bool = True, fresh: bool =
     frame, why = (None, "fresh") if fresh else kept_ladder(path, episodes, fqi)
     if frame is not None:
         return frame, None
-    frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
-    write_ladder(path, frame, episodes, fqi)
+    try:
+        frame = table(ladder(run.path, run.config, episodes, fqi), run.optimal_steps)
+        write_ladder(path, frame, episodes, fqi)
+    except OSError as ex:  # the run's folder moved or removed meanwhile: one line, not a trace
+        raise LadderError(f"{run.path}: {one_line(ex)}") from None
     return frame, why
 
 
